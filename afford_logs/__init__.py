@@ -1,0 +1,36 @@
+"""afford-logs: offline log replay and dataset tooling over MCAP for 3D affordance detection."""
+
+from __future__ import annotations
+
+from afford_logs.errors import (
+    AffordLogsError,
+    CheckpointError,
+    DatasetError,
+    LabelError,
+    LayoutError,
+    OutputError,
+    RecordingError,
+)
+from afford_logs.labels import AFFORDANCES, HELD_OUT, SYNONYMS
+from afford_logs.types import DepthFrame, GroundTruth, Intrinsics, ObjectCrop, Prediction
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "AFFORDANCES",
+    "HELD_OUT",
+    "SYNONYMS",
+    "AffordLogsError",
+    "CheckpointError",
+    "DatasetError",
+    "DepthFrame",
+    "GroundTruth",
+    "Intrinsics",
+    "LabelError",
+    "LayoutError",
+    "ObjectCrop",
+    "OutputError",
+    "Prediction",
+    "RecordingError",
+    "__version__",
+]

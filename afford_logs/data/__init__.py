@@ -1,0 +1,1 @@
+"""Procedural shapes, rendered synthetic recordings, and the OpenAD pkl dataset schema."""

@@ -1,0 +1,1 @@
+"""Geometry on numpy arrays (+ open3d): deprojection, localization, sampling, normalisation."""

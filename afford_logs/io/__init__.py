@@ -1,0 +1,1 @@
+"""Recordings in and out: moves bytes and arrays, nothing else."""

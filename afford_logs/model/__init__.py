@@ -1,0 +1,1 @@
+"""The affordance model (torch only): text encoders, PointNet++ backbones, heads, distillation."""

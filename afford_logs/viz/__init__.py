@@ -1,0 +1,1 @@
+"""Rerun logging of recordings and predictions."""

@@ -1,0 +1,1 @@
+"""The click command-line layer of afford-logs; imported by nothing in the library."""

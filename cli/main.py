@@ -1,0 +1,51 @@
+"""The ``afford-logs`` command group; subcommands load lazily so ``--help`` starts fast."""
+
+from __future__ import annotations
+
+import importlib
+
+import click
+
+# name -> (module, attribute, one-line help). The help is here so that ``afford-logs --help``
+# does not import any subcommand module.
+COMMANDS: dict[str, tuple[str, str, str]] = {
+    "synth": ("cli.synth", "synth", "Synthetic affordance shapes, datasets and recordings."),
+}
+
+
+class LazyGroup(click.Group):
+    """A click group that imports a subcommand's module only when that command runs."""
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return sorted(COMMANDS)
+
+    def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:
+        if cmd_name not in COMMANDS:
+            return None
+        module_name, attr, _ = COMMANDS[cmd_name]
+        return getattr(importlib.import_module(module_name), attr)  # type: ignore[no-any-return]
+
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        rows = [(name, COMMANDS[name][2]) for name in self.list_commands(ctx)]
+        if rows:
+            with formatter.section("Commands"):
+                formatter.write_dl(rows)
+
+
+@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="afford-logs")
+def main() -> None:
+    """afford-logs: offline log replay and dataset tooling over MCAP for open-vocabulary 3D
+    affordance detection.
+
+    \b
+    Typical run:
+      afford-logs info run.bag
+      afford-logs convert run.bag -o run.mcap
+      afford-logs infer run.bag -o run-afford.mcap --labels "grasp, pour"
+      afford-logs view run-afford.mcap --spawn
+    """
+
+
+if __name__ == "__main__":
+    main()
