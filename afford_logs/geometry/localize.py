@@ -1,0 +1,197 @@
+"""Find the objects in one depth frame's point cloud, and keep their ids stable over frames.
+
+Per frame: depth range and optional crop box, voxel downsampling, removal of the dominant
+support plane (RANSAC) together with everything on its far side from the camera, Euclidean
+clustering (DBSCAN) of the remaining voxels, and filters on cluster size and extent. Cluster
+labels are computed on the voxels and mapped back to every input point through the voxel index
+of the point, so the full-resolution object points come out without any per-point loop.
+
+Points are in the camera optical frame (x right, y down, z forward), metres; the camera sits at
+the origin, which is how "the far side of the plane" is decided.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+
+@dataclass(frozen=True)
+class LocalizeConfig:
+    """Parameters of :func:`localize_objects`; the defaults suit a D435 at 0.3-2.5 m.
+
+    ``min_points`` counts full-resolution points of a cluster, ``cluster_min_voxels`` is the
+    DBSCAN core-point neighbour count on the voxel grid. ``min_extent_m`` / ``max_extent_m``
+    bound the largest side of a cluster's axis-aligned box: specks and walls are dropped.
+    ``crop_box`` is ``((xmin, ymin, zmin), (xmax, ymax, zmax))`` in the camera frame.
+    A plane is removed only when it holds at least ``min_plane_fraction`` of the voxels, and up
+    to ``max_planes`` planes are removed (a room corner has a floor and two walls).
+    """
+
+    voxel_m: float = 0.01
+    plane_dist_m: float = 0.015
+    plane_iterations: int = 300
+    min_plane_fraction: float = 0.15
+    max_planes: int = 1
+    cluster_eps_m: float = 0.03
+    cluster_min_voxels: int = 6
+    min_points: int = 150
+    min_extent_m: float = 0.03
+    max_extent_m: float = 1.2
+    depth_range_m: tuple[float, float] = (0.2, 3.0)
+    crop_box: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
+    max_objects: int = 32
+    seed: int = 0
+
+
+def voxelize(
+    points: NDArray[np.float32], voxel_m: float
+) -> tuple[NDArray[np.float32], NDArray[np.int64]]:
+    """Return voxel centroids (M, 3) and, for every point, the row of its voxel (N,)."""
+    keys = np.floor(points / voxel_m).astype(np.int64)  # (N, 3)
+    keys -= keys.min(axis=0)
+    dims = keys.max(axis=0) + 1
+    flat = (keys[:, 0] * dims[1] + keys[:, 1]) * dims[2] + keys[:, 2]
+    _, inverse, counts = np.unique(flat, return_inverse=True, return_counts=True)
+    inverse = inverse.reshape(-1).astype(np.int64)
+    sums = np.zeros((counts.size, 3), np.float64)
+    np.add.at(sums, inverse, points)
+    return (sums / counts[:, None]).astype(np.float32), inverse
+
+
+def _fit_plane(voxels: NDArray[np.float32], config: LocalizeConfig) -> NDArray[np.float64] | None:
+    """RANSAC plane (a, b, c, d) with the normal towards the camera, or None when too small."""
+    import open3d as o3d
+
+    if len(voxels) < 3:
+        return None
+    o3d.utility.random.seed(config.seed)
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(voxels.astype(np.float64)))
+    model, inliers = pcd.segment_plane(
+        distance_threshold=config.plane_dist_m, ransac_n=3, num_iterations=config.plane_iterations
+    )
+    if len(inliers) < config.min_plane_fraction * len(voxels):
+        return None
+    plane = np.asarray(model, np.float64)
+    plane /= np.linalg.norm(plane[:3])
+    if plane[3] < 0:  # signed distance of the camera (origin) is d: make it positive
+        plane = -plane
+    return plane
+
+
+def _signed_distance(
+    points: NDArray[np.float32], plane: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    return points @ plane[:3] + plane[3]  # type: ignore[no-any-return]
+
+
+def localize_objects(
+    points_cam: NDArray[np.float32], *, config: LocalizeConfig | None = None
+) -> list[NDArray[np.int64]]:
+    """Return the row indices into ``points_cam`` (N, 3) of each object found, largest first."""
+    import open3d as o3d
+
+    cfg = config or LocalizeConfig()
+    pts = np.asarray(points_cam, np.float32).reshape(-1, 3)
+    z = pts[:, 2]
+    keep = np.isfinite(pts).all(axis=1) & (z >= cfg.depth_range_m[0]) & (z <= cfg.depth_range_m[1])
+    if cfg.crop_box is not None:
+        lo, hi = np.asarray(cfg.crop_box[0], np.float32), np.asarray(cfg.crop_box[1], np.float32)
+        keep &= ((pts >= lo) & (pts <= hi)).all(axis=1)
+    rows = np.flatnonzero(keep)
+    if rows.size < cfg.min_points:
+        return []
+    sub = pts[rows]
+    voxels, inverse = voxelize(sub, cfg.voxel_m)
+
+    voxel_keep = np.ones(len(voxels), bool)
+    point_keep = np.ones(len(sub), bool)
+    for _ in range(cfg.max_planes):
+        plane = _fit_plane(voxels[voxel_keep], cfg)
+        if plane is None:
+            break
+        # Drop the plane and all that lies beyond it (floor seen past a table edge, the inside of a wall).
+        voxel_keep &= _signed_distance(voxels, plane) > cfg.plane_dist_m
+        point_keep &= _signed_distance(sub, plane) > cfg.plane_dist_m
+    kept_voxels = np.flatnonzero(voxel_keep)
+    if kept_voxels.size < cfg.cluster_min_voxels:
+        return []
+
+    pcd = o3d.geometry.PointCloud(
+        o3d.utility.Vector3dVector(voxels[kept_voxels].astype(np.float64))
+    )
+    voxel_label = np.full(len(voxels), -1, np.int64)
+    voxel_label[kept_voxels] = np.asarray(
+        pcd.cluster_dbscan(eps=cfg.cluster_eps_m, min_points=cfg.cluster_min_voxels), np.int64
+    )
+    point_label = voxel_label[inverse]
+    point_label[~point_keep] = -1
+
+    labelled = np.flatnonzero(point_label >= 0)
+    if labelled.size == 0:
+        return []
+    order = labelled[np.argsort(point_label[labelled], kind="stable")]
+    sorted_labels = point_label[order]
+    starts = np.flatnonzero(np.r_[True, sorted_labels[1:] != sorted_labels[:-1]])
+    counts = np.diff(np.r_[starts, sorted_labels.size])
+    box_min = np.minimum.reduceat(sub[order], starts, axis=0)
+    box_max = np.maximum.reduceat(sub[order], starts, axis=0)
+    extent = (box_max - box_min).max(axis=1)
+    good = (counts >= cfg.min_points) & (extent >= cfg.min_extent_m) & (extent <= cfg.max_extent_m)
+    groups = np.split(rows[order], starts[1:])
+    chosen = [i for i in np.argsort(-counts, kind="stable") if good[i]][: cfg.max_objects]
+    return [np.sort(groups[i]).astype(np.int64) for i in chosen]
+
+
+class CentroidTracker:
+    """Give each object an id that stays the same over frames while it stays near.
+
+    Greedy matching on centroid distance (closest pairs first) within ``gate_m``; an unmatched
+    centroid opens a new id (1, 2, ...; 0 is reserved for background); a track not seen for
+    more than ``max_age`` frames is forgotten.
+    """
+
+    def __init__(self, *, gate_m: float = 0.15, max_age: int = 10) -> None:
+        self.gate_m = gate_m
+        self.max_age = max_age
+        self._ids: list[int] = []
+        self._centroids = np.zeros((0, 3), np.float64)
+        self._age: list[int] = []
+        self._next_id = 1
+
+    def assign(self, centroids: NDArray[np.float32]) -> list[int]:
+        """Return one id per row of ``centroids`` (K, 3) and update the tracks."""
+        cur = np.asarray(centroids, np.float64).reshape(-1, 3)
+        out = [0] * len(cur)
+        matched_tracks: set[int] = set()
+        if len(cur) and len(self._ids):
+            dist = np.linalg.norm(cur[:, None, :] - self._centroids[None, :, :], axis=2)  # (K, T)
+            used_rows: set[int] = set()
+            for flat in np.argsort(dist, axis=None):
+                r, t = divmod(int(flat), dist.shape[1])
+                if dist[r, t] > self.gate_m:
+                    break
+                if r in used_rows or t in matched_tracks:
+                    continue
+                used_rows.add(r)
+                matched_tracks.add(t)
+                out[r] = self._ids[t]
+                self._centroids[t] = cur[r]
+                self._age[t] = 0
+        for t in range(len(self._ids)):
+            if t not in matched_tracks:
+                self._age[t] += 1
+        for r in range(len(cur)):
+            if out[r] == 0:
+                out[r] = self._next_id
+                self._next_id += 1
+                self._ids.append(out[r])
+                self._centroids = np.vstack([self._centroids, cur[r]])
+                self._age.append(0)
+        alive = [t for t in range(len(self._ids)) if self._age[t] <= self.max_age]
+        self._ids = [self._ids[t] for t in alive]
+        self._centroids = self._centroids[alive].reshape(-1, 3)
+        self._age = [self._age[t] for t in alive]
+        return out

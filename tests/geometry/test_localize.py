@@ -1,0 +1,123 @@
+"""Localization on generated clouds (a table plane with blobs) and tracking of centroids."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from afford_logs.geometry.localize import (
+    CentroidTracker,
+    LocalizeConfig,
+    localize_objects,
+    voxelize,
+)
+
+
+def _table_scene(
+    rng: np.random.Generator, centres: list[tuple[float, float]], *, floor: bool = True
+) -> tuple[np.ndarray, np.ndarray]:
+    """A tilted camera looking at a table (y = 0.3 plane below the camera) with boxes on it.
+
+    Returns (points (N, 3), truth (N,)): 0 for table/floor, k for the k-th object.
+    """
+    parts, truth = [], []
+    # Table: y = 0.3 (camera optical frame, y down), x in [-0.6, 0.6], z in [0.5, 1.5].
+    n = 60_000
+    table = np.c_[rng.uniform(-0.6, 0.6, n), np.full(n, 0.3), rng.uniform(0.5, 1.5, n)]
+    table[:, 1] += rng.normal(0, 0.002, n)
+    parts.append(table)
+    truth.append(np.zeros(n, int))
+    if floor:  # seen past the table's far edge, 0.75 m lower
+        m = 20_000
+        fl = np.c_[rng.uniform(-1.0, 1.0, m), np.full(m, 1.05), rng.uniform(1.6, 2.5, m)]
+        parts.append(fl)
+        truth.append(np.zeros(m, int))
+    for k, (x, z) in enumerate(centres, start=1):
+        m = 3000
+        size = np.array([0.08, 0.12, 0.08])
+        blob = rng.uniform(-0.5, 0.5, (m, 3)) * size + np.array([x, 0.3 - 0.06 - 0.002, z])
+        parts.append(blob)
+        truth.append(np.full(m, k))
+    pts = np.concatenate(parts).astype(np.float32)
+    lab = np.concatenate(truth)
+    perm = rng.permutation(len(pts))
+    return pts[perm], lab[perm]
+
+
+def test_voxelize_maps_every_point_to_its_voxel() -> None:
+    rng = np.random.default_rng(0)
+    pts = rng.uniform(0, 0.1, (5000, 3)).astype(np.float32)
+    centroids, inverse = voxelize(pts, 0.02)
+    assert inverse.shape == (5000,)
+    assert len(centroids) <= 125
+    # every point lies in the same 2 cm cell as its voxel's centroid
+    assert (np.floor(pts / 0.02) == np.floor(centroids[inverse] / 0.02)).all()
+
+
+def test_finds_blobs_on_a_table_and_drops_plane_and_floor() -> None:
+    rng = np.random.default_rng(1)
+    centres = [(-0.3, 0.8), (0.0, 1.0), (0.3, 1.2)]
+    pts, truth = _table_scene(rng, centres)
+    objects = localize_objects(pts, config=LocalizeConfig())
+    assert len(objects) == 3
+    found = sorted(int(np.bincount(truth[o]).argmax()) for o in objects)
+    assert found == [1, 2, 3]
+    for rows in objects:
+        lab = truth[rows]
+        k = np.bincount(lab).argmax()
+        assert k > 0
+        # pure (no table points) and complete (almost every blob point)
+        assert (lab == k).mean() > 0.97
+        assert len(rows) > 0.85 * (truth == k).sum()
+        assert rows.dtype == np.int64
+
+
+def test_empty_table_gives_no_objects_floor_behind_it_removed_too() -> None:
+    """Without blobs: the table is removed, and so is the floor behind it (far side)."""
+    rng = np.random.default_rng(2)
+    pts, _ = _table_scene(rng, [])
+    assert localize_objects(pts, config=LocalizeConfig()) == []
+
+
+def test_size_extent_depth_and_crop_filters() -> None:
+    rng = np.random.default_rng(3)
+    pts, truth = _table_scene(rng, [(-0.3, 0.8), (0.3, 1.2)], floor=False)
+    # depth range cuts the far object
+    near = localize_objects(pts, config=LocalizeConfig(depth_range_m=(0.2, 1.0)))
+    assert [int(np.bincount(truth[o]).argmax()) for o in near] == [1]
+    # crop box keeps only x > 0
+    crop = localize_objects(
+        pts, config=LocalizeConfig(crop_box=((0.0, -1.0, 0.0), (1.0, 1.0, 3.0)))
+    )
+    assert [int(np.bincount(truth[o]).argmax()) for o in crop] == [2]
+    # too few points, and too small an extent
+    assert localize_objects(pts, config=LocalizeConfig(min_points=5000)) == []
+    assert localize_objects(pts, config=LocalizeConfig(max_extent_m=0.05)) == []
+
+
+@pytest.mark.parametrize("n", [0, 10])
+def test_tiny_or_empty_input_gives_no_objects(n: int) -> None:
+    pts = np.random.default_rng(0).uniform(0, 1, (n, 3)).astype(np.float32)
+    assert localize_objects(pts) == []
+
+
+def test_tracker_keeps_ids_across_frames_and_opens_new_ones() -> None:
+    tracker = CentroidTracker(gate_m=0.1)
+    a = np.array([[0.0, 0.0, 1.0], [0.3, 0.0, 1.0]], np.float32)
+    assert tracker.assign(a) == [1, 2]
+    # same objects, moved a little and listed in the other order
+    b = np.array([[0.31, 0.0, 1.02], [0.01, 0.0, 0.99]], np.float32)
+    assert tracker.assign(b) == [2, 1]
+    # one disappears, a new one far away appears
+    c = np.array([[0.02, 0.0, 1.0], [1.0, 0.0, 2.0]], np.float32)
+    assert tracker.assign(c) == [1, 3]
+    assert tracker.assign(np.zeros((0, 3), np.float32)) == []
+
+
+def test_tracker_forgets_old_tracks() -> None:
+    tracker = CentroidTracker(gate_m=0.1, max_age=1)
+    p = np.array([[0.0, 0.0, 1.0]], np.float32)
+    assert tracker.assign(p) == [1]
+    tracker.assign(np.zeros((0, 3), np.float32))
+    tracker.assign(np.zeros((0, 3), np.float32))
+    assert tracker.assign(p) == [2]

@@ -1,0 +1,69 @@
+"""Farthest point sampling, normalisation as in training, and mapping predictions back."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from afford_logs.geometry.sample import (
+    farthest_point_sample,
+    nearest_index,
+    normalize_sample,
+    propagate_to_points,
+    sample_object,
+)
+
+
+def test_fps_returns_distinct_rows_spread_over_the_object() -> None:
+    rng = np.random.default_rng(0)
+    # a dense cluster plus a few far points: FPS must pick the far ones
+    dense = rng.normal(0, 0.01, (10_000, 3))
+    far = np.array([[1.0, 0, 0], [-1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]])
+    pts = np.vstack([dense, far]).astype(np.float32)
+    idx = farthest_point_sample(pts, 2048)
+    assert idx.shape == (2048,) and idx.dtype == np.int64
+    assert len(np.unique(idx)) == 2048
+    assert set(range(10_000, 10_004)) <= set(idx.tolist())
+    # deterministic
+    assert (farthest_point_sample(pts, 2048) == idx).all()
+
+
+def test_fps_pads_small_sets_by_repetition() -> None:
+    pts = np.random.default_rng(1).uniform(0, 1, (300, 3)).astype(np.float32)
+    idx = farthest_point_sample(pts, 2048)
+    assert idx.shape == (2048,)
+    assert set(idx.tolist()) == set(range(300))
+    with pytest.raises(ValueError):
+        farthest_point_sample(np.zeros((0, 3), np.float32))
+
+
+def test_normalisation_is_the_training_one() -> None:
+    pts = np.random.default_rng(2).uniform(-1, 3, (2048, 3)).astype(np.float32)
+    out, centroid, scale = normalize_sample(pts)
+    assert np.allclose(centroid, pts.mean(axis=0), atol=1e-5)
+    assert np.allclose(out.mean(axis=0), 0, atol=1e-5)
+    assert np.isclose(np.linalg.norm(out, axis=1).max(), 1.0, atol=1e-5)
+    assert np.allclose(out * scale + centroid, pts, atol=1e-4)
+    idx, norm = sample_object(pts, 512)
+    assert idx.shape == (512,) and norm.shape == (512, 3) and norm.dtype == np.float32
+
+
+def test_propagation_gives_each_point_its_nearest_sample() -> None:
+    rng = np.random.default_rng(3)
+    pts = rng.uniform(0, 1, (20_000, 3)).astype(np.float32)
+    idx = farthest_point_sample(pts, 256)
+    sampled = pts[idx]
+    values = np.arange(256)
+    out = propagate_to_points(pts, sampled, values)
+    assert out.shape == (20_000,)
+    # sampled points get their own value
+    assert (out[idx] == values).all()
+    # brute force check on a subset
+    sub = pts[:500]
+    brute = np.linalg.norm(sub[:, None] - sampled[None], axis=2).argmin(axis=1)
+    assert (nearest_index(sub, sampled) == brute).all()
+    # multi-column values (scores) go along
+    scores = rng.random((256, 4)).astype(np.float32)
+    assert propagate_to_points(pts, sampled, scores).shape == (20_000, 4)
+    with pytest.raises(ValueError):
+        propagate_to_points(pts, sampled, values[:10])
