@@ -27,17 +27,21 @@ class LocalizeConfig:
     bound the largest side of a cluster's axis-aligned box: specks and walls are dropped.
     ``crop_box`` is ``((xmin, ymin, zmin), (xmax, ymax, zmax))`` in the camera frame.
     A plane is removed only when it holds at least ``min_plane_fraction`` of the voxels, and up
-    to ``max_planes`` planes are removed (a room corner has a floor and two walls).
+    to ``max_planes`` planes are removed (a room corner has a floor and two walls); everything
+    within ``plane_dist_m + plane_noise_per_m2 * z**2`` of a plane or beyond it goes.
+    ``cluster_min_voxels`` well above the count of a line of voxels keeps the streaks of
+    "flying pixels" between a foreground edge and the wall behind it from bridging clusters.
     """
 
     voxel_m: float = 0.01
     plane_dist_m: float = 0.015
+    plane_noise_per_m2: float = 0.01
     plane_iterations: int = 300
     min_plane_fraction: float = 0.15
-    max_planes: int = 1
+    max_planes: int = 3
     cluster_eps_m: float = 0.03
-    cluster_min_voxels: int = 6
-    min_points: int = 150
+    cluster_min_voxels: int = 12
+    min_points: int = 200
     min_extent_m: float = 0.03
     max_extent_m: float = 1.2
     depth_range_m: tuple[float, float] = (0.2, 3.0)
@@ -61,8 +65,15 @@ def voxelize(
     return (sums / counts[:, None]).astype(np.float32), inverse
 
 
-def _fit_plane(voxels: NDArray[np.float32], config: LocalizeConfig) -> NDArray[np.float64] | None:
-    """RANSAC plane (a, b, c, d) with the normal towards the camera, or None when too small."""
+def _fit_plane(
+    voxels: NDArray[np.float32], config: LocalizeConfig, *, first: bool
+) -> NDArray[np.float64] | None:
+    """RANSAC plane (a, b, c, d), normal towards the camera, or None when it is no structure.
+
+    A plane is structure (table, floor, wall) when it holds ``min_plane_fraction`` of the
+    voxels and, after the first one, when it is larger than any object may be
+    (``max_extent_m``): a big flat face of an object is not removed.
+    """
     import open3d as o3d
 
     if len(voxels) < 3:
@@ -74,6 +85,10 @@ def _fit_plane(voxels: NDArray[np.float32], config: LocalizeConfig) -> NDArray[n
     )
     if len(inliers) < config.min_plane_fraction * len(voxels):
         return None
+    if not first:
+        on_plane = voxels[np.asarray(inliers, np.int64)]
+        if float((on_plane.max(axis=0) - on_plane.min(axis=0)).max()) <= config.max_extent_m:
+            return None
     plane = np.asarray(model, np.float64)
     plane /= np.linalg.norm(plane[:3])
     if plane[3] < 0:  # signed distance of the camera (origin) is d: make it positive
@@ -108,13 +123,16 @@ def localize_objects(
 
     voxel_keep = np.ones(len(voxels), bool)
     point_keep = np.ones(len(sub), bool)
-    for _ in range(cfg.max_planes):
-        plane = _fit_plane(voxels[voxel_keep], cfg)
+    # Depth noise of a stereo camera grows with z**2: widen the removal band with it.
+    margin_vox = cfg.plane_dist_m + cfg.plane_noise_per_m2 * voxels[:, 2] ** 2
+    margin_pts = cfg.plane_dist_m + cfg.plane_noise_per_m2 * sub[:, 2] ** 2
+    for i in range(cfg.max_planes):
+        plane = _fit_plane(voxels[voxel_keep], cfg, first=i == 0)
         if plane is None:
             break
         # Drop the plane and all that lies beyond it (floor seen past a table edge, the inside of a wall).
-        voxel_keep &= _signed_distance(voxels, plane) > cfg.plane_dist_m
-        point_keep &= _signed_distance(sub, plane) > cfg.plane_dist_m
+        voxel_keep &= _signed_distance(voxels, plane) > margin_vox
+        point_keep &= _signed_distance(sub, plane) > margin_pts
     kept_voxels = np.flatnonzero(voxel_keep)
     if kept_voxels.size < cfg.cluster_min_voxels:
         return []

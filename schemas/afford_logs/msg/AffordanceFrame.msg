@@ -1,0 +1,21 @@
+# Objects and affordance predictions of one depth frame, published by afford-logs infer on
+# /afford/frame. The points of every object are on /afford/points with the same header.
+
+# stamp and frame_id of the depth image the objects were found in (camera optical frame)
+std_msgs/Header header
+
+# index of the depth frame in the input recording (0-based, counted before --stride)
+uint32 frame_index
+
+# query labels in model order; affordance_id in /afford/points and the per-label arrays of
+# each object index into this list; the last label is always "none" (background)
+string[] labels
+
+# point field name in /afford/points of each label's score (label with spaces as '_')
+string[] label_fields
+
+# the objects found in this frame, largest first
+AffordanceObject[] objects
+
+# milliseconds spent on this frame, one entry per pipeline stage
+StageTiming[] timings
