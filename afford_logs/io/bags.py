@@ -1,0 +1,681 @@
+"""Read RealSense-style recordings as a stream of :class:`DepthFrame` and of ROS 2 messages.
+
+``open_recording(path)`` detects the layout (see :mod:`afford_logs.io.layouts`), resolves the
+static parts once (intrinsics, depth units, extrinsics) and then streams frames lazily.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import deque
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from afford_logs.errors import LayoutError, RecordingError
+from afford_logs.io.containers import Container
+from afford_logs.io.layouts import (
+    LAYOUTS,
+    ROS1_LAYOUTS,
+    SDK_LAYOUTS,
+    StreamSpec,
+    detect_layout,
+    stream_specs,
+)
+from afford_logs.io.ros import (
+    ImageMsg,
+    Ros1ToRos2,
+    color_to_rgb,
+    depth_to_metres,
+    image_array,
+    image_from_msg,
+    parse_ros1_image,
+    ros2_msgdef,
+    trailing_depth_units,
+    transform_matrix,
+)
+from afford_logs.types import DepthFrame, GroundTruth, Intrinsics
+
+#: colour frames further than this from a depth frame (log time) are not paired with it
+COLOR_PAIR_MAX_NS = 200_000_000
+METADATA_NAME = "afford-logs"
+
+
+@dataclass(frozen=True)
+class RosMessage:
+    """One message of a recording, converted to ROS 2 (CDR, little endian, 4-byte header)."""
+
+    topic: str
+    msgtype: str
+    msgdef: str
+    log_time_ns: int
+    publish_time_ns: int
+    cdr: bytes
+
+
+@dataclass(frozen=True)
+class _Static:
+    intrinsics: Intrinsics | None
+    depth_scale: float
+    color_intrinsics: Intrinsics | None
+    T_color_depth: NDArray[np.float64] | None
+
+
+def _parse_kv(text: str) -> dict[str, str]:
+    out = {}
+    for part in text.split(";"):
+        if "=" in part:
+            key, value = part.split("=", 1)
+            out[key.strip()] = value.strip()
+    return out
+
+
+def _intrinsics_from_camera_info(msg: Any) -> Intrinsics | None:
+    k = np.asarray(getattr(msg, "k", None) if hasattr(msg, "k") else msg.K, dtype=np.float64)
+    p_raw = getattr(msg, "p", None) if hasattr(msg, "p") else getattr(msg, "P", None)
+    p = np.asarray(p_raw if p_raw is not None else np.zeros(12), dtype=np.float64)
+    d = getattr(msg, "d", None) if hasattr(msg, "d") else getattr(msg, "D", ())
+    if k.size == 9 and k[0] > 0 and k[4] > 0:
+        fx, fy, cx, cy = k[0], k[4], k[2], k[5]
+    elif p.size == 12 and p[0] > 0 and p[5] > 0:
+        fx, fy, cx, cy = p[0], p[5], p[2], p[6]
+    else:
+        return None
+    return Intrinsics(
+        width=int(msg.width),
+        height=int(msg.height),
+        fx=float(fx),
+        fy=float(fy),
+        cx=float(cx),
+        cy=float(cy),
+        distortion_model=str(msg.distortion_model or "plumb_bob"),
+        distortion=tuple(float(x) for x in np.asarray(d, dtype=np.float64)),
+    )
+
+
+def _intrinsics_from_sdk_string(text: str) -> Intrinsics | None:
+    kv = _parse_kv(text)
+    try:
+        coeffs = tuple(float(x) for x in kv.get("coeffs", "").split(",") if x.strip())
+        intr = Intrinsics(
+            width=int(float(kv["width"])),
+            height=int(float(kv["height"])),
+            fx=float(kv["fx"]),
+            fy=float(kv["fy"]),
+            cx=float(kv["ppx"]),
+            cy=float(kv["ppy"]),
+            distortion_model=kv.get("model", "plumb_bob") or "plumb_bob",
+            distortion=coeffs,
+        )
+    except (KeyError, ValueError):
+        return None
+    return intr if intr.fx > 0 and intr.fy > 0 else None
+
+
+def _sdk_string_extrinsics(text: str) -> NDArray[np.float64] | None:
+    kv = _parse_kv(text)
+    try:
+        rot = np.array([float(x) for x in kv["rotation"].split(",")], dtype=np.float64)
+        trans = np.array([float(x) for x in kv["translation"].split(",")], dtype=np.float64)
+    except (KeyError, ValueError):
+        return None
+    if rot.size != 9 or trans.size != 3:
+        return None
+    T = np.eye(4)
+    T[:3, :3] = rot.reshape(3, 3).T  # rs2_extrinsics rotation is column-major
+    T[:3, 3] = trans
+    return T
+
+
+class Recording:
+    """An open recording in one of :data:`LAYOUTS`; use as a context manager.
+
+    ``depth_topics`` lists every depth stream, primary first; :meth:`depth_frames` streams the
+    primary one unless ``topics`` asks for others.
+    """
+
+    def __init__(
+        self,
+        path: Path,
+        *,
+        layout: str | None = None,
+        depth_topic: str | None = None,
+        intrinsics: Sequence[float] | Intrinsics | None = None,
+    ) -> None:
+        self.path = Path(path)
+        self._c = Container(self.path)
+        try:
+            self._setup(layout, depth_topic, intrinsics)
+        except BaseException:
+            self._c.close()
+            raise
+
+    def _setup(
+        self,
+        layout: str | None,
+        depth_topic: str | None,
+        intrinsics: Sequence[float] | Intrinsics | None,
+    ) -> None:
+        topics = self._c.topics
+        meta = self._c.metadata_records().get(METADATA_NAME)
+        if layout is None:
+            if meta is not None and "streams" in meta:
+                layout = "afford-mcap"
+            elif self._c.message_count == 0:
+                raise RecordingError(f"recording {self.path} holds no messages")
+            else:
+                layout = detect_layout(topics, container=self._c.container)
+                if layout == "sdk-bag" and self._has_trailing_units(topics):
+                    layout = "sdk-bag-249"
+        if layout not in LAYOUTS:
+            raise LayoutError(f"unknown layout {layout!r}; choose one of {', '.join(LAYOUTS)}")
+        if (layout in ROS1_LAYOUTS) != (self._c.kind == "ros1"):
+            raise LayoutError(
+                f"layout {layout} does not fit the container of {self.path.name} "
+                f"({'ROS 1 bag' if self._c.kind == 'ros1' else 'rosbag2'})"
+            )
+        self.layout: str = layout
+        if layout == "afford-mcap":
+            if meta is None or "streams" not in meta:
+                raise LayoutError(
+                    f"{self.path.name} has no afford-logs metadata record; read it with "
+                    "--layout realsense-ros2 and --depth-topic"
+                )
+            specs = [StreamSpec.from_dict(d) for d in json.loads(meta["streams"])]
+            if depth_topic is not None:
+                specs = [s for s in specs if s.depth_topic == depth_topic]
+                if not specs:
+                    raise LayoutError(
+                        f"depth topic {depth_topic} is not a depth stream of {self.path.name}"
+                    )
+            self.source_layout = meta.get("source_layout", "")
+        else:
+            specs = stream_specs(topics, layout=layout, depth_topic=depth_topic)
+            self.source_layout = layout
+        self.specs: list[StreamSpec] = specs
+        self._topic_types = {t.topic: t.msgtype for t in topics}
+        if isinstance(intrinsics, Intrinsics) or intrinsics is None:
+            self._intrinsics_override = intrinsics
+        else:
+            vals = [float(v) for v in intrinsics]
+            if len(vals) != 4:
+                raise RecordingError("--intrinsics takes four numbers: fx,fy,cx,cy")
+            self._intrinsics_override = Intrinsics(0, 0, *vals)
+        self._statics: dict[str, _Static] = {}
+
+    # -------------------------------------------------------------- helpers
+
+    def _has_trailing_units(self, topics: Sequence[Any]) -> bool:
+        specs = stream_specs(topics, layout="sdk-bag")
+        for _, _, _, raw in self._c.messages([specs[0].depth_topic]):
+            return bool(parse_ros1_image(raw, topic=specs[0].depth_topic).trailing)
+        return False
+
+    def _first(self, topic: str | None) -> Any:
+        if not topic:
+            return None
+        for _, msgtype, _, raw in self._c.messages([topic]):
+            return self._c.decode(msgtype, raw, topic=topic)
+        return None
+
+    def _image(
+        self, topic: str, msgtype: str, raw: bytes | memoryview, spec: StreamSpec
+    ) -> ImageMsg:
+        if spec.image_parser == "tolerant":
+            return parse_ros1_image(raw, topic=topic)
+        msg = self._c.decode(msgtype, raw, topic=topic)
+        if not hasattr(msg, "encoding"):
+            raise RecordingError(f"topic {topic} holds {msgtype}, not sensor_msgs Image")
+        return image_from_msg(msg)
+
+    def _static(self, spec: StreamSpec) -> _Static:
+        if spec.depth_topic in self._statics:
+            return self._statics[spec.depth_topic]
+        intr = None
+        info = self._first(spec.info_topic)
+        if info is not None:
+            if spec.info_format == "sdk-string":
+                intr = _intrinsics_from_sdk_string(info.data)
+            else:
+                intr = _intrinsics_from_camera_info(info)
+        color_intr = None
+        cinfo = self._first(spec.color_info_topic)
+        if cinfo is not None:
+            color_intr = (
+                _intrinsics_from_sdk_string(cinfo.data)
+                if spec.info_format == "sdk-string"
+                else _intrinsics_from_camera_info(cinfo)
+            )
+        scale = spec.depth_scale
+        units = self._first(spec.depth_units_topic)
+        if units is not None:
+            try:
+                value = float(units.data)
+            except (TypeError, ValueError):
+                value = 0.0
+            if value > 0:
+                scale = float(f"{value:.7g}")  # a float32 option: 0.0010000000475 -> 0.001
+        T = self._extrinsics(spec)
+        static = _Static(intr, scale, color_intr, T)
+        self._statics[spec.depth_topic] = static
+        return static
+
+    def _extrinsics(self, spec: StreamSpec) -> NDArray[np.float64] | None:
+        if spec.T_color_depth is not None:
+            return np.asarray(spec.T_color_depth, dtype=np.float64).reshape(4, 4)
+        if spec.extrinsics == "identity":
+            return np.eye(4)
+        if spec.extrinsics == "sdk-tf":
+            color = self._first(spec.color_tf_topic)
+            if color is None:
+                return None
+            T_color_ref = transform_matrix(color.translation, color.rotation)
+            depth = self._first(spec.depth_tf_topic)
+            T_depth_ref = (
+                transform_matrix(depth.translation, depth.rotation) if depth else np.eye(4)
+            )
+            return T_color_ref @ np.linalg.inv(T_depth_ref)
+        if spec.extrinsics == "sdk-string":
+            color = self._first(spec.color_tf_topic)
+            T_color_ref = _sdk_string_extrinsics(color.data) if color is not None else None
+            if T_color_ref is None:
+                return None
+            depth = self._first(spec.depth_tf_topic)
+            T_depth_ref = _sdk_string_extrinsics(depth.data) if depth is not None else None
+            return T_color_ref @ np.linalg.inv(
+                T_depth_ref if T_depth_ref is not None else np.eye(4)
+            )
+        if spec.extrinsics == "ros":
+            ext = self._first(spec.extrinsics_topic)
+            if ext is not None:
+                T = np.eye(4)
+                T[:3, :3] = (
+                    np.asarray(ext.rotation, dtype=np.float64).reshape(3, 3).T
+                )  # column-major
+                T[:3, 3] = np.asarray(ext.translation, dtype=np.float64)
+                return T
+            return self._tf_static_extrinsics(spec)
+        return None
+
+    def _tf_static_extrinsics(self, spec: StreamSpec) -> NDArray[np.float64] | None:
+        depth_frame = self._frame_id_of(spec.depth_topic)
+        color_frame = self._frame_id_of(spec.color_topic)
+        tf = self._first("/tf_static")
+        if tf is None or not depth_frame or not color_frame:
+            return None
+        for ts in tf.transforms:
+            T = transform_matrix(ts.transform.translation, ts.transform.rotation)
+            if ts.header.frame_id == color_frame and ts.child_frame_id == depth_frame:
+                return T
+            if ts.header.frame_id == depth_frame and ts.child_frame_id == color_frame:
+                return np.linalg.inv(T)
+        return None
+
+    def _frame_id_of(self, topic: str | None) -> str:
+        if not topic:
+            return ""
+        for _, msgtype, _, raw in self._c.messages([topic]):
+            spec = self.specs[0]
+            return self._image(topic, msgtype, raw, spec).frame_id
+        return ""
+
+    def _frame_name(self, spec_topic: str, header_frame: str) -> str:
+        if self.source_layout in SDK_LAYOUTS or self.layout in SDK_LAYOUTS:
+            # SDK headers carry a sensor index ("0"), not a frame: name the frame by the stream
+            parts = spec_topic.split("/")
+            return parts[3] if len(parts) > 3 else header_frame
+        return header_frame
+
+    # -------------------------------------------------------------- public API
+
+    @property
+    def depth_topics(self) -> list[str]:
+        """Every depth stream of the recording, primary first."""
+        return [s.depth_topic for s in self.specs]
+
+    def spec(self, topic: str | None = None) -> StreamSpec:
+        """Return the StreamSpec of ``topic`` (the primary stream when None)."""
+        for s in self.specs:
+            if topic is None or s.depth_topic == topic:
+                return s
+        raise LayoutError(f"{topic} is not a depth stream of {self.path.name}")
+
+    def intrinsics(self, topic: str | None = None) -> Intrinsics:
+        """Return the depth intrinsics of a stream (the primary when None).
+
+        Raises:
+            RecordingError: the recording has no usable camera_info and none was given.
+        """
+        spec = self.spec(topic)
+        static = self._static(spec)
+        override = self._intrinsics_override
+        if override is not None:
+            w, h = self._resolution(spec)
+            return replace(override, width=w, height=h)
+        if static.intrinsics is None:
+            where = spec.info_topic or f"{spec.depth_topic.rsplit('/', 1)[0]}/camera_info"
+            state = "has no usable K" if spec.info_topic else "is missing"
+            raise RecordingError(
+                f"camera_info topic {where} {state} for depth topic {spec.depth_topic}; "
+                "give the intrinsics with --intrinsics fx,fy,cx,cy"
+            )
+        return static.intrinsics
+
+    def _resolution(self, spec: StreamSpec) -> tuple[int, int]:
+        for topic, msgtype, _, raw in self._c.messages([spec.depth_topic]):
+            img = self._image(topic, msgtype, raw, spec)
+            return img.width, img.height
+        return 0, 0
+
+    def depth_scale(self, topic: str | None = None) -> float:
+        """Return metres per raw depth unit of a stream."""
+        return self._static(self.spec(topic)).depth_scale
+
+    def depth_frames(
+        self,
+        *,
+        stride: int = 1,
+        start_ns: int | None = None,
+        end_ns: int | None = None,
+        topics: Sequence[str] | None = None,
+    ) -> Iterator[DepthFrame]:
+        """Yield depth frames in log-time order.
+
+        ``start_ns`` / ``end_ns`` are offsets from the recording's first message (log time);
+        ``stride`` keeps every n-th frame of each stream; ``topics`` picks depth streams
+        (default: the primary one). Colour is attached from the colour frame nearest in log time
+        (within 0.2 s); ground truth from the ground-truth images with the same header stamp.
+        """
+        if stride < 1:
+            raise RecordingError(f"stride must be >= 1, got {stride}")
+        if self.layout == "afford-mcap" and not self.specs:
+            raise LayoutError(
+                f"{self.path.name} carries no depth images (converted with --points-only)"
+            )
+        specs = [self.spec(t) for t in topics] if topics else [self.specs[0]]
+        origin = self._c.start_ns
+        start = origin + start_ns if start_ns is not None else None
+        stop = origin + end_ns + 1 if end_ns is not None else None
+        ctx = {}
+        wanted: set[str] = set()
+        for spec in specs:
+            intr = self.intrinsics(spec.depth_topic)
+            ctx[spec.depth_topic] = (spec, intr, self._static(spec))
+            wanted |= {
+                t
+                for t in (
+                    spec.depth_topic,
+                    spec.color_topic,
+                    spec.gt_object_topic,
+                    spec.gt_affordance_topic,
+                )
+                if t
+            }
+        colors: dict[str, deque[tuple[int, str, bytes]]] = {}
+        gts: dict[str, deque[tuple[int, ImageMsg]]] = {}
+        pending: dict[str, tuple[int, int, str, bytes]] = {}
+        counts: dict[str, int] = {}
+        for topic, msgtype, t_ns, raw in self._c.messages(sorted(wanted), start=start, stop=stop):
+            if topic in ctx:
+                if topic in pending:
+                    yield self._make_frame(pending.pop(topic), ctx[topic], colors, gts)
+                index = counts.get(topic, 0)
+                counts[topic] = index + 1
+                if index % stride == 0:
+                    pending[topic] = (index, t_ns, msgtype, bytes(raw))
+                continue
+            spec0 = next(s for s, _, _ in ctx.values())
+            if any(topic == s.color_topic for s, _, _ in ctx.values()):
+                colors.setdefault(topic, deque(maxlen=4)).append((t_ns, msgtype, bytes(raw)))
+            else:
+                img = self._image(topic, msgtype, raw, spec0)
+                gts.setdefault(topic, deque(maxlen=8)).append((img.stamp_ns, img))
+        for topic in list(pending):
+            yield self._make_frame(pending.pop(topic), ctx[topic], colors, gts)
+
+    def _make_frame(
+        self,
+        item: tuple[int, int, str, bytes],
+        context: tuple[StreamSpec, Intrinsics, _Static],
+        colors: dict[str, deque[tuple[int, str, bytes]]],
+        gts: dict[str, deque[tuple[int, ImageMsg]]],
+    ) -> DepthFrame:
+        index, t_ns, msgtype, raw = item
+        spec, intr, static = context
+        img = self._image(spec.depth_topic, msgtype, raw, spec)
+        scale = static.depth_scale
+        if spec.image_parser == "tolerant":
+            units = trailing_depth_units(img)
+            scale = float(f"{units:.7g}") if units else scale
+        depth = depth_to_metres(img, scale=scale, topic=spec.depth_topic)
+        if depth.shape != (intr.height, intr.width) and intr.width:
+            raise RecordingError(
+                f"depth image on {spec.depth_topic} is {img.width}x{img.height} but its "
+                f"camera_info says {intr.width}x{intr.height}"
+            )
+        color = color_intr = None
+        color_frame = None
+        if spec.color_topic and colors.get(spec.color_topic):
+            c_t, c_type, c_raw = min(colors[spec.color_topic], key=lambda c: abs(c[0] - t_ns))
+            if abs(c_t - t_ns) <= COLOR_PAIR_MAX_NS and static.color_intrinsics is not None:
+                cimg = self._image(spec.color_topic, c_type, c_raw, spec)
+                color = color_to_rgb(cimg, topic=spec.color_topic)
+                if color is not None:
+                    color_intr = static.color_intrinsics
+                    color_frame = spec.color_frame_id or self._frame_name(
+                        spec.color_topic, cimg.frame_id
+                    )
+        gt = None
+        if spec.gt_object_topic and spec.gt_affordance_topic:
+            obj = next((g for s, g in gts.get(spec.gt_object_topic, ()) if s == img.stamp_ns), None)
+            aff = next(
+                (g for s, g in gts.get(spec.gt_affordance_topic, ()) if s == img.stamp_ns), None
+            )
+            if obj is not None and aff is not None:
+                gt = GroundTruth(
+                    object_ids=image_array(obj, channels=1, dtype="u2", topic=spec.gt_object_topic),
+                    affordance_ids=image_array(
+                        aff, channels=1, dtype="u1", topic=spec.gt_affordance_topic
+                    ),
+                )
+        return DepthFrame(
+            index=index,
+            topic=spec.depth_topic,
+            frame_id=self._frame_name(spec.depth_topic, img.frame_id),
+            stamp_ns=img.stamp_ns,
+            log_time_ns=t_ns,
+            depth_m=depth,
+            intrinsics=intr,
+            depth_scale=scale,
+            color=color,
+            color_intrinsics=color_intr,
+            color_frame_id=color_frame,
+            T_color_depth=static.T_color_depth if color is not None else None,
+            ground_truth=gt,
+        )
+
+    def messages(self) -> Iterator[RosMessage]:
+        """Yield every message in log-time order, converted to its ROS 2 type (CDR)."""
+        if self._c.is2:
+            store = self._c.typestore
+            defs: dict[str, str] = {}
+            for topic, msgtype, t_ns, raw in self._c.messages():
+                if msgtype not in defs:
+                    defs[msgtype] = self._ros2_def(store, msgtype, topic)
+                yield RosMessage(topic, msgtype, defs[msgtype], t_ns, t_ns, bytes(raw))
+            return
+        conv = Ros1ToRos2()
+        names: dict[str, tuple[str, str]] = {}
+        for t in self._c.topics:
+            if t.msgtype not in names:
+                dst = conv.add_type(t.msgtype, self._c.msgdef(t.topic))
+                names[t.msgtype] = (dst, ros2_msgdef(conv.dst, dst))
+        tolerant = self.layout == "sdk-bag-249"
+        for topic, msgtype, t_ns, raw in self._c.messages():
+            dst, msgdef = names[msgtype]
+            if tolerant and msgtype == "sensor_msgs/msg/Image":
+                cdr = _image_cdr(conv, parse_ros1_image(raw, topic=topic))
+            else:
+                try:
+                    cdr = conv.to_cdr(msgtype, raw)
+                except Exception as err:  # rosbags raises assorted errors on malformed data
+                    raise RecordingError(
+                        f"message on {topic} ({msgtype}) cannot be converted to ROS 2: {err}"
+                    ) from err
+            yield RosMessage(topic, dst, msgdef, t_ns, t_ns, cdr)
+
+    def _ros2_def(self, store: Any, msgtype: str, topic: str) -> str:
+        try:
+            return ros2_msgdef(store, msgtype)
+        except Exception:  # unknown type without a stored definition: carry the stored text
+            return self._c.msgdef(topic)
+
+    def afford_metadata(self) -> dict[str, str]:
+        """Return the MCAP metadata record that lets an afford-mcap reader find the streams.
+
+        Writers of MCAP files that carry this recording's messages (convert, infer) add it as
+        record ``afford-logs`` so that ``open_recording`` reads their output as ``afford-mcap``.
+        """
+        streams = []
+        for spec in self.specs:
+            static = self._static(spec)
+            T = static.T_color_depth
+            streams.append(
+                replace(
+                    spec,
+                    info_topic=spec.camera_info_out,
+                    info_format="camera_info",
+                    image_parser="rosbags",
+                    color_info_topic=(spec.color_topic.rsplit("/", 1)[0] + "/camera_info")
+                    if spec.color_topic
+                    and spec.extrinsics != "identity"
+                    and spec.color_info_topic
+                    and self.source_layout in SDK_LAYOUTS
+                    else spec.color_info_topic,
+                    extrinsics="given" if T is not None else "none",
+                    depth_units_topic=None,
+                    depth_scale=static.depth_scale,
+                    T_color_depth=tuple(float(x) for x in T.ravel()) if T is not None else None,
+                    color_frame_id=spec.color_frame_id
+                    or (
+                        self._frame_name(spec.color_topic, "")
+                        if spec.color_topic and self.source_layout in SDK_LAYOUTS
+                        else spec.color_frame_id
+                    ),
+                ).to_dict()
+            )
+        return {
+            "source_layout": self.source_layout,
+            "source": self.path.name,
+            "streams": json.dumps(streams),
+        }
+
+    def info(self) -> dict[str, Any]:
+        """Return a JSON-able summary: layout, streams, resolution, intrinsics, depth scale, times."""
+        per_topic: dict[str, list[int]] = {}
+        for topic, _, t_ns, _ in self._c.messages():
+            rec = per_topic.setdefault(topic, [t_ns, t_ns, 0])
+            rec[1] = t_ns
+            rec[2] += 1
+        streams = []
+        for t in self._c.topics:
+            first, last, count = per_topic.get(t.topic, [0, 0, 0])
+            rate = (count - 1) / ((last - first) / 1e9) if count > 1 and last > first else None
+            streams.append(
+                {
+                    "topic": t.topic,
+                    "type": t.msgtype,
+                    "count": count,
+                    "rate_hz": round(rate, 3) if rate else None,
+                }
+            )
+        out: dict[str, Any] = {
+            "path": str(self.path),
+            "layout": self.layout,
+            "streams": streams,
+            "depth_topics": self.depth_topics,
+            "duration_s": (self._c.end_ns - self._c.start_ns) / 1e9,
+            "first_log_time_ns": self._c.start_ns,
+            "last_log_time_ns": self._c.end_ns,
+        }
+        spec = self.specs[0]
+        static = self._static(spec)
+        stamps = [
+            self._image(tp, mt, raw, spec).stamp_ns
+            for tp, mt, _, raw in self._c.messages([spec.depth_topic])
+        ]
+        w, h = self._resolution(spec)
+        out["resolution"] = [w, h]
+        intr = static.intrinsics or (self.intrinsics() if self._intrinsics_override else None)
+        out["intrinsics"] = (
+            {
+                "fx": intr.fx,
+                "fy": intr.fy,
+                "cx": intr.cx,
+                "cy": intr.cy,
+                "width": intr.width,
+                "height": intr.height,
+                "model": intr.distortion_model,
+            }
+            if intr
+            else None
+        )
+        out["camera_info_topic"] = spec.info_topic
+        out["depth_scale"] = static.depth_scale
+        out["depth_frames"] = len(stamps)
+        out["first_stamp_ns"] = stamps[0] if stamps else None
+        out["last_stamp_ns"] = stamps[-1] if stamps else None
+        out["color_topic"] = spec.color_topic
+        out["ground_truth"] = bool(spec.gt_object_topic and spec.gt_affordance_topic)
+        return out
+
+    def close(self) -> None:
+        self._c.close()
+
+    def __enter__(self) -> Recording:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _image_cdr(conv: Ros1ToRos2, img: ImageMsg) -> bytes:
+    t = conv.dst.types
+    msg = t["sensor_msgs/msg/Image"](
+        header=t["std_msgs/msg/Header"](
+            stamp=t["builtin_interfaces/msg/Time"](
+                sec=img.stamp_ns // 1_000_000_000, nanosec=img.stamp_ns % 1_000_000_000
+            ),
+            frame_id=img.frame_id,
+        ),
+        height=img.height,
+        width=img.width,
+        encoding=img.encoding,
+        is_bigendian=int(img.is_bigendian),
+        step=img.step,
+        data=img.data,
+    )
+    return bytes(conv.dst.serialize_cdr(msg, "sensor_msgs/msg/Image"))
+
+
+def open_recording(
+    path: str | Path,
+    *,
+    layout: str | None = None,
+    depth_topic: str | None = None,
+    intrinsics: Sequence[float] | Intrinsics | None = None,
+) -> Recording:
+    """Open a recording; the layout is detected unless given.
+
+    ``intrinsics`` (fx, fy, cx, cy) replaces the recording's camera_info (for recordings
+    without one).
+
+    Raises:
+        RecordingError: missing, truncated or not a recording.
+        LayoutError: no known depth stream, or ``layout`` does not fit.
+    """
+    return Recording(Path(path), layout=layout, depth_topic=depth_topic, intrinsics=intrinsics)

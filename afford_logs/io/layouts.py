@@ -1,0 +1,257 @@
+"""RealSense topic layouts and their detection from a recording's topics and types.
+
+A layout resolves to one :class:`StreamSpec` per depth stream: which topic holds depth, where
+its intrinsics, colour, extrinsics, depth units and ground truth are, and how they are encoded.
+The readers in :mod:`afford_logs.io.bags` only follow a StreamSpec.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field, replace
+from typing import Any
+
+from afford_logs.errors import LayoutError
+
+LAYOUTS: tuple[str, ...] = (
+    "realsense-ros1",
+    "realsense-ros2",
+    "sdk-bag",
+    "sdk-bag-249",
+    "sdk-db3",
+    "afford-mcap",
+)
+#: layouts whose container is a ROS 1 bag
+ROS1_LAYOUTS = ("realsense-ros1", "sdk-bag", "sdk-bag-249")
+SDK_LAYOUTS = ("sdk-bag", "sdk-bag-249", "sdk-db3")
+
+GT_OBJECT_SUFFIX = "/afford_gt/object_ids"
+GT_AFFORDANCE_SUFFIX = "/afford_gt/affordance_ids"
+
+_SDK_DEPTH = re.compile(
+    r"^(?P<prefix>/device_(?P<dev>\d+)/sensor_(?P<sensor>\d+)/Depth_\d+)/image/data$"
+)
+_SDK_COLOR = re.compile(r"^(?P<prefix>/device_\d+/sensor_\d+/Color_\d+)/image/data$")
+_SDK_TF = re.compile(r"/tf/(?P<ref>\d+)$")
+_ROS_DEPTH = re.compile(
+    r"^(?P<ns>.*)/(?P<kind>depth/image_rect_raw|aligned_depth_to_color/image_raw)$"
+)
+
+
+@dataclass(frozen=True)
+class Topic:
+    """One topic of a recording: name, type (ROS 2 spelling) and message count."""
+
+    topic: str
+    msgtype: str
+    count: int = 0
+
+
+@dataclass(frozen=True)
+class StreamSpec:
+    """Where one depth stream and everything that belongs to it live in a recording.
+
+    ``info_format``: ``camera_info`` (sensor_msgs CameraInfo, ROS 1 ``K`` or ROS 2 ``k``) or
+    ``sdk-string`` (SDK 2.58 ``std_msgs/String`` ``key=value;``). ``image_parser``: ``rosbags``
+    or ``tolerant`` (SDK >= 2.49 trailing float32). ``extrinsics``: ``sdk-tf`` (SDK Transform
+    per stream to a reference), ``sdk-string``, ``ros`` (realsense-ros ``extrinsics/depth_to_color``
+    or ``/tf_static``), ``identity`` (depth aligned to colour) or ``none``.
+    """
+
+    depth_topic: str
+    info_topic: str | None
+    info_format: str = "camera_info"
+    image_parser: str = "rosbags"
+    color_topic: str | None = None
+    color_info_topic: str | None = None
+    extrinsics: str = "none"
+    depth_tf_topic: str | None = None
+    color_tf_topic: str | None = None
+    extrinsics_topic: str | None = None
+    depth_units_topic: str | None = None
+    depth_scale: float = 0.001
+    gt_object_topic: str | None = None
+    gt_affordance_topic: str | None = None
+    points_topic: str = ""
+    camera_info_out: str = ""
+    color_frame_id: str | None = None
+    T_color_depth: tuple[float, ...] | None = field(default=None)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Return a JSON-able dict (for the afford-mcap metadata record)."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> StreamSpec:
+        """Rebuild from :meth:`to_dict` output, ignoring unknown keys."""
+        names = set(cls.__dataclass_fields__)
+        kwargs = {k: v for k, v in data.items() if k in names}
+        if kwargs.get("T_color_depth") is not None:
+            kwargs["T_color_depth"] = tuple(float(x) for x in kwargs["T_color_depth"])
+        return cls(**kwargs)
+
+
+def _index(topics: Sequence[Topic]) -> dict[str, Topic]:
+    return {t.topic: t for t in topics}
+
+
+def _present(by_name: dict[str, Topic], name: str) -> str | None:
+    return name if name in by_name else None
+
+
+def _sdk_specs(
+    topics: Sequence[Topic], layout: str, depth_topics: Sequence[str]
+) -> list[StreamSpec]:
+    by_name = _index(topics)
+    colors = sorted(t.topic for t in topics if _SDK_COLOR.match(t.topic))
+    color = colors[0] if colors else None
+    color_prefix = color[: -len("/image/data")] if color else None
+    db3 = layout == "sdk-db3"
+    specs = []
+    for depth in depth_topics:
+        m = _SDK_DEPTH.match(depth)
+        prefix = m["prefix"] if m else depth.rsplit("/image/data", 1)[0]
+        device_sensor = prefix.rsplit("/", 1)[0]
+        info = _present(by_name, f"{prefix}/info/camera_info") or _present(
+            by_name, f"{prefix}/camera_info"
+        )
+        units = None
+        for name in ("Depth Units", "Depth_Units", "Depth units", "depth_units"):
+            units = units or _present(by_name, f"{device_sensor}/option/{name}/value")
+        depth_tf = next((t.topic for t in topics if t.topic.startswith(prefix + "/tf/")), None)
+        color_tf = (
+            next((t.topic for t in topics if t.topic.startswith(f"{color_prefix}/tf/")), None)
+            if color_prefix
+            else None
+        )
+        color_info = None
+        if color_prefix:
+            color_info = _present(by_name, f"{color_prefix}/info/camera_info") or _present(
+                by_name, f"{color_prefix}/camera_info"
+            )
+        specs.append(
+            StreamSpec(
+                depth_topic=depth,
+                info_topic=info,
+                info_format="sdk-string" if db3 else "camera_info",
+                image_parser="tolerant" if layout == "sdk-bag-249" else "rosbags",
+                color_topic=color,
+                color_info_topic=color_info,
+                extrinsics=("sdk-string" if db3 else "sdk-tf") if color_tf else "none",
+                depth_tf_topic=depth_tf,
+                color_tf_topic=color_tf,
+                depth_units_topic=units,
+                gt_object_topic=_present(by_name, prefix + GT_OBJECT_SUFFIX),
+                gt_affordance_topic=_present(by_name, prefix + GT_AFFORDANCE_SUFFIX),
+                points_topic=f"{prefix}/points",
+                camera_info_out=f"{prefix}/camera_info",
+                color_frame_id=None,
+            )
+        )
+    return specs
+
+
+def _ros_specs(topics: Sequence[Topic], depth_topics: Sequence[str]) -> list[StreamSpec]:
+    by_name = _index(topics)
+    specs = []
+    for depth in depth_topics:
+        m = _ROS_DEPTH.match(depth)
+        if m:
+            ns, kind = m["ns"], m["kind"]
+        else:
+            ns, kind = depth.rsplit("/", 2)[0], "other"
+        stream_ns = depth.rsplit("/", 1)[0]
+        info = _present(by_name, f"{stream_ns}/camera_info")
+        color = _present(by_name, f"{ns}/color/image_raw")
+        color_info = _present(by_name, f"{ns}/color/camera_info")
+        aligned = kind == "aligned_depth_to_color"
+        ext_topic = _present(by_name, f"{ns}/extrinsics/depth_to_color")
+        if aligned:
+            extrinsics = "identity"
+        elif ext_topic or "/tf_static" in by_name:
+            extrinsics = "ros"
+        else:
+            extrinsics = "none"
+        primary = kind == "depth/image_rect_raw"
+        specs.append(
+            StreamSpec(
+                depth_topic=depth,
+                info_topic=info,
+                color_topic=color,
+                color_info_topic=color_info,
+                extrinsics=extrinsics if color else "none",
+                extrinsics_topic=ext_topic,
+                gt_object_topic=_present(by_name, ns + GT_OBJECT_SUFFIX) if primary else None,
+                gt_affordance_topic=_present(by_name, ns + GT_AFFORDANCE_SUFFIX)
+                if primary
+                else None,
+                points_topic=f"{stream_ns}/points"
+                if not aligned
+                else f"{ns}/aligned_depth_to_color/points",
+                camera_info_out=info or f"{stream_ns}/camera_info",
+            )
+        )
+    return specs
+
+
+def detect_layout(topics: Sequence[Topic], *, container: str) -> str:
+    """Return the layout name from topic names and types.
+
+    ``container``: ``ros1`` (a .bag), ``ros2`` (rosbag2 folder or .db3) or ``mcap``.
+
+    Raises:
+        LayoutError: no known depth topic.
+    """
+    sdk = [t for t in topics if _SDK_DEPTH.match(t.topic)]
+    if sdk:
+        return "sdk-bag" if container == "ros1" else "sdk-db3"
+    ros = [t for t in topics if _ROS_DEPTH.match(t.topic) and t.msgtype.endswith("/Image")]
+    if ros:
+        return "realsense-ros1" if container == "ros1" else "realsense-ros2"
+    raise LayoutError(
+        "no RealSense depth topic found (looked for */depth/image_rect_raw and "
+        "/device_N/sensor_N/Depth_N/image/data); pass --depth-topic and --layout"
+    )
+
+
+def depth_topics_of(topics: Sequence[Topic], layout: str) -> list[str]:
+    """Return the depth topics of a layout, primary first."""
+    if layout in SDK_LAYOUTS:
+        return sorted(t.topic for t in topics if _SDK_DEPTH.match(t.topic))
+    found = [t.topic for t in topics if _ROS_DEPTH.match(t.topic) and t.msgtype.endswith("/Image")]
+    # image_rect_raw (the sensor's own stream) before aligned_depth_to_color
+    return sorted(found, key=lambda name: (name.endswith("aligned_depth_to_color/image_raw"), name))
+
+
+def stream_specs(
+    topics: Sequence[Topic], *, layout: str, depth_topic: str | None = None
+) -> list[StreamSpec]:
+    """Return the StreamSpecs of a recording in ``layout``; ``depth_topic`` picks one stream.
+
+    Raises:
+        LayoutError: unknown layout, or the depth topic is not in the recording.
+    """
+    if layout not in LAYOUTS:
+        raise LayoutError(f"unknown layout {layout!r}; choose one of {', '.join(LAYOUTS)}")
+    by_name = _index(topics)
+    if depth_topic is not None:
+        if depth_topic not in by_name:
+            raise LayoutError(
+                f"depth topic {depth_topic} is not in the recording; see `afford-logs info`"
+            )
+        chosen = [depth_topic]
+    else:
+        chosen = depth_topics_of(topics, layout)
+        if not chosen:
+            raise LayoutError(
+                f"layout {layout} expects a depth topic the recording lacks; pass --depth-topic"
+            )
+    if layout in SDK_LAYOUTS:
+        return _sdk_specs(topics, layout, chosen)
+    return _ros_specs(topics, chosen)
+
+
+def with_depth_scale(spec: StreamSpec, scale: float) -> StreamSpec:
+    """Return ``spec`` with its depth scale set."""
+    return replace(spec, depth_scale=float(scale))
