@@ -1,0 +1,62 @@
+"""Heads: per-point features (B, N, D) and label embeddings (L, D) -> log-probabilities (B, N, L).
+
+- ``cosine``: OpenAD's head, ``logit_scale * cos(P_j, T_i)`` with a learnable ``logit_scale``
+  initialised to ln(1/0.07) and used raw (not exponentiated, as in OpenAD's code), then
+  log-softmax over the labels.
+- ``tpc``: OpenKD's text-point correlation. ``w_ij = sigmoid(T_i . P_j)`` weighs how much point
+  j speaks for label i; the text-aware label feature is the weighted mean of the point
+  features ``T^_i = sum_j w_ij P_j / sum_j w_ij``; the score is ``A_ji = cos(P_j, T^_i)``,
+  softmax over the labels with the same learnable temperature. The paper writes
+  ``sum_j sigma(w_ij P_j)``; applying the sigmoid per point and channel would need a
+  (B, L, N, D) tensor (hundreds of MB per training batch), so the sigmoid is applied once, in
+  ``w_ij``, which is the reading that keeps ``T^_i`` a weighted mean of point features.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+HEADS: tuple[str, ...] = ("cosine", "tpc")
+LOGIT_SCALE_INIT = math.log(1.0 / 0.07)
+
+
+class CosineHead(nn.Module):
+    """OpenAD's cosine head (one weight: ``logit_scale``)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.logit_scale = nn.Parameter(torch.tensor(LOGIT_SCALE_INIT))
+
+    def forward(self, feats: Tensor, text: Tensor) -> Tensor:
+        """``feats`` (B, N, D), ``text`` (L, D) -> log-probabilities (B, N, L)."""
+        cos = F.normalize(feats, dim=-1) @ F.normalize(text, dim=-1).T  # (B, N, L)
+        return torch.log_softmax(self.logit_scale * cos, dim=-1)
+
+
+class TPCHead(nn.Module):
+    """OpenKD's text-point correlation head (one weight: the temperature ``logit_scale``)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.logit_scale = nn.Parameter(torch.tensor(LOGIT_SCALE_INIT))
+
+    def forward(self, feats: Tensor, text: Tensor) -> Tensor:
+        """``feats`` (B, N, D), ``text`` (L, D) -> log-probabilities (B, N, L)."""
+        t = F.normalize(text, dim=-1)
+        w = torch.sigmoid(torch.einsum("bnd,ld->bln", feats, t))  # (B, L, N)
+        t_hat = torch.bmm(w, feats) / w.sum(-1, keepdim=True).clamp_min(1e-6)  # (B, L, D)
+        cos = F.normalize(feats, dim=-1) @ F.normalize(t_hat, dim=-1).transpose(1, 2)  # (B, N, L)
+        return torch.log_softmax(self.logit_scale * cos, dim=-1)
+
+
+def build_head(name: str) -> nn.Module:
+    """Return head ``name`` ("cosine" or "tpc")."""
+    if name == "cosine":
+        return CosineHead()
+    if name == "tpc":
+        return TPCHead()
+    raise ValueError(f"unknown head {name!r}: use one of {', '.join(HEADS)}")

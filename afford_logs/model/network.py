@@ -1,0 +1,179 @@
+"""The affordance network (backbone + head) and its checkpoint format.
+
+A checkpoint is a plain dict saved with ``torch.save`` and read with ``weights_only=True``::
+
+    {"format": "afford-logs", "version": 1, "kind": "affordance" | "teacher",
+     "model": state_dict, "config": asdict(ModelConfig), "labels": [...trained labels...],
+     "text_encoder": "minilm" | "clip" | None, "text_checkpoint": str | None,
+     "label_embeddings": {"labels": [...], "embeddings": (L, D) float32},
+     "meta": {...training facts: epochs, steps, metrics, wall time...}}
+
+It rebuilds with nothing else: :func:`load_checkpoint` -> network + the dict.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import Tensor, nn
+
+from afford_logs.errors import CheckpointError
+from afford_logs.model.backbones import (
+    TeacherConfig,
+    TeacherNet,
+    backbone_config,
+    build_backbone,
+    config_from_dict,
+)
+from afford_logs.model.heads import build_head
+
+FORMAT = "afford-logs"
+VERSION = 1
+
+
+@dataclass
+class ModelConfig:
+    """Everything needed to build an :class:`AffordanceNet`."""
+
+    backbone: str = "student"
+    head: str = "cosine"
+    backbone_config: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def default(
+        cls, *, backbone: str = "student", head: str = "cosine", dim: int = 384
+    ) -> ModelConfig:
+        """Return the default config of ``backbone`` with point features of width ``dim``."""
+        return cls(
+            backbone=backbone,
+            head=head,
+            backbone_config=asdict(backbone_config(backbone, out_dim=dim)),
+        )
+
+    @property
+    def dim(self) -> int:
+        return int(self.backbone_config["out_dim"])
+
+
+class AffordanceNet(nn.Module):
+    """Backbone + head: ``forward(xyz (B, N, 3), text (L, D)) -> (log_probs (B, N, L), feats)``."""
+
+    def __init__(self, cfg: ModelConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.backbone = build_backbone(
+            cfg.backbone, config_from_dict(cfg.backbone, cfg.backbone_config)
+        )
+        self.head = build_head(cfg.head)
+
+    def forward(
+        self, xyz: Tensor, text: Tensor, *, fps_sorted: bool = False
+    ) -> tuple[Tensor, Tensor]:
+        feats = self.backbone(xyz, fps_sorted=fps_sorted)  # (B, N, D)
+        return self.head(feats, text), feats  # (B, N, L), (B, N, D)
+
+
+def save_checkpoint(
+    path: str | Path,
+    *,
+    model: nn.Module,
+    kind: str,
+    config: dict[str, Any],
+    labels: tuple[str, ...] | list[str],
+    text_encoder: str | None,
+    label_embeddings: tuple[list[str], Tensor] | None = None,
+    text_checkpoint: str | None = None,
+    meta: dict[str, Any] | None = None,
+) -> None:
+    """Write a checkpoint atomically (temporary name in the same folder, then rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    state = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
+    obj: dict[str, Any] = {
+        "format": FORMAT,
+        "version": VERSION,
+        "kind": kind,
+        "model": state,
+        "config": config,
+        "labels": list(labels),
+        "text_encoder": text_encoder,
+        "text_checkpoint": text_checkpoint,
+        "label_embeddings": None
+        if label_embeddings is None
+        else {
+            "labels": list(label_embeddings[0]),
+            "embeddings": label_embeddings[1].detach().cpu().float(),
+        },
+        "meta": meta or {},
+    }
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        torch.save(obj, tmp)
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def read_checkpoint(path: str | Path) -> dict[str, Any]:
+    """Read and validate a checkpoint dict; :class:`CheckpointError` on anything else."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint {path} not found: train one with `afford-logs train`")
+    try:
+        obj = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # torch raises many types on a non-checkpoint file
+        raise CheckpointError(
+            f"{path} is not a torch checkpoint ({type(err).__name__}); "
+            "pass a file written by `afford-logs train`"
+        ) from err
+    if not isinstance(obj, dict) or obj.get("format") != FORMAT:
+        raise CheckpointError(f"{path} is not an afford-logs checkpoint (no 'format': '{FORMAT}')")
+    for key in ("kind", "model", "config", "labels"):
+        if key not in obj:
+            raise CheckpointError(f"{path} is an incomplete afford-logs checkpoint: no '{key}'")
+    return obj
+
+
+def build_from_checkpoint(obj: dict[str, Any], *, source: str = "checkpoint") -> nn.Module:
+    """Build the network described by a checkpoint dict and load its weights."""
+    try:
+        if obj["kind"] == "teacher":
+            net: nn.Module = TeacherNet(config_from_dict("teacher", obj["config"]))
+        else:
+            net = AffordanceNet(ModelConfig(**obj["config"]))
+        net.load_state_dict(obj["model"])
+    except (TypeError, ValueError, KeyError, RuntimeError) as err:
+        raise CheckpointError(
+            f"{source}: weights do not fit its config: {err}".splitlines()[0]
+        ) from err
+    return net
+
+
+def load_teacher(path: str | Path, *, device: str = "cpu") -> TeacherNet:
+    """Load a frozen teacher (eval mode, no gradients) from a `train teacher` checkpoint."""
+    obj = read_checkpoint(path)
+    if obj["kind"] != "teacher":
+        raise CheckpointError(
+            f"{path} is a {obj['kind']} checkpoint, not a teacher: "
+            "train one with `afford-logs train teacher`"
+        )
+    net = build_from_checkpoint(obj, source=str(path))
+    assert isinstance(net, TeacherNet)
+    net.to(device).eval()
+    for p in net.parameters():
+        p.requires_grad_(False)
+    return net
+
+
+__all__ = [
+    "AffordanceNet",
+    "ModelConfig",
+    "TeacherConfig",
+    "build_from_checkpoint",
+    "load_teacher",
+    "read_checkpoint",
+    "save_checkpoint",
+]

@@ -1,0 +1,219 @@
+"""PointNet++ in pure torch, vectorised over the batch: sampling, grouping, SA and FP layers.
+
+No compiled extensions: farthest point sampling, ball query and k-nearest neighbours are
+batched tensor ops. The layers follow the reference implementation (Qi et al., and the
+``pointnet2_ops`` port used by OpenAD): 1x1 ``Conv2d``/``Conv1d`` + ``BatchNorm`` + ReLU
+shared MLPs, so parameter counts match the published networks exactly.
+
+Sampling convention ("FPS order"): a cloud whose first ``m`` points are its farthest point
+sample of size ``m``, for every ``m``, needs no sampling at run time: the sample is a prefix.
+A greedy FPS ordering has this property, so the data pipeline orders each cloud once
+(``afford_logs.model.sampling.fps_order``, C++) and the networks take ``xyz[:, :m]``; with
+``fps_sorted=False`` they run the torch FPS below instead.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor, nn
+
+
+def square_distance(src: Tensor, dst: Tensor) -> Tensor:
+    """Return squared distances (B, S, N) between ``src`` (B, S, 3) and ``dst`` (B, N, 3)."""
+    dist = -2.0 * torch.bmm(src, dst.transpose(1, 2))  # (B, S, N)
+    dist += (src * src).sum(-1, keepdim=True)
+    dist += (dst * dst).sum(-1).unsqueeze(1)
+    return dist.clamp_min_(0.0)
+
+
+def index_points(points: Tensor, idx: Tensor) -> Tensor:
+    """Gather rows: ``points`` (B, N, C), ``idx`` (B, *S) int64 -> (B, *S, C)."""
+    b, _, c = points.shape
+    flat = idx.reshape(b, -1)  # (B, S*)
+    out = torch.gather(points, 1, flat.unsqueeze(-1).expand(-1, -1, c))
+    return out.reshape(*idx.shape, c)
+
+
+def farthest_point_sample(xyz: Tensor, npoint: int) -> Tensor:
+    """Return (B, npoint) indices of a greedy farthest point sample starting at point 0.
+
+    One step per sampled point, each vectorised over the batch and the N points (the loop is
+    over the sample, not the points). The result is an FPS order: its prefixes are FPS samples.
+    """
+    b, n, _ = xyz.shape
+    npoint = min(npoint, n)
+    idx = torch.zeros(b, npoint, dtype=torch.long, device=xyz.device)
+    dist = torch.full((b, n), float("inf"), device=xyz.device, dtype=xyz.dtype)
+    far = torch.zeros(b, dtype=torch.long, device=xyz.device)
+    rows = torch.arange(b, device=xyz.device)
+    for i in range(npoint):
+        idx[:, i] = far
+        centre = xyz[rows, far].unsqueeze(1)  # (B, 1, 3)
+        dist = torch.minimum(dist, ((xyz - centre) ** 2).sum(-1))
+        far = dist.argmax(-1)
+    return idx
+
+
+def sample_prefix(xyz: Tensor, npoint: int, *, fps_sorted: bool) -> Tensor:
+    """Return the (B, npoint, 3) FPS sample: the prefix for FPS-ordered input, else torch FPS."""
+    if fps_sorted:
+        return xyz[:, :npoint]
+    return index_points(xyz, farthest_point_sample(xyz, npoint))
+
+
+def ball_query(sqrdists: Tensor, radius: float, nsample: int) -> Tensor:
+    """Return (B, S, nsample) indices of the first ``nsample`` points within ``radius``.
+
+    ``sqrdists`` (B, S, N) from :func:`square_distance`. As in the reference CUDA kernel the
+    lowest indices win and empty slots repeat the first neighbour found (the centre itself is
+    always within its ball when centres are drawn from the points).
+    """
+    n = sqrdists.shape[-1]
+    nsample = min(nsample, n)
+    ar = torch.arange(n, device=sqrdists.device).expand_as(sqrdists)
+    idx = torch.where(sqrdists > radius * radius, n, ar)  # (B, S, N)
+    idx = torch.topk(idx, nsample, dim=-1, largest=False, sorted=True).values  # (B, S, k)
+    first = idx[..., :1].expand_as(idx)
+    return torch.where(idx == n, first, idx)
+
+
+def knn(sqrdists: Tensor, k: int, dim: int = -1) -> Tensor:
+    """Return indices of the ``k`` smallest entries of ``sqrdists`` along ``dim``."""
+    k = min(k, sqrdists.shape[dim])
+    return torch.topk(sqrdists, k, dim=dim, largest=False, sorted=False).indices
+
+
+def three_interpolate(sqrdists: Tensor, feats: Tensor, *, k: int = 3) -> Tensor:
+    """Inverse-distance interpolation from ``k`` nearest known points.
+
+    ``sqrdists`` (B, N, S) from the N targets to the S known points, ``feats`` (B, S, C)
+    -> (B, N, C).
+    """
+    if feats.shape[1] == 1:
+        return feats.expand(-1, sqrdists.shape[1], -1)
+    d, idx = torch.topk(sqrdists, min(k, feats.shape[1]), dim=-1, largest=False)  # (B, N, k)
+    w = 1.0 / (d + 1e-8)
+    w = w / w.sum(-1, keepdim=True)
+    return (index_points(feats, idx) * w.unsqueeze(-1)).sum(2)  # (B, N, C)
+
+
+def _mlp2d(in_ch: int, widths: tuple[int, ...] | list[int]) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for w in widths:
+        layers += [nn.Conv2d(in_ch, w, 1), nn.BatchNorm2d(w), nn.ReLU(inplace=True)]
+        in_ch = w
+    return nn.Sequential(*layers)
+
+
+def _mlp1d(in_ch: int, widths: tuple[int, ...] | list[int]) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for w in widths:
+        layers += [nn.Conv1d(in_ch, w, 1), nn.BatchNorm1d(w), nn.ReLU(inplace=True)]
+        in_ch = w
+    return nn.Sequential(*layers)
+
+
+def group(xyz: Tensor, new_xyz: Tensor, feats: Tensor | None, idx: Tensor) -> Tensor:
+    """Group neighbours: relative xyz ++ features -> (B, C+3, S, K) channels first."""
+    grouped_xyz = index_points(xyz, idx) - new_xyz.unsqueeze(2)  # (B, S, K, 3)
+    if feats is not None:
+        grouped = torch.cat([index_points(feats, idx), grouped_xyz], dim=-1)  # (B, S, K, C+3)
+    else:
+        grouped = grouped_xyz
+    return grouped.permute(0, 3, 1, 2)  # (B, C+3, S, K)
+
+
+class SetAbstraction(nn.Module):
+    """Single-scale set abstraction (SSG) with ball query, or group-all.
+
+    ``forward(xyz (B, N, 3), feats (B, N, C) | None, new_xyz (B, S, 3) | None)`` ->
+    ``(new_xyz, new_feats (B, S, C'))``.
+    """
+
+    def __init__(
+        self,
+        in_channel: int,
+        mlp: tuple[int, ...] | list[int],
+        *,
+        radius: float | None = None,
+        nsample: int | None = None,
+        group_all: bool = False,
+    ) -> None:
+        super().__init__()
+        self.radius, self.nsample, self.group_all = radius, nsample, group_all
+        self.mlp = _mlp2d(in_channel + 3, mlp)
+        self.out_channel = mlp[-1]
+
+    def forward(
+        self, xyz: Tensor, feats: Tensor | None, new_xyz: Tensor | None = None
+    ) -> tuple[Tensor, Tensor]:
+        if self.group_all:
+            # Reference PN2 group-all: absolute xyz ++ features, one group.
+            grouped = xyz if feats is None else torch.cat([xyz, feats], dim=-1)  # (B, N, C+3)
+            h = self.mlp(grouped.transpose(1, 2).unsqueeze(-1))  # (B, C', N, 1)
+            out = h.amax(dim=2).transpose(1, 2)  # (B, 1, C')
+            return xyz.new_zeros(xyz.shape[0], 1, 3), out
+        assert new_xyz is not None and self.radius is not None and self.nsample is not None
+        idx = ball_query(square_distance(new_xyz, xyz), self.radius, self.nsample)
+        h = self.mlp(group(xyz, new_xyz, feats, idx))  # (B, C', S, K)
+        return new_xyz, h.amax(dim=-1).transpose(1, 2)  # (B, S, C')
+
+
+class SetAbstractionMsg(nn.Module):
+    """Multi-scale set abstraction (MSG): one ball query + MLP per radius, outputs concatenated."""
+
+    def __init__(
+        self,
+        in_channel: int,
+        radii: tuple[float, ...] | list[float],
+        nsamples: tuple[int, ...] | list[int],
+        mlps: tuple[tuple[int, ...], ...] | list[list[int]],
+    ) -> None:
+        super().__init__()
+        self.radii, self.nsamples = tuple(radii), tuple(nsamples)
+        self.mlps = nn.ModuleList(_mlp2d(in_channel + 3, m) for m in mlps)
+        self.out_channel = sum(m[-1] for m in mlps)
+
+    def forward(self, xyz: Tensor, feats: Tensor | None, new_xyz: Tensor) -> tuple[Tensor, Tensor]:
+        sqrdists = square_distance(new_xyz, xyz)  # (B, S, N), shared by the scales
+        outs = []
+        for radius, nsample, mlp in zip(self.radii, self.nsamples, self.mlps, strict=True):
+            idx = ball_query(sqrdists, radius, nsample)
+            outs.append(mlp(group(xyz, new_xyz, feats, idx)).amax(dim=-1))  # (B, C', S)
+        return new_xyz, torch.cat(outs, dim=1).transpose(1, 2)  # (B, S, sum C')
+
+
+class FeaturePropagation(nn.Module):
+    """Feature propagation: 3-NN inverse-distance interpolation, skip concat, shared MLP.
+
+    ``forward(xyz1 (B, N, 3), xyz2 (B, S, 3), feats1 (B, N, C1) | None, feats2 (B, S, C2))``
+    -> (B, N, C').
+    """
+
+    def __init__(self, in_channel: int, mlp: tuple[int, ...] | list[int]) -> None:
+        super().__init__()
+        self.mlp = _mlp1d(in_channel, mlp)
+        self.out_channel = mlp[-1]
+
+    def forward(self, xyz1: Tensor, xyz2: Tensor, feats1: Tensor | None, feats2: Tensor) -> Tensor:
+        if feats2.shape[1] == 1:
+            interp = feats2.expand(-1, xyz1.shape[1], -1)
+        else:
+            interp = three_interpolate(square_distance(xyz1, xyz2), feats2)  # (B, N, C2)
+        h = interp if feats1 is None else torch.cat([feats1, interp], dim=-1)
+        return self.mlp(h.transpose(1, 2)).transpose(1, 2)  # (B, N, C')
+
+
+__all__ = [
+    "FeaturePropagation",
+    "SetAbstraction",
+    "SetAbstractionMsg",
+    "ball_query",
+    "farthest_point_sample",
+    "group",
+    "index_points",
+    "knn",
+    "sample_prefix",
+    "square_distance",
+    "three_interpolate",
+]

@@ -1,0 +1,140 @@
+"""Run a trained affordance checkpoint on normalised point clouds with free-text labels.
+
+``load_predictor(path)`` rebuilds the network from the checkpoint alone; ``Predictor.predict``
+takes (B, N, 3) clouds normalised as in training (centroid at 0, unit sphere) and any labels.
+Embeddings of the checkpoint's own labels (and OpenAD's synonyms) are cached in the
+checkpoint; other labels are encoded at run time with the checkpoint's text encoder.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+
+from afford_logs.errors import CheckpointError, LabelError
+from afford_logs.model.network import AffordanceNet, build_from_checkpoint, read_checkpoint
+from afford_logs.model.sampling import FPS_PREFIX, fps_order_batch
+from afford_logs.model.text import get_text_encoder
+
+DEFAULT_CHECKPOINT = "student_minilm.pt"
+MAX_BATCH = 32
+
+
+def default_checkpoint_path() -> Path:
+    """Return the path of the shipped default checkpoint (``afford_logs/weights/``)."""
+    return Path(__file__).resolve().parents[1] / "weights" / DEFAULT_CHECKPOINT
+
+
+class Predictor:
+    """A loaded affordance network; see :func:`load_predictor`."""
+
+    num_points: int = 2048
+
+    def __init__(
+        self,
+        *,
+        net: AffordanceNet,
+        checkpoint: dict[str, Any],
+        device: str = "cpu",
+        clip_checkpoint: str | Path | None = None,
+        source: str = "checkpoint",
+    ) -> None:
+        self.net = net.to(device).eval()
+        self.device = device
+        self.labels_trained: tuple[str, ...] = tuple(checkpoint["labels"])
+        self.text_encoder: str = str(checkpoint.get("text_encoder") or "minilm")
+        self.meta: dict[str, Any] = dict(checkpoint.get("meta") or {})
+        self.config: dict[str, Any] = dict(checkpoint["config"])
+        self._clip_checkpoint = clip_checkpoint or checkpoint.get("text_checkpoint")
+        self._source = source
+        self._cache: dict[str, torch.Tensor] = {}
+        emb = checkpoint.get("label_embeddings")
+        if emb:
+            for label, vec in zip(emb["labels"], emb["embeddings"], strict=True):
+                self._cache[label] = vec.float()
+
+    def embed(self, labels: Sequence[str]) -> torch.Tensor:
+        """Return (L, D) text embeddings: cached ones from the checkpoint, others encoded now."""
+        missing = [lab for lab in dict.fromkeys(labels) if lab not in self._cache]
+        if missing:
+            if self.text_encoder == "clip" and not self._clip_checkpoint:
+                raise CheckpointError(
+                    f"{self._source} uses the clip text encoder and {missing[0]!r} is not cached "
+                    "in it: pass the CLIP checkpoint file (--clip-checkpoint)"
+                )
+            encoder = get_text_encoder(self.text_encoder, checkpoint=self._clip_checkpoint)
+            for label, vec in zip(missing, encoder.encode(missing).cpu(), strict=True):
+                self._cache[label] = vec
+        return torch.stack([self._cache[lab] for lab in labels]).to(self.device)  # (L, D)
+
+    def predict(
+        self,
+        points: NDArray[np.float32],
+        labels: Sequence[str],
+        *,
+        fps_sorted: bool = False,
+    ) -> NDArray[np.float32]:
+        """Return (B, N, L) probabilities (softmax over ``labels``) for ``points`` (B, N, 3).
+
+        ``points`` are normalised like the training data. ``fps_sorted=True`` skips the FPS
+        ordering when each cloud already comes in ``fpsample.fps_sampling`` order.
+        """
+        labels = [str(lab) for lab in labels]
+        if not labels:
+            raise LabelError("no labels given: pass at least one label, e.g. 'grasp, none'")
+        pts = np.asarray(points, dtype=np.float32)
+        if pts.ndim == 2:
+            pts = pts[None]
+        if pts.ndim != 3 or pts.shape[-1] != 3 or pts.shape[1] == 0:
+            raise ValueError(f"points must be (B, N, 3) with N > 0, got {pts.shape}")
+        text = self.embed(labels)
+        out = np.empty((pts.shape[0], pts.shape[1], len(labels)), dtype=np.float32)
+        for start in range(0, pts.shape[0], MAX_BATCH):
+            chunk = pts[start : start + MAX_BATCH]
+            if fps_sorted:
+                order = np.broadcast_to(np.arange(chunk.shape[1]), chunk.shape[:2])
+            else:
+                order = fps_order_batch(chunk, FPS_PREFIX)  # (b, N)
+            sorted_pts = np.take_along_axis(chunk, order[..., None], axis=1)
+            with torch.inference_mode():
+                xyz = torch.from_numpy(np.ascontiguousarray(sorted_pts)).to(self.device)
+                log_probs, _ = self.net(xyz, text, fps_sorted=True)  # (b, N, L)
+                probs = log_probs.exp().float().cpu().numpy()
+            np.put_along_axis(out[start : start + len(chunk)], order[..., None], probs, axis=1)
+        return out
+
+
+def load_predictor(
+    path: str | Path | None = None,
+    *,
+    device: str = "cpu",
+    clip_checkpoint: str | Path | None = None,
+) -> Predictor:
+    """Load a predictor from a checkpoint (None: the shipped default); CheckpointError if bad."""
+    if path is None:
+        path = default_checkpoint_path()
+        if not path.is_file():
+            raise CheckpointError(
+                f"no default model shipped yet ({DEFAULT_CHECKPOINT} is missing from "
+                "afford_logs/weights/): pass a checkpoint written by `afford-logs train` with --model"
+            )
+    obj = read_checkpoint(path)
+    if obj["kind"] != "affordance":
+        raise CheckpointError(
+            f"{path} is a {obj['kind']} checkpoint; predictions need one from "
+            "`afford-logs train student` or `train baseline`"
+        )
+    net = build_from_checkpoint(obj, source=str(path))
+    assert isinstance(net, AffordanceNet)
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise CheckpointError(
+            f"device {device!r} requested but no CUDA device is available: use cpu"
+        )
+    return Predictor(
+        net=net, checkpoint=obj, device=device, clip_checkpoint=clip_checkpoint, source=str(path)
+    )
