@@ -1,0 +1,354 @@
+"""Procedural objects of the 3D AffordanceNet categories whose parts carry affordance labels.
+
+3D AffordanceNet cannot be downloaded here, so afford-logs builds its own benchmark: every
+category is assembled from open3d solids and numpy lathes, lofts and tubes with randomised
+proportions, part counts and poses (a door ajar, a laptop lid angle, scissors opening), in
+real-world sizes (metres), z up, resting on z = 0, centred on x = y = 0. Every part maps to
+exactly one affordance class of :data:`afford_logs.labels.AFFORDANCES` or ``none``. The
+table of category -> part -> label is :data:`PARTS` below (the single source; ``docs/shapes.md``
+renders it with :func:`parts_table_markdown`, and a test keeps the two equal).
+
+Parts were chosen so a model can learn them from geometry alone: the label sits on a part
+with its own shape and place (a torus handle, a lip band at the top of a wall, the last
+centimetres of a blade). The held-out labels (:data:`afford_logs.labels.HELD_OUT`) each occur
+on several categories: ``pourable`` on the rims of mugs, bowls, vases, the mouth of bottles and
+faucet spouts; ``listen`` on headphone cushions and ear buds (two earphone variants); ``stab``
+on the tips of knives and scissors.
+
+Samples: :func:`sample_full` draws points area-uniform over the whole surface (hidden faces
+included, as for the 3D AffordanceNet meshes); :func:`sample_partial` keeps only the points a
+camera at a random viewpoint sees (open3d hidden point removal on a dense surface sample) and
+resamples them. Both normalise the points to the unit sphere the OpenAD way
+(:func:`afford_logs.geometry.normalize.normalize_points`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from afford_logs.geometry.normalize import normalize_points
+from afford_logs.labels import AFFORDANCES
+
+PARTS: dict[str, tuple[tuple[str, str], ...]] = {
+    "mug": (
+        ("body", "wrap_grasp"),
+        ("inside", "contain"),
+        ("rim", "pourable"),
+        ("handle", "grasp"),
+        ("base", "none"),
+    ),
+    "bottle": (
+        ("body", "wrap_grasp"),
+        ("shoulder", "none"),
+        ("neck", "grasp"),
+        ("mouth", "pourable"),
+        ("base", "none"),
+    ),
+    "bowl": (
+        ("outside", "wrap_grasp"),
+        ("inside", "contain"),
+        ("rim", "pourable"),
+        ("foot", "none"),
+    ),
+    "vase": (
+        ("body", "wrap_grasp"),
+        ("neck", "none"),
+        ("mouth", "pourable"),
+        ("inside", "contain"),
+        ("base", "none"),
+    ),
+    "knife": (("blade", "cut"), ("tip", "stab"), ("handle", "grasp"), ("bolster", "none")),
+    "scissors": (("blade", "cut"), ("tip", "stab"), ("ring", "grasp"), ("pivot", "none")),
+    "chair": (
+        ("seat", "sittable"),
+        ("back", "support"),
+        ("armrest", "support"),
+        ("leg", "move"),
+        ("stretcher", "none"),
+    ),
+    "table": (("top", "support"), ("leg", "move"), ("apron", "none")),
+    "bed": (
+        ("mattress", "layable"),
+        ("pillow", "layable"),
+        ("frame", "support"),
+        ("headboard", "none"),
+        ("leg", "none"),
+    ),
+    "door": (("panel", "pushable"), ("handle", "pull"), ("frame", "none")),
+    "faucet": (("spout", "pourable"), ("handle", "openable"), ("body", "none"), ("base", "none")),
+    "laptop": (
+        ("screen", "display"),
+        ("lid", "none"),
+        ("keyboard", "press"),
+        ("touchpad", "press"),
+        ("base", "none"),
+    ),
+    "display": (("screen", "display"), ("frame", "none"), ("stand", "none"), ("foot", "none")),
+    "earphone": (
+        ("headband", "wear"),
+        ("shell", "grasp"),
+        ("cushion", "listen"),
+        ("bud", "listen"),
+        ("cable", "none"),
+    ),
+    "hat": (("crown", "wear"), ("brim", "grasp"), ("button", "none")),
+    "bag": (
+        ("body", "contain"),
+        ("handle", "lift"),
+        ("zipper", "openable"),
+        ("strap", "grasp"),
+    ),
+    "refrigerator": (
+        ("door", "openable"),
+        ("handle", "pull"),
+        ("inside", "contain"),
+        ("cabinet", "none"),
+    ),
+    "microwave": (
+        ("door", "openable"),
+        ("button", "press"),
+        ("inside", "contain"),
+        ("top", "support"),
+        ("cabinet", "none"),
+        ("panel", "none"),
+    ),
+    "dishwasher": (
+        ("door", "openable"),
+        ("handle", "pull"),
+        ("button", "press"),
+        ("inside", "contain"),
+        ("cabinet", "none"),
+    ),
+    "storage_furniture": (
+        ("drawer", "openable"),
+        ("door", "openable"),
+        ("handle", "pull"),
+        ("inside", "contain"),
+        ("top", "support"),
+        ("cabinet", "none"),
+    ),
+    "trash_can": (
+        ("body", "none"),
+        ("inside", "contain"),
+        ("lid", "openable"),
+        ("pedal", "press"),
+    ),
+    "keyboard": (("key", "press"), ("base", "none")),
+    "clock": (("face", "display"), ("hand", "display"), ("rim", "none"), ("stand", "none")),
+}
+"""category -> ((part, affordance), ...): the single table of parts and their labels."""
+
+CATEGORIES: tuple[str, ...] = tuple(PARTS)
+"""The 3D AffordanceNet categories afford-logs generates (23 of 23)."""
+
+TABLETOP_CATEGORIES: tuple[str, ...] = (
+    "mug",
+    "bottle",
+    "bowl",
+    "vase",
+    "knife",
+    "scissors",
+    "laptop",
+    "display",
+    "earphone",
+    "hat",
+    "bag",
+    "keyboard",
+    "clock",
+    "microwave",
+)
+"""Categories small enough to stand on a table (used by the scene renderer)."""
+
+ANET_NAMES: dict[str, str] = {
+    "storage_furniture": "StorageFurniture",
+    "trash_can": "TrashCan",
+}
+"""3D AffordanceNet spells its classes in CamelCase; these two differ by more than case."""
+
+
+@dataclass(frozen=True, eq=False)
+class ShapeMesh:
+    """One procedural object: a triangle mesh whose triangles belong to labelled parts.
+
+    ``vertices`` (V, 3) metres, object frame: z up, resting on z = 0, centred on x = y = 0;
+    ``triangles`` (T, 3); ``triangle_part`` (T,) index into ``part_names``; ``part_affordance``
+    the class id (index into AFFORDANCES) of each part.
+    """
+
+    category: str
+    vertices: NDArray[np.float64]
+    triangles: NDArray[np.int32]
+    triangle_part: NDArray[np.int32]
+    part_names: tuple[str, ...]
+    part_affordance: tuple[int, ...]
+
+    @property
+    def triangle_label(self) -> NDArray[np.int64]:
+        """(T,) affordance class id of every triangle."""
+        return np.asarray(self.part_affordance, dtype=np.int64)[self.triangle_part]
+
+    @property
+    def extent(self) -> NDArray[np.float64]:
+        """(3,) size of the axis-aligned bounding box in metres."""
+        return self.vertices.max(axis=0) - self.vertices.min(axis=0)
+
+    def triangle_areas(self) -> NDArray[np.float64]:
+        """(T,) area of every triangle in square metres."""
+        v = self.vertices[self.triangles]
+        return 0.5 * np.linalg.norm(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), axis=1)
+
+
+def part_affordances(category: str) -> tuple[int, ...]:
+    """Return the class id of every part of ``category``, in part order."""
+    return tuple(AFFORDANCES.index(label) for _, label in _parts_of(category))
+
+
+def category_affordances(category: str) -> list[str]:
+    """Return the affordance names (without ``none``) that occur on ``category``, in class order."""
+    present = {label for _, label in _parts_of(category)} - {"none"}
+    return [a for a in AFFORDANCES if a in present]
+
+
+def _parts_of(category: str) -> tuple[tuple[str, str], ...]:
+    try:
+        return PARTS[category]
+    except KeyError:
+        raise ValueError(
+            f"unknown shape category {category!r}; known: {', '.join(CATEGORIES)}"
+        ) from None
+
+
+def make_shape(category: str, rng: np.random.Generator) -> ShapeMesh:
+    """Build one random object of ``category`` (deterministic for a given generator state)."""
+    from afford_logs.data.categories import BUILDERS
+    from afford_logs.data.primitives import PartMesh
+
+    parts = _parts_of(category)
+    mesh = PartMesh([name for name, _ in parts])
+    BUILDERS[category](rng, mesh)
+    vertices, triangles, triangle_part = mesh.arrays()
+    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+    vertices = vertices - np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]])
+    return ShapeMesh(
+        category=category,
+        vertices=vertices,
+        triangles=triangles,
+        triangle_part=triangle_part,
+        part_names=mesh.part_names,
+        part_affordance=part_affordances(category),
+    )
+
+
+def sample_surface(
+    shape: ShapeMesh, *, n: int, rng: np.random.Generator
+) -> tuple[NDArray[np.float32], NDArray[np.int64]]:
+    """Draw ``n`` points area-uniform on the surface.
+
+    Returns points (n, 3) float32 in the object frame and the triangle index (n,) of each.
+    """
+    areas = shape.triangle_areas()
+    cdf = np.cumsum(areas)
+    tri = np.searchsorted(cdf, rng.random(n) * cdf[-1], side="right")
+    tri = np.minimum(tri, len(areas) - 1).astype(np.int64)
+    r1, r2 = rng.random(n), rng.random(n)
+    s = np.sqrt(r1)
+    v = shape.vertices[shape.triangles[tri]]  # (n, 3, 3)
+    w = np.stack([1.0 - s, s * (1.0 - r2), s * r2], axis=1)  # (n, 3) barycentric
+    points = np.einsum("nk,nkd->nd", w, v)
+    return points.astype(np.float32), tri
+
+
+def _sample_dict(
+    shape: ShapeMesh, points: NDArray[np.float32], tri: NDArray[np.int64]
+) -> dict[str, NDArray]:
+    coord, _, _ = normalize_points(points)
+    part = shape.triangle_part[tri].astype(np.int64)
+    label = np.asarray(shape.part_affordance, dtype=np.int64)[part]
+    return {"coordinate": coord, "label": label, "part": part}
+
+
+def sample_full(shape: ShapeMesh, *, n: int = 2048, rng: np.random.Generator) -> dict[str, NDArray]:
+    """Full-shape sample: ``n`` area-uniform points, normalised, with labels and part ids.
+
+    Returns {"coordinate": (n, 3) float32 in the unit sphere, "label": (n,) int64 class ids,
+    "part": (n,) int64 index into ``shape.part_names``}.
+    """
+    points, tri = sample_surface(shape, n=n, rng=rng)
+    return _sample_dict(shape, points, tri)
+
+
+def random_viewpoint(shape: ShapeMesh, rng: np.random.Generator) -> NDArray[np.float64]:
+    """Return a camera position around the object: any azimuth, 10-60 degrees above it.
+
+    The distance is 2.5-4 times the bounding radius, like a camera looking at an object on a
+    table or a robot looking at furniture.
+    """
+    center = (shape.vertices.min(axis=0) + shape.vertices.max(axis=0)) / 2
+    radius = float(np.linalg.norm(shape.extent)) / 2
+    azimuth = rng.uniform(0.0, 2 * np.pi)
+    elevation = np.deg2rad(rng.uniform(10.0, 60.0))
+    direction = np.array(
+        [
+            np.cos(elevation) * np.cos(azimuth),
+            np.cos(elevation) * np.sin(azimuth),
+            np.sin(elevation),
+        ]
+    )
+    return center + direction * radius * rng.uniform(2.5, 4.0)
+
+
+def visible_surface(
+    shape: ShapeMesh,
+    *,
+    n_dense: int,
+    rng: np.random.Generator,
+    viewpoint: ArrayLike | None = None,
+) -> tuple[NDArray[np.float32], NDArray[np.int64], NDArray[np.int64]]:
+    """Sample the surface densely and keep what a camera at ``viewpoint`` sees.
+
+    Returns the dense points (n_dense, 3), their triangle indices (n_dense,) and the indices of
+    the visible ones (K,), by open3d's hidden point removal (Katz et al. 2007).
+    """
+    import open3d as o3d
+
+    eye = random_viewpoint(shape, rng) if viewpoint is None else np.asarray(viewpoint, float)
+    points, tri = sample_surface(shape, n=n_dense, rng=rng)
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points.astype(np.float64)))
+    distance = float(np.linalg.norm(points.mean(axis=0) - eye))
+    _, visible = cloud.hidden_point_removal(eye, distance * 100.0)
+    return points, tri, np.asarray(visible, dtype=np.int64)
+
+
+def sample_partial(
+    shape: ShapeMesh,
+    *,
+    n: int = 2048,
+    rng: np.random.Generator,
+    viewpoint: ArrayLike | None = None,
+    dense: int | None = None,
+) -> dict[str, NDArray]:
+    """Partial-view sample: the points visible from a (random) viewpoint, resampled to ``n``.
+
+    A dense surface sample (``dense``, default 4 n) goes through hidden point removal; the
+    visible points are drawn without replacement when there are at least ``n`` of them, with
+    replacement otherwise, then normalised by their own centroid and radius (as a crop from a
+    real depth camera would be). Same dict as :func:`sample_full`.
+    """
+    points, tri, visible = visible_surface(
+        shape, n_dense=dense or 4 * n, rng=rng, viewpoint=viewpoint
+    )
+    pick = rng.choice(len(visible), size=n, replace=len(visible) < n)
+    keep = visible[pick]
+    return _sample_dict(shape, points[keep], tri[keep])
+
+
+def parts_table_markdown() -> str:
+    """Render :data:`PARTS` as the markdown table of ``docs/shapes.md``."""
+    rows = ["| category | part | affordance |", "|---|---|---|"]
+    for category, parts in PARTS.items():
+        for i, (part, label) in enumerate(parts):
+            rows.append(f"| {category if i == 0 else ''} | {part} | {label} |")
+    return "\n".join(rows) + "\n"
