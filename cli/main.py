@@ -10,6 +10,7 @@ import click
 # does not import any subcommand module.
 COMMANDS: dict[str, tuple[str, str, str]] = {
     "synth": ("cli.synth", "synth", "Synthetic affordance shapes, datasets and recordings."),
+    "view": ("cli.view", "view", "Show an infer or convert output MCAP in Rerun (.rrd, viewer, web)."),
 }
 
 
