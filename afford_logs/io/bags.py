@@ -23,6 +23,7 @@ from afford_logs.io.layouts import (
     ROS1_LAYOUTS,
     SDK_LAYOUTS,
     StreamSpec,
+    Topic,
     detect_layout,
     stream_specs,
 )
@@ -333,6 +334,21 @@ class Recording:
     # -------------------------------------------------------------- public API
 
     @property
+    def topics(self) -> list[Topic]:
+        """Every topic of the recording with its type and message count."""
+        return self._c.topics
+
+    @property
+    def start_ns(self) -> int:
+        """Log time of the first message (ns)."""
+        return self._c.start_ns
+
+    @property
+    def end_ns(self) -> int:
+        """Log time of the last message (ns)."""
+        return self._c.end_ns
+
+    @property
     def depth_topics(self) -> list[str]:
         """Every depth stream of the recording, primary first."""
         return [s.depth_topic for s in self.specs]
@@ -534,38 +550,41 @@ class Recording:
         except Exception:  # unknown type without a stored definition: carry the stored text
             return self._c.msgdef(topic)
 
-    def afford_metadata(self) -> dict[str, str]:
+    def afford_metadata(self, *, camera_info_written: bool = False) -> dict[str, str]:
         """Return the MCAP metadata record that lets an afford-mcap reader find the streams.
 
         Writers of MCAP files that carry this recording's messages (convert, infer) add it as
-        record ``afford-logs`` so that ``open_recording`` reads their output as ``afford-mcap``.
+        record ``afford-logs`` (:data:`METADATA_NAME`) so that ``open_recording`` reads their
+        output as layout ``afford-mcap``: depth frames come from the carried depth images, with
+        the intrinsics, depth scale and extrinsics resolved here. ``camera_info_written``: the
+        writer adds a ROS 2 CameraInfo per stream on ``spec.camera_info_out`` (convert does).
         """
         streams = []
         for spec in self.specs:
             static = self._static(spec)
             T = static.T_color_depth
+            sdk = self.source_layout in SDK_LAYOUTS
+            color_info = spec.color_info_topic
+            info_topic, info_format = spec.info_topic, spec.info_format
+            if camera_info_written:
+                info_topic, info_format = spec.camera_info_out, "camera_info"
+                if sdk and spec.color_topic:
+                    color_info = spec.color_topic.rsplit("/image/data", 1)[0] + "/camera_info"
+            color_frame = spec.color_frame_id
+            if color_frame is None and sdk and spec.color_topic:
+                color_frame = self._frame_name(spec.color_topic, "")
             streams.append(
                 replace(
                     spec,
-                    info_topic=spec.camera_info_out,
-                    info_format="camera_info",
-                    image_parser="rosbags",
-                    color_info_topic=(spec.color_topic.rsplit("/", 1)[0] + "/camera_info")
-                    if spec.color_topic
-                    and spec.extrinsics != "identity"
-                    and spec.color_info_topic
-                    and self.source_layout in SDK_LAYOUTS
-                    else spec.color_info_topic,
+                    info_topic=info_topic,
+                    info_format=info_format,
+                    image_parser="rosbags",  # carried images are standard ROS 2 CDR
+                    color_info_topic=color_info,
                     extrinsics="given" if T is not None else "none",
                     depth_units_topic=None,
                     depth_scale=static.depth_scale,
                     T_color_depth=tuple(float(x) for x in T.ravel()) if T is not None else None,
-                    color_frame_id=spec.color_frame_id
-                    or (
-                        self._frame_name(spec.color_topic, "")
-                        if spec.color_topic and self.source_layout in SDK_LAYOUTS
-                        else spec.color_frame_id
-                    ),
+                    color_frame_id=color_frame,
                 ).to_dict()
             )
         return {
@@ -602,6 +621,9 @@ class Recording:
             "first_log_time_ns": self._c.start_ns,
             "last_log_time_ns": self._c.end_ns,
         }
+        if not self.specs:
+            out["depth_frames"] = 0
+            return out
         spec = self.specs[0]
         static = self._static(spec)
         stamps = [
