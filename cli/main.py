@@ -10,6 +10,8 @@ import click
 # does not import any subcommand module.
 COMMANDS: dict[str, tuple[str, str, str]] = {
     "synth": ("cli.synth", "synth", "Synthetic affordance shapes, datasets and recordings."),
+    "info": ("cli.info", "info", "Show a recording's layout, streams, intrinsics and times."),
+    "convert": ("cli.convert", "convert", "Convert a recording to MCAP point clouds (Foxglove, Rerun)."),
     "view": ("cli.view", "view", "Show an infer or convert output MCAP in Rerun (.rrd, viewer, web)."),
 }
 
