@@ -1,0 +1,310 @@
+"""``log_*`` functions: plain numpy arrays in, Rerun archetypes out, following Rerun's examples.
+
+Entity tree (camera optical frame as the world: x right, y down, z forward)::
+
+    world                     ViewCoordinates RDF, AnnotationContext (static)
+    world/cloud               raw cloud, grey
+    world/objects/points      object points, class_ids = affordance id (index into labels)
+    world/objects/boxes       one Boxes3D per object: "#id label share%"
+    world/scores/<label>      object points coloured by that label's score (viridis)
+    world/camera/depth        Pinhole (static) + image: DepthImage
+    world/camera/color        Transform3D + Pinhole (static) + image: Image
+    images/color              colour image without calibration (no pinhole known)
+    stats/objects             number of objects per frame
+    timings/<stage>           milliseconds per stage
+
+Class id i of the annotation context is ``labels[i]``; its colour is :func:`labels.color_of`.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+from numpy.typing import NDArray
+
+from afford_logs.labels import color_of
+from afford_logs.types import Intrinsics
+
+TIMELINE_FRAME = "frame"
+TIMELINE_TIME = "time"  # Rerun reserves "log_time" for its own wall clock
+GREY = (150, 150, 150)
+# An epoch time of 1e17 ns is 1973: later stamps are wall clock, earlier ones a relative clock
+# (RealSense SDK bags and synthetic recordings start near 0).
+_EPOCH_THRESHOLD_NS = 100_000_000_000_000_000
+
+# viridis at 9 evenly spaced stops (matplotlib's table), interpolated per channel
+_VIRIDIS = np.array(
+    [
+        [68, 1, 84],
+        [71, 44, 122],
+        [59, 81, 139],
+        [44, 113, 142],
+        [33, 144, 141],
+        [39, 173, 129],
+        [92, 200, 99],
+        [170, 220, 50],
+        [253, 231, 37],
+    ],
+    dtype=np.float32,
+)
+
+
+def entity_name(label: str) -> str:
+    """Return a label as an entity path part: lower case, blanks and slashes to '_'."""
+    return re.sub(r"[^0-9A-Za-z_\-]+", "_", label.strip()).strip("_").lower() or "label"
+
+
+def score_colors(scores: NDArray[np.floating]) -> NDArray[np.uint8]:
+    """Map scores in [0, 1] (N,) to viridis RGB (N, 3) uint8."""
+    s = np.clip(np.nan_to_num(np.asarray(scores, dtype=np.float32)), 0.0, 1.0)
+    x = np.linspace(0.0, 1.0, len(_VIRIDIS), dtype=np.float32)
+    out = np.stack([np.interp(s, x, _VIRIDIS[:, c]) for c in range(3)], axis=1)
+    return np.round(out).astype(np.uint8)
+
+
+def set_frame_time(rec: rr.RecordingStream, *, frame_index: int, log_time_ns: int) -> None:
+    """Set the ``frame`` sequence and the ``time`` timeline (the recording's log time).
+
+    Wall-clock log times become a timestamp timeline; relative clocks a duration timeline.
+    """
+    rec.set_time(TIMELINE_FRAME, sequence=int(frame_index))
+    if int(log_time_ns) >= _EPOCH_THRESHOLD_NS:
+        rec.set_time(TIMELINE_TIME, timestamp=np.datetime64(int(log_time_ns), "ns"))
+    else:
+        rec.set_time(TIMELINE_TIME, duration=np.timedelta64(int(log_time_ns), "ns"))
+
+
+def log_annotation_context(rec: rr.RecordingStream, *, labels: Sequence[str]) -> None:
+    """Log the static class table of the run: class id i = ``labels[i]`` with its colour."""
+    infos = [
+        rr.AnnotationInfo(id=i, label=label, color=color_of(label, i))
+        for i, label in enumerate(labels)
+    ]
+    rec.log("world", rr.ViewCoordinates.RDF, static=True)
+    rec.log("world", rr.AnnotationContext(infos), static=True)
+
+
+def log_camera(
+    rec: rr.RecordingStream,
+    *,
+    entity: str,
+    intrinsics: Intrinsics,
+    T_parent_camera: NDArray[np.float64] | None = None,
+    static: bool = True,
+) -> None:
+    """Log a camera as a Pinhole (optical frame, RDF), with its pose in the parent when given."""
+    if T_parent_camera is not None:
+        T = np.asarray(T_parent_camera, dtype=np.float64)
+        rec.log(entity, rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]), static=static)
+    rec.log(
+        entity,
+        rr.Pinhole(
+            image_from_camera=intrinsics.K(),
+            resolution=[intrinsics.width, intrinsics.height],
+            camera_xyz=rr.ViewCoordinates.RDF,
+            image_plane_distance=0.3,
+        ),
+        static=static,
+    )
+
+
+def log_depth_image(rec: rr.RecordingStream, *, entity: str, depth_m: NDArray[np.float32]) -> None:
+    """Log a depth image in metres (H, W) float32; 0 = invalid."""
+    rec.log(
+        entity,
+        rr.DepthImage(np.asarray(depth_m, dtype=np.float32), meter=1.0, colormap="Grayscale"),
+    )
+
+
+def log_color_image(rec: rr.RecordingStream, *, entity: str, rgb: NDArray[np.uint8]) -> None:
+    """Log an RGB image (H, W, 3) uint8."""
+    rec.log(entity, rr.Image(np.asarray(rgb, dtype=np.uint8), color_model="RGB"))
+
+
+def log_cloud(
+    rec: rr.RecordingStream,
+    *,
+    points_cam: NDArray[np.float32],
+    rgb: NDArray[np.uint8] | None = None,
+    entity: str = "world/cloud",
+) -> None:
+    """Log the raw cloud (N, 3): grey, or its own colours (N, 3) uint8 when given."""
+    colors: Any = np.asarray(rgb, dtype=np.uint8) if rgb is not None else [GREY]
+    rec.log(
+        entity,
+        rr.Points3D(np.asarray(points_cam, dtype=np.float32), colors=colors, radii=-1.0),
+    )
+
+
+def log_object_points(
+    rec: rr.RecordingStream,
+    *,
+    points_cam: NDArray[np.float32],
+    affordance_ids: NDArray[np.integer],
+    entity: str = "world/objects/points",
+) -> None:
+    """Log object points (M, 3) with ``class_ids`` = affordance id (index into the labels)."""
+    rec.log(
+        entity,
+        rr.Points3D(
+            np.asarray(points_cam, dtype=np.float32),
+            class_ids=np.asarray(affordance_ids, dtype=np.uint16),
+            radii=-2.0,
+        ),
+    )
+
+
+def log_boxes(
+    rec: rr.RecordingStream,
+    *,
+    object_ids: NDArray[np.integer],
+    box_min: NDArray[np.floating],
+    box_max: NDArray[np.floating],
+    dominant_ids: NDArray[np.integer],
+    dominant_share: NDArray[np.floating],
+    labels: Sequence[str],
+    entity: str = "world/objects/boxes",
+) -> None:
+    """Log one axis-aligned box per object (K,), labelled ``#id label share%``, coloured by label."""
+    lo = np.asarray(box_min, dtype=np.float32).reshape(-1, 3)
+    hi = np.asarray(box_max, dtype=np.float32).reshape(-1, 3)
+    dom = np.asarray(dominant_ids, dtype=np.int64)
+    text = [
+        f"#{int(i)} {labels[d] if 0 <= d < len(labels) else '?'} {100.0 * float(s):.0f}%"
+        for i, d, s in zip(object_ids, dom, dominant_share, strict=True)
+    ]
+    rec.log(
+        entity,
+        rr.Boxes3D(
+            centers=(lo + hi) / 2.0,
+            half_sizes=(hi - lo) / 2.0,
+            labels=text,
+            class_ids=dom.astype(np.uint16),
+            show_labels=True,
+        ),
+    )
+
+
+def log_scores(
+    rec: rr.RecordingStream,
+    *,
+    points_cam: NDArray[np.float32],
+    scores: NDArray[np.floating],
+    labels: Sequence[str],
+    root: str = "world/scores",
+) -> None:
+    """Log one entity per label: the object points coloured by that label's score (M, L)."""
+    pts = np.asarray(points_cam, dtype=np.float32)
+    sc = np.asarray(scores, dtype=np.float32).reshape(len(pts), len(labels))
+    for j, label in enumerate(labels):
+        rec.log(
+            f"{root}/{entity_name(label)}",
+            rr.Points3D(pts, colors=score_colors(sc[:, j]), radii=-2.0),
+        )
+
+
+def log_timings(
+    rec: rr.RecordingStream, *, timings_ms: Mapping[str, float], root: str = "timings"
+) -> None:
+    """Log per-stage milliseconds as scalars (one time series per stage)."""
+    for stage, ms in timings_ms.items():
+        rec.log(f"{root}/{entity_name(stage)}", rr.Scalars(float(ms)))
+
+
+def log_object_count(rec: rr.RecordingStream, *, count: int, entity: str = "stats/objects") -> None:
+    """Log the number of objects found in the frame."""
+    rec.log(entity, rr.Scalars(float(count)))
+
+
+def object_summary(
+    *,
+    object_ids: NDArray[np.integer],
+    affordance_ids: NDArray[np.integer],
+    labels: Sequence[str],
+) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
+    """Return per object (sorted ids): ids (K,), dominant label (K,), its share of points (K,).
+
+    The dominant label is the most frequent one other than ``none`` (as in ``/afford/frame``);
+    ``none`` only when no point prefers another label. One bincount over (object, label) pairs.
+    """
+    num_labels = len(labels)
+    oid = np.asarray(object_ids, dtype=np.int64)
+    aid = np.asarray(affordance_ids, dtype=np.int64)
+    ids, inv = np.unique(oid, return_inverse=True)
+    if ids.size == 0:
+        empty = np.zeros(0, np.int64)
+        return empty, empty, np.zeros(0, np.float64)
+    counts = np.bincount(
+        inv * num_labels + np.clip(aid, 0, num_labels - 1), minlength=ids.size * num_labels
+    ).reshape(ids.size, num_labels)
+    is_none = np.array([label.strip().lower() == "none" for label in labels])
+    real = np.where(is_none[None, :], -1, counts)
+    dom = real.argmax(axis=1)
+    if is_none.any():
+        dom = np.where(real.max(axis=1) > 0, dom, int(np.flatnonzero(is_none)[0]))
+    share = counts[np.arange(ids.size), dom] / np.maximum(counts.sum(axis=1), 1)
+    return ids, dom, share
+
+
+def object_boxes(
+    *, points_cam: NDArray[np.float32], object_ids: NDArray[np.integer], ids: NDArray[np.int64]
+) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """Return axis-aligned box min and max (K, 3) of each object id in ``ids`` (sorted)."""
+    pts = np.asarray(points_cam, dtype=np.float32)
+    inv = np.searchsorted(ids, np.asarray(object_ids, dtype=np.int64))
+    lo = np.full((ids.size, 3), np.inf, np.float32)
+    hi = np.full((ids.size, 3), -np.inf, np.float32)
+    np.minimum.at(lo, inv, pts)
+    np.maximum.at(hi, inv, pts)
+    return lo, hi
+
+
+def make_blueprint(
+    *, labels: Sequence[str], calibrated_color: bool = True, depth_in_3d: bool = False
+) -> rrb.Blueprint:
+    """Return the default layout: 3D (affordances, and one tab per label score), images, plots.
+
+    ``depth_in_3d``: no raw cloud was logged, so the 3D views show the depth image back-projected
+    (Rerun does that for a DepthImage under a Pinhole) as the raw cloud instead.
+    """
+    hide_depth = [] if depth_in_3d else ["- world/camera/depth/image"]
+    affordance_view = rrb.Spatial3DView(
+        origin="world",
+        name="affordances",
+        contents=["+ world/**", "- world/scores/**", *hide_depth],
+    )
+    score_views = [
+        rrb.Spatial3DView(
+            origin="world",
+            name=f"score: {label}",
+            contents=[
+                "+ world/cloud",
+                f"+ world/scores/{entity_name(label)}",
+                "+ world/objects/boxes",
+                "+ world/camera/**",
+                *hide_depth,
+            ],
+        )
+        for label in labels
+    ]
+    color_origin = "world/camera/color" if calibrated_color else "images/color"
+    images = rrb.Vertical(
+        rrb.Spatial2DView(origin=color_origin, name="colour"),
+        rrb.Spatial2DView(origin="world/camera/depth", name="depth"),
+        rrb.TimeSeriesView(origin="timings", name="milliseconds per stage"),
+        row_shares=[2, 2, 1],
+    )
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Tabs(affordance_view, *score_views, active_tab=0),
+            images,
+            column_shares=[3, 2],
+        ),
+        rrb.TimePanel(timeline=TIMELINE_FRAME),
+        collapse_panels=False,
+    )

@@ -1,0 +1,293 @@
+"""``RerunLogger``: one Rerun recording of a run, frame by frame (used by ``infer --rrd`` and ``view``).
+
+Importing this module is cheap; rerun itself is imported when a logger is created.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import uuid
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from types import TracebackType
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from afford_logs.errors import AffordLogsError, OutputError
+from afford_logs.types import DepthFrame, Intrinsics
+
+if TYPE_CHECKING:
+    import rerun as rr
+
+APPLICATION_ID = "afford-logs"
+
+
+class RerunLogger:
+    """Write a Rerun recording of a run: static camera and class table, then one call per frame.
+
+    ``labels`` are the query labels of the run (``none`` included) in the order that
+    ``affordance_ids`` index. ``path`` is the ``.rrd`` to write: it is written under a temporary
+    name in the same folder and renamed by :meth:`close`; :class:`OutputError` when it exists and
+    ``force`` is false. ``view --spawn`` streams to a native viewer instead: ``path=None,
+    spawn=True``.
+    """
+
+    def __init__(
+        self,
+        labels: Sequence[str],
+        path: str | Path | None,
+        *,
+        recording_name: str | None = None,
+        force: bool = False,
+        spawn: bool = False,
+    ) -> None:
+        import rerun as rr
+
+        from afford_logs.io.atomic import atomic_output
+        from afford_logs.viz import log
+
+        if not labels:
+            raise AffordLogsError("RerunLogger needs at least one label")
+        if (path is None) == (not spawn):
+            raise OutputError("RerunLogger writes either to an .rrd path or to a spawned viewer")
+        self.labels = tuple(labels)
+        self.path = Path(path) if path is not None else None
+        self._log = log
+        self._stack = contextlib.ExitStack()
+        self._closed = False
+        self._static_cameras: dict[str, Intrinsics] = {}
+        self._frames = 0
+        self.rec: rr.RecordingStream = rr.RecordingStream(APPLICATION_ID, recording_id=uuid.uuid4())
+        # Only the recording's own clocks: no wall-clock "log_time" / "log_tick" of this process.
+        self.rec.set_log_time_enabled(False)
+        self.rec.set_log_tick_enabled(False)
+        # The layout depends on what the first frame holds (a calibrated colour camera, a cloud),
+        # so the blueprint is sent after it (see _send_blueprint), not with the sink.
+        self._blueprint_sent = False
+        self._color_calibrated = True
+        self._cloud_logged = False
+        if self.path is not None:
+            if self.path.suffix.lower() != ".rrd":
+                raise OutputError(f"Rerun output {self.path} must end in .rrd")
+            tmp = self._stack.enter_context(atomic_output(self.path, force=force))
+            self.rec.save(tmp)
+        else:
+            self.rec.spawn()
+        self.rec.send_recording_name(
+            recording_name or (self.path.stem if self.path is not None else APPLICATION_ID)
+        )
+        log.log_annotation_context(self.rec, labels=self.labels)
+
+    # ------------------------------------------------------------------ frames
+
+    def log_frame(
+        self,
+        frame: DepthFrame | None,
+        *,
+        frame_index: int | None = None,
+        log_time_ns: int | None = None,
+        points_cam: NDArray[np.float32] | None = None,
+        object_points: NDArray[np.float32] | None = None,
+        object_ids: NDArray[np.integer] | None = None,
+        affordance_ids: NDArray[np.integer] | None = None,
+        scores: NDArray[np.float32] | None = None,
+        boxes: Mapping[int, tuple[NDArray[Any], NDArray[Any]]] | None = None,
+        timings_ms: Mapping[str, float] | None = None,
+        points_rgb: NDArray[np.uint8] | None = None,
+    ) -> None:
+        """Log one frame; every argument after ``frame`` is optional, pass what you have.
+
+        ``frame`` supplies the depth and colour images and the cameras; ``points_cam`` (N, 3)
+        is the whole cloud (grey, or ``points_rgb`` (N, 3) uint8); ``object_points`` (M, 3) with
+        ``object_ids`` (M,), ``affordance_ids`` (M,) (index into the labels) and ``scores``
+        (M, L) are the predictions; ``boxes`` maps object id -> (min (3,), max (3,)), computed
+        from the points when None.
+        """
+        log = self._log
+        rec = self.rec
+        if frame_index is None:
+            if frame is None:
+                raise AffordLogsError("log_frame needs frame_index when frame is None")
+            frame_index = frame.index
+        if log_time_ns is None:
+            if frame is None:
+                raise AffordLogsError("log_frame needs log_time_ns when frame is None")
+            log_time_ns = frame.log_time_ns
+        if self._frames == 1:
+            self._send_blueprint()
+        log.set_frame_time(rec, frame_index=frame_index, log_time_ns=log_time_ns)
+        self._frames += 1
+
+        if frame is not None:
+            self.log_depth(frame.depth_m, intrinsics=frame.intrinsics)
+            if frame.color is not None:
+                self.log_color(
+                    frame.color,
+                    intrinsics=frame.color_intrinsics,
+                    T_color_depth=frame.T_color_depth,
+                )
+        if points_cam is not None:
+            log.log_cloud(rec, points_cam=points_cam, rgb=points_rgb)
+            self._cloud_logged = True
+        if object_points is not None:
+            self._log_objects(
+                object_points=object_points,
+                object_ids=object_ids,
+                affordance_ids=affordance_ids,
+                scores=scores,
+                boxes=boxes,
+            )
+        if timings_ms:
+            log.log_timings(rec, timings_ms=timings_ms)
+
+    def log_camera(
+        self,
+        entity: str,
+        *,
+        intrinsics: Intrinsics,
+        T_depth_camera: NDArray[np.float64] | None,
+    ) -> None:
+        """Log a camera once as static data; again only if its intrinsics change."""
+        if self._static_cameras.get(entity) == intrinsics:
+            return
+        self._log.log_camera(
+            self.rec,
+            entity=entity,
+            intrinsics=intrinsics,
+            T_parent_camera=T_depth_camera if T_depth_camera is not None else np.eye(4),
+        )
+        self._static_cameras[entity] = intrinsics
+
+    def log_color(
+        self,
+        rgb: NDArray[np.uint8],
+        *,
+        intrinsics: Intrinsics | None,
+        T_color_depth: NDArray[np.float64] | None,
+    ) -> None:
+        """Log the colour image: under its calibrated camera when known, else as a plain image."""
+        if intrinsics is not None and T_color_depth is not None:
+            T_depth_color = np.linalg.inv(np.asarray(T_color_depth, dtype=np.float64))
+            self.log_camera(
+                "world/camera/color", intrinsics=intrinsics, T_depth_camera=T_depth_color
+            )
+            self._log.log_color_image(self.rec, entity="world/camera/color/image", rgb=rgb)
+        else:
+            self._log.log_color_image(self.rec, entity="images/color", rgb=rgb)
+            self._color_calibrated = False
+
+    def log_depth(
+        self,
+        depth_m: NDArray[np.float32],
+        *,
+        intrinsics: Intrinsics,
+        T_world_depth: NDArray[np.float64] | None = None,
+    ) -> None:
+        """Log the depth image (H, W) metres under the depth camera (at the current time)."""
+        self.log_camera("world/camera/depth", intrinsics=intrinsics, T_depth_camera=T_world_depth)
+        self._log.log_depth_image(self.rec, entity="world/camera/depth/image", depth_m=depth_m)
+
+    def _send_blueprint(self) -> None:
+        if self._blueprint_sent:
+            return
+        self._blueprint_sent = True
+        self.rec.send_blueprint(
+            self._log.make_blueprint(
+                labels=self.labels,
+                calibrated_color=self._color_calibrated,
+                depth_in_3d=not self._cloud_logged,
+            )
+        )
+
+    def _log_objects(
+        self,
+        *,
+        object_points: NDArray[np.float32],
+        object_ids: NDArray[np.integer] | None,
+        affordance_ids: NDArray[np.integer] | None,
+        scores: NDArray[np.float32] | None,
+        boxes: Mapping[int, tuple[NDArray[Any], NDArray[Any]]] | None,
+    ) -> None:
+        log = self._log
+        rec = self.rec
+        L = len(self.labels)
+        pts = np.asarray(object_points, dtype=np.float32).reshape(-1, 3)
+        m = len(pts)
+        if scores is not None:
+            scores = np.asarray(scores, dtype=np.float32)
+            if scores.shape != (m, L):
+                raise AffordLogsError(
+                    f"scores have shape {scores.shape}, expected ({m}, {L}) for {L} labels"
+                )
+        if affordance_ids is None:
+            if scores is None:
+                raise AffordLogsError("log_frame needs affordance_ids or scores with object_points")
+            affordance_ids = scores.argmax(axis=1)
+        aid = np.asarray(affordance_ids, dtype=np.int64)
+        if aid.shape != (m,):
+            raise AffordLogsError(f"affordance_ids have shape {aid.shape}, expected ({m},)")
+        if m and (aid.min() < 0 or aid.max() >= L):
+            raise AffordLogsError(f"affordance_ids outside 0..{L - 1} (the {L} labels)")
+        oid = np.ones(m, np.int64) if object_ids is None else np.asarray(object_ids, np.int64)
+        log.log_object_points(rec, points_cam=pts, affordance_ids=aid)
+        ids, dom, share = log.object_summary(object_ids=oid, affordance_ids=aid, labels=self.labels)
+        if boxes is not None and all(int(i) in boxes for i in ids):
+            lo = np.array([boxes[int(i)][0] for i in ids], np.float32).reshape(-1, 3)
+            hi = np.array([boxes[int(i)][1] for i in ids], np.float32).reshape(-1, 3)
+        else:
+            lo, hi = log.object_boxes(points_cam=pts, object_ids=oid, ids=ids)
+        log.log_boxes(
+            rec,
+            object_ids=ids,
+            box_min=lo,
+            box_max=hi,
+            dominant_ids=dom,
+            dominant_share=share,
+            labels=self.labels,
+        )
+        log.log_object_count(rec, count=int(ids.size))
+        if scores is not None:
+            log.log_scores(rec, points_cam=pts, scores=scores, labels=self.labels)
+
+    # ------------------------------------------------------------------ lifecycle
+
+    @property
+    def frames(self) -> int:
+        """Number of frames logged so far."""
+        return self._frames
+
+    def close(self) -> None:
+        """Flush the recording and move the ``.rrd`` into place."""
+        if self._closed:
+            return
+        self._closed = True
+        self._send_blueprint()
+        self.rec.flush()
+        if self.path is not None:
+            self.rec.disconnect()
+        self._stack.close()
+
+    def abort(self) -> None:
+        """Stop writing and delete the temporary ``.rrd`` (no output appears)."""
+        if self._closed:
+            return
+        self._closed = True
+        with contextlib.suppress(Exception):
+            self.rec.disconnect()
+        self._stack.__exit__(OutputError, OutputError("aborted"), None)
+
+    def __enter__(self) -> RerunLogger:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()

@@ -1,0 +1,425 @@
+"""``view_recording``: an MCAP written by ``infer`` or ``convert``, shown in Rerun.
+
+One pass over the file in log-time order. The frames are the messages of the primary cloud
+(``/afford/points`` for an infer output, else the first PointCloud2 topic); every other message
+(images, other clouds, ``/afford/frame``) joins the frame nearest to it in log time. Cameras
+come from CameraInfo, their poses from tf / tf_static, so the colour image sits where the
+colour camera is.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from afford_logs.errors import OutputError, RecordingError
+from afford_logs.io import mcap_in
+from afford_logs.io.afford_msgs import (
+    FRAME_TOPIC,
+    POINTS_TOPIC,
+    FrameSummary,
+    frame_from_msg,
+    label_field_names,
+    points_fields,
+)
+from afford_logs.types import Intrinsics
+
+AFFORD_POINTS = POINTS_TOPIC
+AFFORD_FRAME = FRAME_TOPIC
+_DECODE = (
+    mcap_in.POINTCLOUD2,
+    mcap_in.IMAGE,
+    mcap_in.CAMERA_INFO,
+    mcap_in.TF_MESSAGE,
+    mcap_in.AFFORDANCE_FRAME,
+    "std_msgs/msg/Float32",
+)
+
+
+@dataclass
+class _Group:
+    """The messages of one frame: the primary cloud and the latest message of every other topic."""
+
+    primary: mcap_in.McapMessage
+    others: dict[str, mcap_in.McapMessage] = field(default_factory=dict)
+
+
+@dataclass
+class _Scene:
+    """State that outlives a frame: cameras, transforms, depth units."""
+
+    camera_infos: dict[str, tuple[str, Intrinsics]] = field(default_factory=dict)
+    tf: dict[tuple[str, str], NDArray[np.float64]] = field(default_factory=dict)
+    depth_scale: float = 0.001
+    depth_scales: dict[str, float] = field(default_factory=dict)
+    depth_topic: str | None = None
+    color_topic: str | None = None
+
+
+def _group_frames(
+    messages: Iterator[mcap_in.McapMessage], *, primary: str, scene: _Scene
+) -> Iterator[_Group]:
+    """Group a log-time ordered stream into frames around the ``primary`` topic's messages."""
+    current: _Group | None = None
+    pending: list[mcap_in.McapMessage] = []
+    for m in messages:
+        if m.msgtype == mcap_in.CAMERA_INFO and m.msg is not None:
+            scene.camera_infos[m.topic] = (
+                m.msg.header.frame_id.lstrip("/"),
+                mcap_in.camera_info_intrinsics(m.msg),
+            )
+            continue
+        if m.msgtype == mcap_in.TF_MESSAGE and m.msg is not None:
+            for parent, child, T in mcap_in.tf_edges(m.msg):
+                scene.tf[(parent, child)] = T
+            continue
+        if m.msgtype == "std_msgs/msg/Float32" and "Depth" in m.topic and "Unit" in m.topic:
+            if m.msg is not None and float(m.msg.data) > 0:  # SDK "Depth Units" option
+                scene.depth_scale = float(m.msg.data)
+            continue
+        if m.topic == primary:
+            if current is not None:
+                t0 = current.primary.log_time_ns
+                later = []
+                for p in pending:  # nearest frame in log time; ties go to the earlier frame
+                    if p.log_time_ns - t0 <= m.log_time_ns - p.log_time_ns:
+                        current.others[p.topic] = p
+                    else:
+                        later.append(p)
+                yield current
+                pending = later
+            current = _Group(primary=m)
+            for p in pending:
+                current.others[p.topic] = p
+            pending = []
+        elif m.msg is not None:
+            pending.append(m)
+    if current is not None:
+        for p in pending:
+            current.others[p.topic] = p
+        yield current
+
+
+def _lookup(
+    tf: dict[tuple[str, str], NDArray[np.float64]], src: str, dst: str
+) -> NDArray[np.float64] | None:
+    """Return T_src_dst (maps points of frame ``dst`` into ``src``) through the tf graph, or None."""
+    if src == dst:
+        return np.eye(4)
+    edges: dict[str, list[tuple[str, NDArray[np.float64]]]] = {}
+    for (parent, child), T in tf.items():
+        edges.setdefault(parent, []).append((child, T))
+        edges.setdefault(child, []).append((parent, np.linalg.inv(T)))
+    seen = {src}
+    frontier: list[tuple[str, NDArray[np.float64]]] = [(src, np.eye(4))]
+    while frontier:
+        nxt: list[tuple[str, NDArray[np.float64]]] = []
+        for frame, T_src_frame in frontier:
+            for other, T_frame_other in edges.get(frame, []):
+                if other in seen:
+                    continue
+                T_src_other = T_src_frame @ T_frame_other
+                if other == dst:
+                    return T_src_other
+                seen.add(other)
+                nxt.append((other, T_src_other))
+        frontier = nxt
+    return None
+
+
+def _camera_info_for(scene: _Scene, image_topic: str) -> tuple[str, Intrinsics] | None:
+    """Return the CameraInfo whose topic shares the longest prefix with ``image_topic``."""
+    best, best_len = None, -1
+    for topic, info in scene.camera_infos.items():
+        n = len(os.path.commonprefix([topic, image_topic]))
+        if n > best_len:
+            best, best_len = info, n
+    return best
+
+
+def _pick_primary(channels: Sequence[mcap_in.ChannelInfo], src: Path) -> tuple[str, bool]:
+    clouds = [c for c in channels if c.msgtype == mcap_in.POINTCLOUD2 and c.count > 0]
+    if any(c.topic == AFFORD_POINTS for c in clouds):
+        return AFFORD_POINTS, True
+    if not clouds:
+        listed = ", ".join(f"{c.topic} ({c.msgtype})" for c in channels[:6]) or "no channels"
+        raise RecordingError(
+            f"{src} has no PointCloud2 clouds ({listed}); view shows outputs of "
+            "`afford-logs convert` or `afford-logs infer`"
+        )
+    points = [c for c in clouds if c.topic.endswith("points")]
+    return (points or clouds)[0].topic, False
+
+
+def _first_frame(src: Path, channels: Sequence[mcap_in.ChannelInfo]) -> FrameSummary | None:
+    """Return the first /afford/frame of an infer output (it names the labels), or None."""
+    if not any(c.topic == AFFORD_FRAME and c.count > 0 for c in channels):
+        return None
+    for m in mcap_in.read_messages(src, decode=_DECODE, topics=[AFFORD_FRAME]):
+        return frame_from_msg(m.msg)
+    return None
+
+
+def _rerun_cli() -> list[str]:
+    return [sys.executable, "-m", "rerun_cli"]
+
+
+def view_recording(
+    *,
+    src: str | Path,
+    save: str | Path | None = None,
+    spawn: bool = False,
+    serve: bool = False,
+    max_frames: int | None = None,
+    force: bool = False,
+    web_port: int = 9090,
+    grpc_port: int = 9876,
+    progress: bool = True,
+    on_serve: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Show an ``infer`` or ``convert`` output MCAP in Rerun.
+
+    Exactly one of ``save`` (write an ``.rrd``, headless), ``spawn`` (stream to a native viewer)
+    or ``serve`` (host the web viewer on 127.0.0.1 and block until interrupted; ``on_serve`` gets
+    the address) is used; ``save`` is the default when none is given. Returns a summary:
+    ``{"frames", "labels", "primary", "kind", "seconds", "rrd"}``.
+    """
+    from afford_logs.viz.logger import RerunLogger
+
+    src = Path(src)
+    if sum([save is not None, spawn, serve]) != 1:
+        raise OutputError("view needs exactly one of --save OUT.rrd, --spawn or --serve")
+    if max_frames is not None and max_frames < 1:
+        raise OutputError(f"--max-frames must be at least 1, got {max_frames}")
+    if (
+        spawn
+        and sys.platform.startswith("linux")
+        and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+    ):
+        raise OutputError(
+            "--spawn needs a display (no DISPLAY / WAYLAND_DISPLAY set); use --save OUT.rrd "
+            "and open it elsewhere, or --serve for the web viewer"
+        )
+    if save is not None and Path(save).resolve() == src.resolve():
+        raise OutputError(f"output {save} is the input; choose another .rrd path")
+    channels = mcap_in.list_channels(src)
+    primary, is_infer = _pick_primary(channels, src)
+    first = _first_frame(src, channels) if is_infer else None
+    if is_infer and (first is None or not first.labels):
+        raise RecordingError(
+            f"{src} has {AFFORD_POINTS} but no {AFFORD_FRAME} with labels; "
+            "was it written by afford-logs infer?"
+        )
+    labels = list(first.labels) if first is not None else ["none"]
+    label_fields = (
+        list(first.label_fields)
+        if first is not None and len(first.label_fields) == len(labels)
+        else label_field_names(labels)
+    )
+    raw_clouds = [
+        c.topic
+        for c in channels
+        if c.msgtype == mcap_in.POINTCLOUD2 and c.topic != primary and c.count > 0
+    ]
+    n_total = next(c.count for c in channels if c.topic == primary)
+    n_frames = min(n_total, max_frames) if max_frames is not None else n_total
+
+    t_start = time.perf_counter()
+    with contextlib.ExitStack() as outer:
+        rrd: Path | None
+        if serve:
+            tmpdir = Path(outer.enter_context(tempfile.TemporaryDirectory(prefix="afford-view-")))
+            rrd = tmpdir / f"{src.stem}.rrd"
+        else:
+            rrd = Path(save) if save is not None else None
+        with contextlib.ExitStack() as stack:
+            logger = stack.enter_context(
+                RerunLogger(labels, rrd, recording_name=src.name, force=force, spawn=spawn)
+            )
+            scene = _Scene(depth_scales=mcap_in.depth_scales(mcap_in.read_metadata(src)))
+            bar = stack.enter_context(_progress(total=n_frames, enabled=progress))
+            groups = _group_frames(
+                mcap_in.read_messages(src, decode=_DECODE), primary=primary, scene=scene
+            )
+            stack.callback(groups.close)
+            frames = 0
+            for index, group in enumerate(groups):
+                if index >= n_frames:
+                    break
+                _log_group(
+                    logger,
+                    group,
+                    index=index,
+                    scene=scene,
+                    labels=labels,
+                    label_fields=label_fields,
+                    is_infer=is_infer,
+                    raw_clouds=raw_clouds,
+                )
+                frames += 1
+                bar.update(1)
+        seconds = time.perf_counter() - t_start
+        summary: dict[str, Any] = {
+            "frames": frames,
+            "labels": labels if is_infer else [],
+            "primary": primary,
+            "kind": "infer" if is_infer else "convert",
+            "seconds": seconds,
+            "rrd": str(save) if save is not None else None,
+        }
+        if serve:
+            assert rrd is not None
+            _serve(rrd, web_port=web_port, grpc_port=grpc_port, on_serve=on_serve)
+    return summary
+
+
+def _serve(
+    rrd: Path, *, web_port: int, grpc_port: int, on_serve: Callable[[str], None] | None
+) -> None:
+    """Host ``rrd`` in the web viewer on 127.0.0.1 until interrupted (the rerun CLI does it)."""
+    # Written to a temporary folder by the caller; the server keeps it open while it runs.
+    cmd = [
+        *_rerun_cli(),
+        "--serve-web",
+        "--bind",
+        "127.0.0.1",
+        "--web-viewer-port",
+        str(web_port),
+        "--port",
+        str(grpc_port),
+        str(rrd),
+    ]
+    proxy = f"rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc_port}%2Fproxy"
+    url = f"http://127.0.0.1:{web_port}/?url={proxy}"
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 20.0
+        while proc.poll() is None and time.monotonic() < deadline and not _listening(web_port):
+            time.sleep(0.1)
+        if proc.poll() is not None or not _listening(web_port):
+            err = (proc.stderr.read().decode(errors="replace") if proc.stderr else "").strip()
+            last = err.splitlines()[-1] if err else f"exit code {proc.returncode}"
+            raise OutputError(
+                f"rerun web viewer did not start on ports {web_port}/{grpc_port}: {last}"
+            )
+        if on_serve is not None:
+            on_serve(url)
+        proc.wait()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        if proc.poll() is None:
+            proc.terminate()
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                proc.wait(timeout=5)
+
+
+def _listening(port: int) -> bool:
+    import socket
+
+    with socket.socket() as s:
+        s.settimeout(0.5)
+        return s.connect_ex(("127.0.0.1", port)) == 0
+
+
+def _progress(*, total: int, enabled: bool) -> Any:
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="frame", desc="view", disable=not enabled, file=sys.stderr)
+
+
+def _log_group(
+    logger: Any,
+    group: _Group,
+    *,
+    index: int,
+    scene: _Scene,
+    labels: Sequence[str],
+    label_fields: Sequence[str],
+    is_infer: bool,
+    raw_clouds: Sequence[str],
+) -> None:
+    """Log one frame: images and cameras, the raw cloud, and for infer outputs the predictions."""
+    prim = group.primary
+    cloud = mcap_in.pointcloud2_array(prim.msg, topic=prim.topic)
+    world = prim.msg.header.frame_id.lstrip("/")
+    kwargs: dict[str, Any] = {}
+
+    raw = next((group.others[t] for t in raw_clouds if t in group.others), None)
+    if is_infer:
+        arrays = points_fields(cloud, label_fields)
+        xyz, oid = arrays["points"], arrays["object_id"]
+        obj = oid > 0
+        kwargs.update(
+            object_points=xyz[obj],
+            object_ids=oid[obj],
+            affordance_ids=np.clip(arrays["affordance_id"][obj], 0, len(labels) - 1),
+            scores=arrays["scores"][obj],
+        )
+        if raw is None and not obj.all():
+            kwargs["points_cam"] = xyz[~obj]  # background points carried in /afford/points
+        frame_msg = group.others.get(AFFORD_FRAME)
+        if frame_msg is not None:
+            frame = frame_from_msg(frame_msg.msg)
+            kwargs["boxes"] = {o.id: (o.box_min, o.box_max) for o in frame.objects}
+            if frame.timings_ms:
+                kwargs["timings_ms"] = frame.timings_ms
+    else:
+        raw = prim
+    if raw is not None:
+        rc = mcap_in.pointcloud2_array(raw.msg, topic=raw.topic)
+        pts = mcap_in.cloud_xyz(rc, topic=raw.topic)
+        keep = np.isfinite(pts).all(axis=1)
+        kwargs["points_cam"] = pts[keep]
+        if "rgb" in (rc.dtype.names or ()):
+            kwargs["points_rgb"] = mcap_in.unpack_rgb(rc["rgb"])[keep]
+
+    logger.log_frame(None, frame_index=index, log_time_ns=prim.log_time_ns, **kwargs)
+    _log_images(logger, group, scene=scene, world=world)
+
+
+def _log_images(logger: Any, group: _Group, *, scene: _Scene, world: str) -> None:
+    """Log the frame's depth and colour images with their cameras (poses from tf)."""
+    for topic, m in sorted(group.others.items()):
+        if m.msgtype != mcap_in.IMAGE or "afford_gt" in topic:
+            continue
+        scale = scene.depth_scales.get(topic, scene.depth_scale)
+        decoded = mcap_in.image_arrays(m.msg, topic=topic, depth_scale=scale)
+        if decoded is None:
+            continue
+        kind, arr = decoded
+        if kind == "depth":
+            scene.depth_topic = scene.depth_topic or topic
+            if topic != scene.depth_topic:
+                continue
+        else:
+            scene.color_topic = scene.color_topic or topic
+            if topic != scene.color_topic:
+                continue
+        info = _camera_info_for(scene, topic)
+        frame_id = m.msg.header.frame_id.lstrip("/") or (info[0] if info else "")
+        T_world_cam = _lookup(scene.tf, world, frame_id)
+        if kind == "depth":
+            if info is None:
+                continue
+            intr = info[1]
+            if (intr.width, intr.height) != (arr.shape[1], arr.shape[0]):
+                continue
+            logger.log_depth(arr, intrinsics=intr, T_world_depth=T_world_cam)
+        else:
+            intr = info[1] if info is not None else None
+            if intr is not None and (intr.width, intr.height) != (arr.shape[1], arr.shape[0]):
+                intr = None
+            T_color_world = np.linalg.inv(T_world_cam) if T_world_cam is not None else None
+            logger.log_color(arr, intrinsics=intr, T_color_depth=T_color_world)

@@ -1,0 +1,85 @@
+"""``afford-logs view``: an infer or convert output MCAP in Rerun."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from cli.common import handle_errors
+
+
+@click.command("view")
+@click.argument("mcap", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.option(
+    "--save",
+    "save",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Write a Rerun recording (.rrd) without opening a viewer (works headless).",
+)
+@click.option("--spawn", is_flag=True, help="Stream into a native Rerun viewer (needs a display).")
+@click.option(
+    "--serve",
+    is_flag=True,
+    help="Host the Rerun web viewer on 127.0.0.1 and print its address; Ctrl-C stops it.",
+)
+@click.option(
+    "--max-frames",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Show only the first N frames.",
+)
+@click.option("--force", is_flag=True, help="Overwrite an existing --save file.")
+@click.option(
+    "--web-port", type=int, default=9090, show_default=True, help="HTTP port for --serve."
+)
+@click.option(
+    "--grpc-port", type=int, default=9876, show_default=True, help="Data port for --serve."
+)
+@handle_errors
+def view(
+    mcap: Path,
+    save: Path | None,
+    spawn: bool,
+    serve: bool,
+    max_frames: int | None,
+    force: bool,
+    web_port: int,
+    grpc_port: int,
+) -> None:
+    """Show MCAP (an output of `infer` or `convert`) in Rerun.
+
+    An infer output shows, per frame: the object points coloured by their most likely
+    affordance, one box per object labelled "#id label share", one score colouring per query
+    label (tabs of the 3D view), the depth and colour images and per-stage timings. A convert
+    output shows its point clouds and images. Pick one of --save, --spawn or --serve
+    (default: --save MCAP-stem.rrd next to the input).
+
+    \b
+    Examples:
+      afford-logs view run-afford.mcap --save run-afford.rrd   # then: rerun run-afford.rrd
+      afford-logs view run-afford.mcap --spawn
+      afford-logs view run-afford.mcap --serve
+    """
+    from afford_logs.viz import view_recording
+
+    if not (save or spawn or serve):
+        save = mcap.with_suffix(".rrd")
+    summary = view_recording(
+        src=mcap,
+        save=save,
+        spawn=spawn,
+        serve=serve,
+        max_frames=max_frames,
+        force=force,
+        web_port=web_port,
+        grpc_port=grpc_port,
+        on_serve=lambda url: click.echo(f"Rerun web viewer: {url}  (Ctrl-C to stop)"),
+    )
+    if save is not None:
+        click.echo(
+            f"wrote {save}: {summary['frames']} frames of {summary['primary']} "
+            f"in {summary['seconds']:.1f} s; open it with: rerun {save}"
+        )
+    elif spawn:
+        click.echo(f"sent {summary['frames']} frames to the Rerun viewer")

@@ -1,0 +1,184 @@
+"""RerunLogger and the log_* helpers on plain arrays, read back with Rerun's chunk reader."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from viz_rrd_helpers import read_rrd
+
+from afford_logs.errors import AffordLogsError, OutputError
+from afford_logs.labels import color_of
+from afford_logs.types import DepthFrame, Intrinsics
+from afford_logs.viz import RerunLogger
+
+LABELS = ("grasp", "take a seat", "none")
+INTR = Intrinsics(width=32, height=24, fx=30.0, fy=30.0, cx=16.0, cy=12.0)
+
+
+def _frame(i: int, *, color: bool = True) -> DepthFrame:
+    T = np.eye(4)
+    T[0, 3] = -0.015  # colour camera 15 mm right of depth: points move left in its frame
+    return DepthFrame(
+        index=10 + i,
+        topic="/device_0/sensor_0/Depth_0/image/data",
+        frame_id="camera_depth_optical_frame",
+        stamp_ns=5_000_000_000 + i,
+        log_time_ns=i * 33_000_000,  # SDK bag clock: starts near zero
+        depth_m=np.full((24, 32), 1.0, np.float32),
+        intrinsics=INTR,
+        color=np.full((24, 32, 3), 90, np.uint8) if color else None,
+        color_intrinsics=INTR if color else None,
+        T_color_depth=T if color else None,
+    )
+
+
+def _objects(rng: np.random.Generator) -> dict[str, np.ndarray]:
+    pts = rng.normal(size=(300, 3)).astype(np.float32)
+    oid = np.repeat([3, 7], 150)
+    scores = np.full((300, 3), 0.1, np.float32)
+    scores[:150, 0] = 0.8  # object 3: grasp
+    scores[150:250, 2] = 0.8  # object 7: mostly none, then "take a seat"
+    scores[250:, 1] = 0.8
+    scores /= scores.sum(axis=1, keepdims=True)
+    return {"object_points": pts, "object_ids": oid, "scores": scores}
+
+
+def test_logger_writes_frames_cameras_and_labels(tmp_path: Path) -> None:
+    rng = np.random.default_rng(0)
+    out = tmp_path / "run.rrd"
+    with RerunLogger(LABELS, out) as rlog:
+        for i in range(3):
+            o = _objects(rng)
+            rlog.log_frame(
+                _frame(i),
+                points_cam=rng.normal(size=(500, 3)).astype(np.float32),
+                affordance_ids=o["scores"].argmax(axis=1),
+                timings_ms={"localize": 4.0, "model": 30.0},
+                **o,
+            )
+        assert not out.exists()  # written under a temporary name until close
+    assert out.is_file() and rlog.frames == 3
+    rrd = read_rrd(out)
+    assert rrd["/world/objects/points"]["frames"] == [10, 11, 12]  # DepthFrame.index
+    assert rrd["/world/cloud"]["frames"] == [10, 11, 12]
+    # SDK clocks start near zero: a duration timeline, not a 1970 timestamp
+    assert rrd["/world/cloud"]["time_type"] == "duration[ns]"
+    assert rrd["/world/cloud"]["time_ns"] == [0, 33_000_000, 66_000_000]
+    (context,) = rrd["/world"]["AnnotationContext:context"][0]
+    infos = [c["class_description"]["info"] for c in context]
+    assert [i["label"] for i in infos] == list(LABELS)
+    r, g, b = color_of("take a seat", 1)  # OpenAD's synonym of sittable gets sittable's colour
+    assert infos[1]["color"] == (r << 24 | g << 16 | b << 8 | 255)
+    # boxes: dominant label other than none, with its share of the object's points
+    labels = rrd["/world/objects/boxes"]["Boxes3D:labels"][0]
+    assert labels == ["#3 grasp 100%", "#7 take a seat 33%"]
+    assert rrd["/world/objects/boxes"]["Boxes3D:class_ids"][0] == [0, 1]
+    # the colour camera is static, posed by the inverse of T_color_depth
+    assert rrd["/world/camera/color"]["static"]
+    assert rrd["/world/camera/color"]["Transform3D:translation"][0][0] == pytest.approx(
+        [0.015, 0, 0]
+    )
+    assert rrd["/world/camera/color/image"]["frames"] == [10, 11, 12]
+    # one score colouring per label; high scores are bright (viridis yellow), low dark
+    grasp = np.asarray(rrd["/world/scores/grasp"]["Points3D:colors"][0], np.uint32)
+    assert len(rrd["/world/scores/take_a_seat"]["Points3D:colors"][0]) == 300
+    red = grasp >> 24
+    assert red[:150].mean() > red[150:].mean() + 50
+    assert rrd["/stats/objects"]["Scalars:scalars"][0] == [2.0]
+
+
+def test_logger_without_colour_calibration_and_boxes_given(tmp_path: Path) -> None:
+    out = tmp_path / "plain.rrd"
+    frame = DepthFrame(
+        index=0,
+        topic="/d",
+        frame_id="cam",
+        stamp_ns=0,
+        log_time_ns=0,
+        depth_m=np.ones((24, 32), np.float32),
+        intrinsics=INTR,
+        color=np.zeros((24, 32, 3), np.uint8),
+    )
+    pts = np.zeros((4, 3), np.float32)
+    with RerunLogger(LABELS, out, recording_name="plain") as rlog:
+        rlog.log_frame(
+            frame,
+            object_points=pts,
+            object_ids=np.array([1, 1, 1, 1]),
+            affordance_ids=np.array([2, 2, 2, 2]),
+            boxes={1: (np.array([-1, -1, -1]), np.array([1, 2, 3]))},
+        )
+    rrd = read_rrd(out)
+    assert rrd["/images/color"]["frames"] == [0]
+    assert "/world/camera/color" not in rrd
+    assert rrd["/world/objects/boxes"]["Boxes3D:labels"][0] == ["#1 none 100%"]
+    assert rrd["/world/objects/boxes"]["Boxes3D:half_sizes"][0] == [[1.0, 1.5, 2.0]]
+    assert "/world/scores/grasp" not in rrd  # no scores given, no score colouring
+
+
+def test_logger_errors_leave_no_output(tmp_path: Path) -> None:
+    out = tmp_path / "bad.rrd"
+    with pytest.raises(AffordLogsError, match="scores have shape"):
+        with RerunLogger(LABELS, out) as rlog:
+            rlog.log_frame(
+                None,
+                frame_index=0,
+                log_time_ns=0,
+                object_points=np.zeros((5, 3), np.float32),
+                scores=np.zeros((5, 2), np.float32),
+            )
+    assert not out.exists() and list(tmp_path.iterdir()) == []
+    with pytest.raises(AffordLogsError, match="outside"):
+        with RerunLogger(LABELS, out) as rlog:
+            rlog.log_frame(
+                None,
+                frame_index=0,
+                log_time_ns=0,
+                object_points=np.zeros((2, 3), np.float32),
+                affordance_ids=np.array([0, 3]),
+            )
+    with pytest.raises(AffordLogsError, match="frame_index"):
+        with RerunLogger(LABELS, out) as rlog:
+            rlog.log_frame(None, points_cam=np.zeros((1, 3), np.float32))
+    assert list(tmp_path.iterdir()) == []
+    out.write_bytes(b"old")
+    with pytest.raises(OutputError, match="exists"):
+        RerunLogger(LABELS, out)
+    with RerunLogger(LABELS, out, force=True) as rlog:
+        rlog.log_frame(None, frame_index=0, log_time_ns=0, points_cam=np.zeros((1, 3), np.float32))
+    assert out.read_bytes() != b"old"
+    with pytest.raises(OutputError, match=".rrd"):
+        RerunLogger(LABELS, tmp_path / "x.mcap")
+
+
+def test_object_summary_and_score_colors() -> None:
+    from afford_logs.viz.log import object_boxes, object_summary, score_colors
+
+    ids, dom, share = object_summary(
+        object_ids=np.array([5, 5, 5, 2, 2]),
+        affordance_ids=np.array([2, 2, 1, 2, 2]),
+        labels=LABELS,
+    )
+    assert ids.tolist() == [2, 5]
+    assert dom.tolist() == [2, 1]  # object 2: only none; object 5: take a seat beats none
+    assert share.tolist() == pytest.approx([1.0, 1 / 3])
+    lo, hi = object_boxes(
+        points_cam=np.array([[0, 0, 0], [1, 2, 3], [5, 5, 5]], np.float32),
+        object_ids=np.array([2, 2, 5]),
+        ids=np.array([2, 5]),
+    )
+    assert lo.tolist() == [[0, 0, 0], [5, 5, 5]] and hi.tolist() == [[1, 2, 3], [5, 5, 5]]
+    c = score_colors(np.array([0.0, 1.0, np.nan, 7.0]))
+    assert c[0].tolist() == [68, 1, 84] and c[1].tolist() == [253, 231, 37]
+    assert c[2].tolist() == c[0].tolist() and c[3].tolist() == c[1].tolist()
+
+
+def test_importing_viz_does_not_import_rerun() -> None:
+    import subprocess
+    import sys
+
+    code = "import sys, afford_logs.viz; print('rerun' in sys.modules)"
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert res.stdout.strip() == "False", res.stderr
