@@ -117,19 +117,34 @@ def read_metadata(path: str | Path) -> dict[str, dict[str, str]]:
         raise RecordingError(f"{path} is not a readable MCAP file: {err}") from err
 
 
-def depth_scales(metadata: dict[str, dict[str, str]]) -> dict[str, float]:
-    """Return depth topic -> metres per raw unit from afford-logs' ``streams`` metadata."""
+def _streams(metadata: dict[str, dict[str, str]]) -> list[dict[str, Any]]:
     import json
 
-    meta = metadata.get("afford-logs", {})
     try:
-        streams = json.loads(meta.get("streams", "[]"))
+        streams = json.loads(metadata.get("afford-logs", {}).get("streams", "[]"))
     except ValueError:
-        return {}
+        return []
+    return [s for s in streams if isinstance(s, dict)] if isinstance(streams, list) else []
+
+
+def depth_scales(metadata: dict[str, dict[str, str]]) -> dict[str, float]:
+    """Return depth topic -> metres per raw unit from afford-logs' ``streams`` metadata."""
     out: dict[str, float] = {}
-    for s in streams if isinstance(streams, list) else []:
-        if isinstance(s, dict) and s.get("depth_topic") and float(s.get("depth_scale") or 0) > 0:
+    for s in _streams(metadata):
+        if s.get("depth_topic") and float(s.get("depth_scale") or 0) > 0:
             out[str(s["depth_topic"])] = float(s["depth_scale"])
+    return out
+
+
+def camera_info_topics(metadata: dict[str, dict[str, str]]) -> dict[str, str]:
+    """Return image topic -> its CameraInfo topic from afford-logs' ``streams`` metadata."""
+    out: dict[str, str] = {}
+    for s in _streams(metadata):
+        depth_info = s.get("camera_info_out") or s.get("info_topic")
+        if s.get("depth_topic") and depth_info:
+            out[str(s["depth_topic"])] = str(depth_info)
+        if s.get("color_topic") and s.get("color_info_topic"):
+            out[str(s["color_topic"])] = str(s["color_info_topic"])
     return out
 
 

@@ -34,6 +34,7 @@ from afford_logs.io.afford_msgs import (
     points_fields,
 )
 from afford_logs.types import Intrinsics
+from afford_logs.viz.log import GREY
 
 AFFORD_POINTS = POINTS_TOPIC
 AFFORD_FRAME = FRAME_TOPIC
@@ -63,6 +64,7 @@ class _Scene:
     tf: dict[tuple[str, str], NDArray[np.float64]] = field(default_factory=dict)
     depth_scale: float = 0.001
     depth_scales: dict[str, float] = field(default_factory=dict)
+    info_topics: dict[str, str] = field(default_factory=dict)  # image topic -> CameraInfo topic
     depth_topic: str | None = None
     color_topic: str | None = None
 
@@ -138,10 +140,20 @@ def _lookup(
     return None
 
 
-def _camera_info_for(scene: _Scene, image_topic: str) -> tuple[str, Intrinsics] | None:
-    """Return the CameraInfo whose topic shares the longest prefix with ``image_topic``."""
+def _camera_info_for(
+    scene: _Scene, image_topic: str, frame_id: str
+) -> tuple[str, Intrinsics] | None:
+    """Return (frame_id, intrinsics) of an image: the CameraInfo the output's metadata names,
+    else one with the image's frame_id, else the one whose topic shares the longest prefix.
+    """
+    named = scene.info_topics.get(image_topic)
+    if named in scene.camera_infos:
+        return scene.camera_infos[named]
+    same = [info for info in scene.camera_infos.values() if frame_id and info[0] == frame_id]
+    if same:
+        return same[0]
     best, best_len = None, -1
-    for topic, info in scene.camera_infos.items():
+    for topic, info in sorted(scene.camera_infos.items()):
         n = len(os.path.commonprefix([topic, image_topic]))
         if n > best_len:
             best, best_len = info, n
@@ -149,6 +161,7 @@ def _camera_info_for(scene: _Scene, image_topic: str) -> tuple[str, Intrinsics] 
 
 
 def _pick_primary(channels: Sequence[mcap_in.ChannelInfo], src: Path) -> tuple[str, bool]:
+    """Return the topic whose messages are the frames, and whether the file is an infer output."""
     clouds = [c for c in channels if c.msgtype == mcap_in.POINTCLOUD2 and c.count > 0]
     if any(c.topic == AFFORD_POINTS for c in clouds):
         return AFFORD_POINTS, True
@@ -247,7 +260,11 @@ def view_recording(
             logger = stack.enter_context(
                 RerunLogger(labels, rrd, recording_name=src.name, force=force, spawn=spawn)
             )
-            scene = _Scene(depth_scales=mcap_in.depth_scales(mcap_in.read_metadata(src)))
+            metadata = mcap_in.read_metadata(src)
+            scene = _Scene(
+                depth_scales=mcap_in.depth_scales(metadata),
+                info_topics=mcap_in.camera_info_topics(metadata),
+            )
             bar = stack.enter_context(_progress(total=n_frames, enabled=progress))
             groups = _group_frames(
                 mcap_in.read_messages(src, decode=_DECODE), primary=primary, scene=scene
@@ -383,7 +400,9 @@ def _log_group(
         keep = np.isfinite(pts).all(axis=1)
         kwargs["points_cam"] = pts[keep]
         if "rgb" in (rc.dtype.names or ()):
-            kwargs["points_rgb"] = mcap_in.unpack_rgb(rc["rgb"])[keep]
+            rgb = mcap_in.unpack_rgb(rc["rgb"])[keep]
+            rgb[~rgb.any(axis=1)] = GREY  # packed 0: no colour known (outside the colour view)
+            kwargs["points_rgb"] = rgb
 
     logger.log_frame(None, frame_index=index, log_time_ns=prim.log_time_ns, **kwargs)
     _log_images(logger, group, scene=scene, world=world)
@@ -407,8 +426,10 @@ def _log_images(logger: Any, group: _Group, *, scene: _Scene, world: str) -> Non
             scene.color_topic = scene.color_topic or topic
             if topic != scene.color_topic:
                 continue
-        info = _camera_info_for(scene, topic)
-        frame_id = m.msg.header.frame_id.lstrip("/") or (info[0] if info else "")
+        image_frame = m.msg.header.frame_id.lstrip("/")
+        info = _camera_info_for(scene, topic, image_frame)
+        # SDK bags put a number in the image header's frame_id; CameraInfo names the frame
+        frame_id = info[0] if info is not None and info[0] else image_frame
         T_world_cam = _lookup(scene.tf, world, frame_id)
         if kind == "depth":
             if info is None:
