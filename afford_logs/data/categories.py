@@ -951,6 +951,82 @@ def build_clock(rng: np.random.Generator, m: PartMesh) -> None:
         )
 
 
+# ---------------------------------------------------------------- source-set extras
+
+
+def build_kettle(rng: np.random.Generator, m: PartMesh) -> None:
+    R, H = rng.uniform(0.07, 0.1), rng.uniform(0.14, 0.22)
+    r_top, r_lid = R * rng.uniform(0.55, 0.8), R * rng.uniform(0.35, 0.5)
+    z = np.linspace(0.0, H, 8)
+    r = _smooth(z, [0.0, H * 0.35, H], [R * 0.92, R, r_top])
+    pts = [(0.0, 0.0), (r[0], 0.0)] + list(zip(r, z, strict=True)) + [(r_lid, H)]
+    _lathe(m, pts, ["base"] + ["body"] * (len(pts) - 2), resolution=32)
+    _lathe(m, [(r_lid, H), (r_lid * 0.9, H + 0.012), (0.0, H + 0.02)], ["lid", "lid"])
+    m.add("lid", pr.ellipsoid((0.012, 0.012, 0.01), (0, 0, H + 0.025)))
+    zs = H * rng.uniform(0.25, 0.4)
+    start = np.array([float(np.interp(zs, z, r)) - 0.01, 0.0, zs])
+    s = np.linspace(0, 1, 10)[:, None]
+    reach, rise = rng.uniform(0.05, 0.09), rng.uniform(0.06, 0.12)
+    path = start + s * np.array([reach, 0, 0]) + s**1.6 * np.array([0, 0, rise])
+    m.add("spout", pr.tube(path, np.linspace(0.014, 0.007, 10)))
+    if rng.random() < 0.5:  # arched handle over the lid
+        path = pr.arc(
+            (0, 0, H), r_top, rng.uniform(0.06, 0.1), (1, 0, 0), (0, 0, 1), np.pi, 0, n=18
+        )
+        m.add("handle", pr.tube(path, 0.008))
+    else:  # side handle opposite the spout
+        zc = H * 0.55
+        path = pr.arc(
+            (-float(np.interp(zc, z, r)) + 0.004, 0, zc),
+            rng.uniform(0.03, 0.05),
+            H * 0.3,
+            (-1, 0, 0),
+            (0, 0, 1),
+            -np.pi / 2,
+            np.pi / 2,
+            n=16,
+        )
+        m.add("handle", pr.tube(path, 0.009, aspect=1.5))
+
+
+def build_lamp(rng: np.random.Generator, m: PartMesh) -> None:
+    rb, hp = rng.uniform(0.07, 0.12), rng.uniform(0.25, 0.55)
+    m.add("base", pr.cylinder(rb, 0.025, (0, 0, 0.0125), resolution=32))
+    m.add("pole", pr.cylinder(rng.uniform(0.006, 0.012), hp, (0, 0, 0.025 + hp / 2), resolution=12))
+    rlo, rhi, hs = rng.uniform(0.1, 0.2), rng.uniform(0.05, 0.12), rng.uniform(0.12, 0.22)
+    z0 = 0.025 + hp - hs * 0.6
+    _lathe(
+        m,
+        [(rlo, z0), (rhi, z0 + hs), (rhi - 0.003, z0 + hs), (rlo - 0.003, z0)],
+        ["shade"] * 3,
+        resolution=36,
+    )
+    m.add("switch", pr.box((0.02, 0.012, 0.012), (rb * 0.6, 0, 0.031)))
+
+
+def build_pan(rng: np.random.Generator, m: PartMesh) -> None:
+    R, H = rng.uniform(0.1, 0.15), rng.uniform(0.035, 0.07)
+    z = np.linspace(0.0, H, 5)
+    r = R * (0.85 + 0.15 * z / H)
+    _walled_vessel(
+        m,
+        z,
+        r,
+        wall=0.004,
+        floor=0.005,
+        lip=0.008,
+        outer_parts=lambda _: "outside",
+        rim="rim",
+        inside="inside",
+        base="outside",
+        resolution=40,
+    )
+    lh = rng.uniform(0.16, 0.24)
+    s = np.linspace(0, 1, 8)[:, None]
+    path = np.array([R - 0.005, 0, H * 0.7]) + s * np.array([lh, 0, lh * rng.uniform(0.0, 0.2)])
+    m.add("handle", pr.tube(path, 0.011, binormal=(0, 0, 1), aspect=0.6))
+
+
 BUILDERS: dict[str, Builder] = {
     "mug": build_mug,
     "bottle": build_bottle,
@@ -975,5 +1051,8 @@ BUILDERS: dict[str, Builder] = {
     "trash_can": build_trash_can,
     "keyboard": build_keyboard,
     "clock": build_clock,
+    "kettle": build_kettle,
+    "lamp": build_lamp,
+    "pan": build_pan,
 }
-"""category -> builder; the keys are exactly :data:`afford_logs.data.shapes.CATEGORIES`."""
+"""category -> builder; the keys are :data:`afford_logs.data.shapes.SOURCE_CATEGORIES`."""

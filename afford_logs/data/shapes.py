@@ -144,6 +144,34 @@ PARTS: dict[str, tuple[tuple[str, str], ...]] = {
 CATEGORIES: tuple[str, ...] = tuple(PARTS)
 """The 3D AffordanceNet categories afford-logs generates (23 of 23)."""
 
+EXTRA_PARTS: dict[str, tuple[tuple[str, str], ...]] = {
+    "kettle": (
+        ("body", "wrap_grasp"),
+        ("spout", "pourable"),
+        ("handle", "grasp"),
+        ("lid", "openable"),
+        ("base", "none"),
+    ),
+    "lamp": (("shade", "none"), ("pole", "none"), ("base", "none"), ("switch", "press")),
+    "pan": (("inside", "contain"), ("outside", "none"), ("rim", "pourable"), ("handle", "grasp")),
+}
+"""Categories outside 3D AffordanceNet, used only in the part-segmentation source set."""
+
+SOURCE_PARTS: dict[str, tuple[tuple[str, str], ...]] = PARTS | EXTRA_PARTS
+SOURCE_CATEGORIES: tuple[str, ...] = tuple(SOURCE_PARTS)
+"""The larger source set of the part-segmentation task (teacher pre-training)."""
+
+PART_NAMES: tuple[str, ...] = tuple(
+    f"{category}/{part}" for category, parts in SOURCE_PARTS.items() for part, _ in parts
+)
+"""Global part names ``category/part``; a global part id indexes this tuple."""
+
+PART_OFFSET: dict[str, int] = {
+    category: PART_NAMES.index(f"{category}/{parts[0][0]}")
+    for category, parts in SOURCE_PARTS.items()
+}
+"""Global id of each category's first part: global id = PART_OFFSET[category] + part index."""
+
 TABLETOP_CATEGORIES: tuple[str, ...] = (
     "mug",
     "bottle",
@@ -161,12 +189,6 @@ TABLETOP_CATEGORIES: tuple[str, ...] = (
     "microwave",
 )
 """Categories small enough to stand on a table (used by the scene renderer)."""
-
-ANET_NAMES: dict[str, str] = {
-    "storage_furniture": "StorageFurniture",
-    "trash_can": "TrashCan",
-}
-"""3D AffordanceNet spells its classes in CamelCase; these two differ by more than case."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -214,10 +236,10 @@ def category_affordances(category: str) -> list[str]:
 
 def _parts_of(category: str) -> tuple[tuple[str, str], ...]:
     try:
-        return PARTS[category]
+        return SOURCE_PARTS[category]
     except KeyError:
         raise ValueError(
-            f"unknown shape category {category!r}; known: {', '.join(CATEGORIES)}"
+            f"unknown shape category {category!r}; known: {', '.join(SOURCE_CATEGORIES)}"
         ) from None
 
 
