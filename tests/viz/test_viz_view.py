@@ -379,3 +379,61 @@ def test_serve_binds_localhost_only(infer_mcap: Path) -> None:
     assert seen["status"] == "200"
     assert seen["url"].startswith(f"http://127.0.0.1:{web}/")
     assert seen["other_interface"] in ("refused", "no other interface")
+
+
+@pytest.mark.parametrize("layout", ["realsense-ros1", "sdk-bag"])
+def test_view_output_of_the_real_convert_pipeline(tmp_path: Path, layout: str) -> None:
+    """A recording written by io.writers, converted by pipeline.convert_recording, then viewed."""
+    from viz_rrd_helpers import read_rrd
+
+    from afford_logs.io.writers import write_recording
+    from afford_logs.pipeline import convert_recording
+    from afford_logs.types import DepthFrame
+
+    T_color_depth = np.linalg.inv(T_DEPTH_COLOR)
+    frames = [
+        DepthFrame(
+            index=i,
+            topic="",
+            frame_id=DEPTH_FRAME,
+            stamp_ns=1_000_000_000 + i * 33_333_333,
+            log_time_ns=i * 33_333_333,
+            depth_m=_depth(i).astype(np.float32) / 1000.0,
+            intrinsics=INTR,
+            color=np.full((H, W, 3), (200, 40, 40), np.uint8),
+            color_intrinsics=INTR,
+            T_color_depth=T_color_depth,
+        )
+        for i in range(3)
+    ]
+    rec = tmp_path / "rec.bag"
+    write_recording(rec, layout=layout, frames=frames, progress=False)
+    mcap = tmp_path / "rec.mcap"
+    convert_recording(src=rec, dst=mcap, progress=False)
+    out = tmp_path / "rec.rrd"
+    summary = view_recording(src=mcap, save=out, progress=False)
+    assert summary["frames"] == 3 and summary["kind"] == "convert"
+    rrd = read_rrd(out)
+    assert rrd["/world/cloud"]["frames"] == [0, 1, 2]
+    assert rrd["/world/camera/depth/image"]["frames"] == [0, 1, 2]
+    assert rrd["/world/camera/color/image"]["frames"] == [0, 1, 2]
+    # depth read back in metres: the box at 0.8 m and the floor at 1.2 m
+    positions = np.asarray(rrd["/world/cloud"]["Points3D:positions"][0])
+    assert len(positions) == W * H - 1
+    assert sorted(np.unique(np.round(positions[:, 2], 3))) == [0.8, 1.2]
+    # colour camera placed by the recording's extrinsics, 15 mm to the right
+    (translation,) = rrd["/world/camera/color"]["Transform3D:translation"]
+    assert translation[0] == pytest.approx([0.015, 0.0, 0.0], abs=1e-5)
+    colors = np.asarray(rrd["/world/cloud"]["Points3D:colors"][0], np.uint32)
+    assert np.all(colors[colors != (150 << 24 | 150 << 16 | 150 << 8 | 255)] >> 24 == 200)
+
+
+def test_rerun_reads_the_mcap_directly(infer_mcap: Path, tmp_path: Path) -> None:
+    """`rerun file.mcap` works without afford-logs: Rerun's own MCAP importer converts it."""
+    from viz_rrd_helpers import read_rrd, rerun_cli
+
+    out = tmp_path / "direct.rrd"
+    proc = rerun_cli("mcap", "convert", str(infer_mcap), "-o", str(out))
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    entities = read_rrd(out)
+    assert {"/afford/points", "/afford/frame", "/camera/depth/image_rect_raw"} <= set(entities)
