@@ -13,6 +13,9 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "info": ("cli.info", "info", "Show a recording's layout, streams, intrinsics and times."),
     "convert": ("cli.convert", "convert", "Convert a recording to MCAP point clouds (Foxglove, Rerun)."),
     "view": ("cli.view", "view", "Show an infer or convert output MCAP in Rerun (.rrd, viewer, web)."),
+    "train": ("cli.train", "train", "Train the part teacher, the student (KD, TPC) or the OpenAD baseline."),
+    "eval": ("cli.eval", "eval_cmd", "OpenAD metrics (mIoU, Acc, mAcc) of a checkpoint on a split."),
+    "predict": ("cli.predict", "predict", "Label every point of one object cloud (.ply/.pcd/.npy)."),
 }
 
 
