@@ -303,7 +303,7 @@ def train(
             sums["loss"] += loss.item()
             step += 1
             seen_steps += 1
-            bar.set_postfix(loss=f"{sums['loss'] / (seen_steps + 1):.4f}")
+            bar.set_postfix(loss=f"{sums['loss'] / seen_steps:.4f}")
             if max_steps is not None and step >= max_steps:
                 break
         bar.close()

@@ -1,0 +1,76 @@
+"""Run the affordance model on one object point cloud file and write per-point answers.
+
+Any number of points at any scale: the cloud is sampled to 2048 points by farthest point
+sampling, normalised as in training (centroid, unit sphere), scored for the query labels, and
+every input point gets the scores of its nearest sampled point. Output by suffix: ``.npz``
+(``label_ids`` (N,), ``scores`` (N, L), ``labels`` (L,), in input order) or ``.ply`` (the
+points coloured by label, with ``label_id`` and ``score`` per vertex).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from afford_logs.errors import OutputError
+from afford_logs.labels import color_of, parse_labels
+
+OUTPUT_SUFFIXES: tuple[str, ...] = (".npz", ".ply")
+
+
+def predict_cloud_file(
+    *,
+    src: str | Path,
+    out: str | Path,
+    labels: str | Sequence[str] = "grasp, contain, cut, none",
+    model: str | Path | None = None,
+    device: str = "cpu",
+    clip_checkpoint: str | Path | None = None,
+    force: bool = False,
+) -> dict[str, Any]:
+    """Predict affordances for every point of ``src`` and write ``out``; return a summary.
+
+    The summary has ``points`` (N), ``labels`` and ``shares`` (fraction of points per label).
+    """
+    from afford_logs.geometry.cloud_io import read_cloud, write_colored_ply
+    from afford_logs.geometry.normalize import normalize_points
+    from afford_logs.geometry.sample import NUM_POINTS, farthest_point_sample, propagate_to_points
+    from afford_logs.io.atomic import atomic_output
+    from afford_logs.model.predictor import load_predictor
+
+    src, out = Path(src), Path(out)
+    if out.suffix.lower() not in OUTPUT_SUFFIXES:
+        raise OutputError(f"output {out.name}: use a .npz or .ply file name")
+    query = parse_labels(labels)
+    points = read_cloud(src)  # (N, 3)
+    predictor = load_predictor(model, device=device, clip_checkpoint=clip_checkpoint)
+    idx = farthest_point_sample(points, NUM_POINTS)  # (2048,), repeats rows when N < 2048
+    sampled = points[idx]
+    normalised, _, _ = normalize_points(sampled)
+    probs = predictor.predict(normalised[None], query)[0]  # (2048, L)
+    scores = propagate_to_points(points, sampled, probs).astype(np.float32)  # (N, L)
+    label_ids = scores.argmax(axis=1).astype(np.int64)
+    with atomic_output(out, force=force, inputs=[src]) as tmp:
+        with open(tmp, "wb") as fh:
+            if out.suffix.lower() == ".npz":
+                np.savez(fh, label_ids=label_ids, scores=scores, labels=np.array(query))
+            else:
+                palette = np.array([color_of(lab, i) for i, lab in enumerate(query)], np.uint8)
+                write_colored_ply(
+                    fh,
+                    points,
+                    palette[label_ids],
+                    label_ids=label_ids,
+                    scores=scores[np.arange(len(points)), label_ids],
+                )
+    counts = np.bincount(label_ids, minlength=len(query))
+    return {
+        "src": src.name,
+        "out": str(out),
+        "points": int(len(points)),
+        "labels": query,
+        "shares": {lab: float(c) / len(points) for lab, c in zip(query, counts, strict=True)},
+    }
