@@ -435,12 +435,19 @@ class Recording:
         gts: dict[str, deque[tuple[int, ImageMsg]]] = {}
         pending: dict[str, tuple[int, int, str, bytes]] = {}
         counts: dict[str, int] = {}
-        for topic, msgtype, t_ns, raw in self._c.messages(sorted(wanted), start=start, stop=stop):
+        # start is applied here, not in the container, so frame indices count from the first frame
+        for topic, msgtype, t_ns, raw in self._c.messages(sorted(wanted), stop=stop):
+            if start is not None and t_ns < start - COLOR_PAIR_MAX_NS:
+                if topic in ctx:
+                    counts[topic] = counts.get(topic, 0) + 1
+                continue
             if topic in ctx:
                 if topic in pending:
                     yield self._make_frame(pending.pop(topic), ctx[topic], colors, gts)
                 index = counts.get(topic, 0)
                 counts[topic] = index + 1
+                if start is not None and t_ns < start:
+                    continue
                 if index % stride == 0:
                     pending[topic] = (index, t_ns, msgtype, bytes(raw))
                 continue
