@@ -1,0 +1,734 @@
+"""Synthetic RealSense recordings: a tabletop scene rendered by ray casting, with ground truth.
+
+A scene is a room (floor, four walls), a table (top and legs) and K shapes from
+:mod:`afford_logs.data.shapes` standing on the table top without overlap. A camera moves on a
+smooth arc around the objects, 0.6-1.4 m away and looking down at them, like a wrist or head
+camera of a robot. Each frame is rendered with open3d's :class:`RaycastingScene` as a D435 would
+see it: z-depth of the left imager in metres (D435-like intrinsics), the colour image of the RGB
+camera through realistic depth-to-colour extrinsics, and per-pixel ground truth (object id 1..K,
+0 for table/floor/walls, and the affordance class id of the hit part).
+
+Noise (``SceneConfig.noise``) follows the stereo sensor: depth error with a standard deviation
+growing with the square of the depth, millimetre quantisation, the invalid band on the left of
+foreground objects where the right imager cannot see the background, holes at depth
+discontinuities and at grazing angles, a few random dropouts, and the 0.2-6 m range.
+
+World frame: z up, the table top centred on x = y = 0. Camera frames are optical (x right,
+y down, z forward).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from afford_logs.data.shapes import CATEGORIES, TABLETOP_CATEGORIES, ShapeMesh, make_shape
+from afford_logs.errors import AffordLogsError, OutputError
+from afford_logs.labels import NONE_ID
+from afford_logs.types import DepthFrame, GroundTruth, Intrinsics
+
+LAYOUTS: tuple[str, ...] = ("realsense-ros1", "realsense-ros2", "sdk-bag", "sdk-bag-249", "sdk-db3")
+"""The layout names :func:`synth_recording` writes (see :mod:`afford_logs.io.writers`)."""
+
+FPS = 30
+DEPTH_FRAME_ID = "camera_depth_optical_frame"
+COLOR_FRAME_ID = "camera_color_optical_frame"
+DEPTH_TOPIC = "/camera/depth/image_rect_raw"
+
+# A D435 at 640x480 (values of the kind a unit reports). The depth stream is the left imager.
+DEPTH_INTRINSICS_640 = Intrinsics(
+    width=640, height=480, fx=388.2, fy=388.2, cx=321.4, cy=238.6, distortion=(0.0,) * 5
+)
+COLOR_INTRINSICS_640 = Intrinsics(
+    width=640, height=480, fx=613.4, fy=613.6, cx=322.3, cy=241.5, distortion=(0.0,) * 5
+)
+STEREO_BASELINE_M = 0.050  # left to right imager, along +x of the depth optical frame
+# rs2 depth-to-colour extrinsics: p_color = R p_depth + t; the RGB camera sits ~15 mm to the
+# left (-x) of the left imager, rotated by a fraction of a degree.
+T_COLOR_DEPTH_ROTVEC = (0.0011, -0.0023, 0.0007)
+T_COLOR_DEPTH_T = (0.01475, 0.00012, 0.00031)
+
+MIN_RANGE_M = 0.2
+MAX_RANGE_M = 6.0
+NOISE_K_PER_M = 0.0015  # sigma_z = k z^2: 1.5 mm at 1 m, 6 mm at 2 m
+FLOOR_SIZE_M = 12.0
+WALL_HEIGHT_M = 2.6
+PLACEMENT_MARGIN_M = 0.06  # free space between object footprints (keeps clusters apart)
+STAMP_BASE_NS = 1_765_500_000_000_000_000  # device global time (host-epoch mapped), ~Dec 2025
+
+# Materials of the background geometry (object triangles carry their own colours).
+_OBJECT, _WOOD, _FLOOR, _WALL, _METAL = range(5)
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    """Everything that decides a synthetic recording; the same config renders the same frames."""
+
+    frames: int = 30
+    objects: int = 3
+    seed: int = 0
+    width: int = 640
+    height: int = 480
+    noise: bool = True
+    categories: tuple[str, ...] = TABLETOP_CATEGORIES
+
+
+@dataclass(frozen=True, eq=False)
+class PlacedObject:
+    """One shape of the scene: ``T_world_object`` (4, 4) puts its z = 0 base on the table top."""
+
+    object_id: int
+    shape: ShapeMesh
+    T_world_object: NDArray[np.float64]
+
+
+@dataclass(frozen=True, eq=False)
+class RenderedFrame:
+    """A rendered frame plus what only a renderer knows.
+
+    ``depth_clean_m`` (H, W) float32 noise-free z-depth (0 where nothing is hit in range);
+    ``T_world_depth`` (4, 4) pose of the depth optical frame in the world.
+    """
+
+    frame: DepthFrame
+    depth_clean_m: NDArray[np.float32]
+    T_world_depth: NDArray[np.float64]
+
+
+def scaled_intrinsics(base: Intrinsics, *, width: int, height: int) -> Intrinsics:
+    """Return ``base`` (a 640x480 stream) rescaled to another resolution."""
+    sx, sy = width / base.width, height / base.height
+    return Intrinsics(
+        width=width,
+        height=height,
+        fx=base.fx * sx,
+        fy=base.fy * sy,
+        cx=(base.cx + 0.5) * sx - 0.5,
+        cy=(base.cy + 0.5) * sy - 0.5,
+        distortion_model=base.distortion_model,
+        distortion=base.distortion,
+    )
+
+
+def color_depth_extrinsics() -> NDArray[np.float64]:
+    """Return ``T_color_depth`` (4, 4): depth optical frame -> colour optical frame."""
+    T = np.eye(4)
+    T[:3, :3] = _rotvec_to_matrix(np.asarray(T_COLOR_DEPTH_ROTVEC))
+    T[:3, 3] = T_COLOR_DEPTH_T
+    return T
+
+
+def _rotvec_to_matrix(rv: NDArray[np.float64]) -> NDArray[np.float64]:
+    angle = float(np.linalg.norm(rv))
+    if angle < 1e-12:
+        return np.eye(3)
+    kx, ky, kz = rv / angle
+    Kx = np.array([[0.0, -kz, ky], [kz, 0.0, -kx], [-ky, kx, 0.0]])
+    return np.eye(3) + np.sin(angle) * Kx + (1.0 - np.cos(angle)) * (Kx @ Kx)
+
+
+def _rot_z(yaw: float) -> NDArray[np.float64]:
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _pixel_rays(intr: Intrinsics) -> NDArray[np.float32]:
+    """Return (H*W, 3) ray directions through pixel centres with z = 1 (so t_hit = z-depth)."""
+    u, v = np.meshgrid(
+        np.arange(intr.width, dtype=np.float64), np.arange(intr.height, dtype=np.float64)
+    )
+    dirs = np.stack(
+        [(u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy, np.ones_like(u)], axis=-1
+    ).reshape(-1, 3)
+    return dirs.astype(np.float32)
+
+
+def _look_at(
+    eye: NDArray[np.float64], target: NDArray[np.float64], roll: float
+) -> NDArray[np.float64]:
+    """Return T_world_camera (4, 4) of an optical frame at ``eye`` looking at ``target``."""
+    z = target - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, np.array([0.0, 0.0, 1.0]))
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    R = np.stack([x, y, z], axis=1) @ _rot_z(roll)  # roll about the optical axis
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = eye
+    return T
+
+
+def _box(
+    size: tuple[float, float, float], center: tuple[float, float, float]
+) -> tuple[NDArray[np.float64], NDArray[np.int32]]:
+    """Return vertices (8, 3) and outward-wound triangles (12, 3) of an axis-aligned box."""
+    corners = np.array(
+        [[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)], dtype=np.float64
+    )
+    vertices = (corners - 0.5) * np.asarray(size) + np.asarray(center)
+    tris = np.array(
+        [[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+         [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]],
+        dtype=np.int32,
+    )  # fmt: skip
+    return vertices, tris
+
+
+def _footprint(shape: ShapeMesh, yaw: float, xy: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Return the (4, 2) corners of the shape's rotated xy bounding rectangle at ``xy``."""
+    lo, hi = shape.vertices[:, :2].min(axis=0), shape.vertices[:, :2].max(axis=0)
+    rect = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
+    return rect @ _rot_z(yaw)[:2, :2].T + xy
+
+
+def _rects_overlap(a: NDArray[np.float64], b: NDArray[np.float64], margin: float) -> bool:
+    """Separating-axis test of two convex quads (4, 2), with a clearance of ``margin``."""
+    for quad in (a, b):
+        edges = np.roll(quad, -1, axis=0) - quad
+        axes = np.stack([-edges[:, 1], edges[:, 0]], axis=1)
+        axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+        pa, pb = a @ axes.T, b @ axes.T  # (4, 4): corner x axis
+        if np.any(
+            (pa.max(axis=0) + margin < pb.min(axis=0)) | (pb.max(axis=0) + margin < pa.min(axis=0))
+        ):
+            return False
+    return True
+
+
+class Scene:
+    """A built tabletop scene: meshes, a ray-casting scene, a camera trajectory, a renderer.
+
+    Build with :func:`build_scene`; :meth:`render` gives frame ``i`` (deterministic per config).
+    """
+
+    def __init__(self, cfg: SceneConfig) -> None:
+        import open3d as o3d
+
+        _check_config(cfg)
+        self.cfg = cfg
+        rng = np.random.default_rng([cfg.seed, 0x5CE7E])
+        self.depth_intrinsics = scaled_intrinsics(
+            DEPTH_INTRINSICS_640, width=cfg.width, height=cfg.height
+        )
+        self.color_intrinsics = scaled_intrinsics(
+            COLOR_INTRINSICS_640, width=cfg.width, height=cfg.height
+        )
+        self.T_color_depth = color_depth_extrinsics()
+        self._T_depth_color = np.linalg.inv(self.T_color_depth)
+
+        replace = cfg.objects > len(cfg.categories)
+        categories = rng.choice(np.array(cfg.categories), size=cfg.objects, replace=replace)
+        shapes = [make_shape(str(c), rng) for c in categories]
+        self.table_size, self.table_height = self._make_table(rng, shapes)
+        self.objects = self._place_objects(rng, shapes)
+        self._light = (np.array([0.35, -0.25, 1.0]) / np.linalg.norm([0.35, -0.25, 1.0])).astype(
+            np.float32
+        )
+
+        # One ray-casting scene with every mesh; per geometry id: object id, material, and the
+        # offset of its triangles in the flat per-triangle affordance / colour tables.
+        self._raycaster = o3d.t.geometry.RaycastingScene()
+        gid_object: list[int] = []
+        gid_material: list[int] = []
+        tri_aff: list[NDArray[np.uint8]] = []
+        tri_rgb: list[NDArray[np.float32]] = []
+        for vertices, triangles, material in self._background_meshes(rng):
+            self._add_mesh(vertices, triangles)
+            gid_object.append(0)
+            gid_material.append(material)
+            tri_aff.append(np.full(len(triangles), NONE_ID, np.uint8))
+            tri_rgb.append(np.zeros((len(triangles), 3), np.float32))
+        for obj in self.objects:
+            v = obj.shape.vertices @ obj.T_world_object[:3, :3].T + obj.T_world_object[:3, 3]
+            self._add_mesh(v, obj.shape.triangles)
+            gid_object.append(obj.object_id)
+            gid_material.append(_OBJECT)
+            part_aff = np.asarray(obj.shape.part_affordance, np.uint8)
+            tri_aff.append(part_aff[obj.shape.triangle_part])
+            tri_rgb.append(_part_colors(len(obj.shape.part_names), rng)[obj.shape.triangle_part])
+        # Index len(gids) stands for "no hit": background, none, one extra table entry.
+        self._gid_object = np.array(gid_object + [0], np.uint16)
+        self._gid_material = np.array(gid_material + [-1], np.int64)
+        self._gid_offset = np.cumsum([0] + [len(a) for a in tri_aff]).astype(np.int64)
+        self._tri_aff = np.concatenate(tri_aff + [np.array([NONE_ID], np.uint8)])
+        self._tri_rgb = np.concatenate(tri_rgb + [np.zeros((1, 3), np.float32)])
+
+        self._depth_inv_norm = 1.0 / np.linalg.norm(_pixel_rays(self.depth_intrinsics), axis=1)
+        self._color_inv_norm = 1.0 / np.linalg.norm(_pixel_rays(self.color_intrinsics), axis=1)
+        self._columns = np.arange(cfg.width, dtype=np.float32)[None, :]
+        self.poses = self._make_trajectory(rng)  # (F, 4, 4) T_world_depth
+        self._stamps_ns = self._make_stamps(rng)
+
+    # scene content -----------------------------------------------------------------------
+
+    def _add_mesh(self, vertices: NDArray[np.float64], triangles: NDArray[np.int32]) -> None:
+        import open3d as o3d
+
+        self._raycaster.add_triangles(
+            o3d.core.Tensor(np.ascontiguousarray(vertices, np.float32)),
+            o3d.core.Tensor(np.ascontiguousarray(triangles, np.uint32)),
+        )
+
+    def _make_table(
+        self, rng: np.random.Generator, shapes: list[ShapeMesh]
+    ) -> tuple[tuple[float, float], float]:
+        """Pick a table that holds ``shapes`` with room to spare (at least 2.5x their area)."""
+        size = np.array([rng.uniform(1.0, 1.5), rng.uniform(0.7, 0.9)])
+        dims = np.array([s.extent[:2] for s in shapes]) + PLACEMENT_MARGIN_M  # (K, 2)
+        need = 2.5 * float(np.prod(dims, axis=1).sum())
+        size *= max(1.0, np.sqrt(need / float(np.prod(size))), (dims.max() + 0.15) / size.min())
+        return (float(size[0]), float(size[1])), float(rng.uniform(0.70, 0.78))
+
+    def _place_objects(
+        self, rng: np.random.Generator, shapes: list[ShapeMesh]
+    ) -> tuple[PlacedObject, ...]:
+        """Put the shapes on the table top, largest first, each as close to the others as fits.
+
+        Footprints are the rotated xy bounding rectangles, kept PLACEMENT_MARGIN_M apart.
+        """
+        half = np.array(self.table_size) / 2 - 0.03
+        order = np.argsort([-np.prod(s.extent[:2]) for s in shapes], kind="stable")
+        poses: dict[int, NDArray[np.float64]] = {}
+        rects: list[NDArray[np.float64]] = []
+        for k in order:
+            shape = shapes[k]
+            anchor = np.mean([r.mean(axis=0) for r in rects], axis=0) if rects else np.zeros(2)
+            best: tuple[float, float, NDArray[np.float64], NDArray[np.float64]] | None = None
+            for _ in range(256):
+                yaw = rng.uniform(-np.pi, np.pi)
+                xy = rng.uniform(-1, 1, 2) * half
+                rect = _footprint(shape, yaw, xy)
+                if np.any(np.abs(rect) > half):
+                    continue
+                if any(_rects_overlap(rect, other, PLACEMENT_MARGIN_M) for other in rects):
+                    continue
+                dist = float(np.linalg.norm(xy - anchor))
+                if best is None or dist < best[0]:
+                    best = (dist, yaw, xy, rect)
+            if best is None:
+                raise AffordLogsError(
+                    f"cannot place {len(shapes)} objects on the table without overlap "
+                    f"(placed {len(rects)}): ask for fewer objects"
+                )
+            _, yaw, xy, rect = best
+            T = np.eye(4)
+            T[:3, :3] = _rot_z(yaw)
+            T[:3, 3] = (xy[0], xy[1], self.table_height)
+            poses[int(k)] = T
+            rects.append(rect)
+        return tuple(
+            PlacedObject(object_id=k + 1, shape=shape, T_world_object=poses[k])
+            for k, shape in enumerate(shapes)
+        )
+
+    def _background_meshes(
+        self, rng: np.random.Generator
+    ) -> Iterator[tuple[NDArray[np.float64], NDArray[np.int32], int]]:
+        (sx, sy), h = self.table_size, self.table_height
+        top = 0.03
+        yield (*_box((sx, sy, top), (0.0, 0.0, h - top / 2)), _WOOD)
+        leg = 0.05
+        lx, ly = sx / 2 - 0.06, sy / 2 - 0.06
+        for ix, iy in ((-1, -1), (-1, 1), (1, -1), (1, 1)):
+            yield (*_box((leg, leg, h - top), (ix * lx, iy * ly, (h - top) / 2)), _METAL)
+        # Room: the table stands somewhere in a 4-6 m room, at least 1.9 m from each wall.
+        room = rng.uniform(4.0, 6.0, 2)
+        centre = rng.uniform(-1, 1, 2) * (room / 2 - 1.9)
+        yield (*_box((FLOOR_SIZE_M, FLOOR_SIZE_M, 0.02), (centre[0], centre[1], -0.01)), _FLOOR)
+        t = 0.05
+        for axis in (0, 1):
+            for side in (-1, 1):
+                c = [centre[0], centre[1], WALL_HEIGHT_M / 2]
+                c[axis] += side * (room[axis] / 2 + t / 2)
+                size = [room[0] + 2 * t, room[1] + 2 * t, WALL_HEIGHT_M]
+                size[axis] = t
+                yield (*_box((size[0], size[1], size[2]), (c[0], c[1], c[2])), _WALL)
+
+    # camera ------------------------------------------------------------------------------
+
+    def _make_trajectory(self, rng: np.random.Generator) -> NDArray[np.float64]:
+        """Pick a smooth arc on which frame 0 sees every object; (F, 4, 4) T_world_depth."""
+        best: tuple[float, NDArray[np.float64]] | None = None
+        for _ in range(40):
+            poses = self._sample_trajectory(rng)
+            score = self._visibility_score(poses)
+            if best is None or score > best[0]:
+                best = (score, poses)
+            if score >= 1.0:
+                break
+        assert best is not None
+        return best[1]
+
+    def _sample_trajectory(self, rng: np.random.Generator) -> NDArray[np.float64]:
+        centers = np.array([o.T_world_object[:3, 3] for o in self.objects])
+        target0 = np.array([*centers[:, :2].mean(axis=0), self.table_height + 0.06])
+        t = np.arange(self.cfg.frames) / FPS
+        two_pi = 2 * np.pi
+
+        def wave(amplitude: float, period_lo: float, period_hi: float) -> NDArray[np.float64]:
+            return amplitude * np.sin(
+                two_pi * t / rng.uniform(period_lo, period_hi) + rng.uniform(0, two_pi)
+            )
+
+        azimuth = rng.uniform(0, two_pi) + wave(rng.uniform(0.35, 0.8), 9.0, 16.0)
+        elevation = rng.uniform(np.radians(32), np.radians(55)) + wave(np.radians(6), 7.0, 12.0)
+        distance = np.clip(
+            rng.uniform(0.75, 1.15) + wave(rng.uniform(0.05, 0.18), 6.0, 11.0), 0.6, 1.4
+        )
+        roll = rng.uniform(-0.05, 0.05) + wave(0.03, 5.0, 9.0)
+        targets = target0 + np.stack(
+            [wave(0.03, 6.0, 10.0), wave(0.03, 6.0, 10.0), wave(0.015, 5.0, 8.0)], 1
+        )
+        eyes = targets + distance[:, None] * np.stack(
+            [
+                np.cos(elevation) * np.cos(azimuth),
+                np.cos(elevation) * np.sin(azimuth),
+                np.sin(elevation),
+            ],
+            1,
+        )
+        return np.stack([_look_at(e, g, r) for e, g, r in zip(eyes, targets, roll, strict=True)])
+
+    def _visibility_score(self, poses: NDArray[np.float64]) -> float:
+        """1.0 when every object fills >= 0.1 % of frame 0 and no camera is in the geometry."""
+        import open3d as o3d
+
+        eyes = poses[:, :3, 3].astype(np.float32)
+        if float(self._raycaster.compute_distance(o3d.core.Tensor(eyes)).numpy().min()) < 0.25:
+            return -1.0
+        small = scaled_intrinsics(
+            self.depth_intrinsics, width=self.cfg.width // 4, height=self.cfg.height // 4
+        )
+        _, gid, _, _, _ = self._cast(poses[0], small)
+        counts = np.bincount(
+            self._gid_object[np.minimum(gid, len(self._gid_object) - 1)],
+            minlength=len(self.objects) + 1,
+        )
+        frac = counts[1:] / (small.width * small.height)
+        return float(min(1.0, frac.min() / 0.001))
+
+    def _make_stamps(self, rng: np.random.Generator) -> NDArray[np.int64]:
+        """Header stamps of a device clock: an epoch-like start, a few ppm of drift, us steps."""
+        start = STAMP_BASE_NS + int(rng.integers(0, 10**12)) * 1000
+        period = 1e9 / FPS * (1.0 + rng.uniform(-30e-6, 30e-6))
+        return (
+            start + np.round(np.arange(self.cfg.frames) * period / 1000.0).astype(np.int64) * 1000
+        )
+
+    # rendering ---------------------------------------------------------------------------
+
+    def _cast(
+        self, T_world_cam: NDArray[np.float64], intr: Intrinsics
+    ) -> tuple[
+        NDArray[np.float32],
+        NDArray[np.int64],
+        NDArray[np.int64],
+        NDArray[np.float32],
+        NDArray[np.float32],
+    ]:
+        """Cast one ray per pixel; return t_hit, geometry, triangle, normal, ray direction.
+
+        Directions (N, 3) are in the world frame with z = 1 in the camera frame, so ``t_hit``
+        is the z-depth; normals are in the world frame. A miss gets the background geometry
+        index ``len(self._gid_object) - 1`` and triangle 0, so lookups need no masking.
+        """
+        import open3d as o3d
+
+        # open3d puts pixel centres at u + 0.5; ROS / RealSense intrinsics at u.
+        K = intr.K()
+        K[0, 2] += 0.5
+        K[1, 2] += 0.5
+        rays = o3d.t.geometry.RaycastingScene.create_rays_pinhole(
+            o3d.core.Tensor(K), o3d.core.Tensor(np.linalg.inv(T_world_cam)), intr.width, intr.height
+        )
+        hit = self._raycaster.cast_rays(rays)
+        gid = hit["geometry_ids"].numpy().reshape(-1).astype(np.int64)
+        miss = gid == o3d.t.geometry.RaycastingScene.INVALID_ID
+        gid[miss] = len(self._gid_object) - 1
+        prim = hit["primitive_ids"].numpy().reshape(-1).astype(np.int64)
+        prim[miss] = 0
+        normals = hit["primitive_normals"].numpy().reshape(-1, 3)
+        dirs = rays.numpy().reshape(-1, 6)[:, 3:]
+        return hit["t_hit"].numpy().reshape(-1), gid, prim, normals, dirs
+
+    def render(self, index: int) -> RenderedFrame:
+        """Render frame ``index``: depth (noisy per config), colour, ground truth."""
+        cfg, intr = self.cfg, self.depth_intrinsics
+        if not 0 <= index < cfg.frames:
+            raise IndexError(f"frame {index} out of range 0..{cfg.frames - 1}")
+        T_world_depth = self.poses[index]
+        t_hit, gid, prim, normals, dirs = self._cast(T_world_depth, intr)
+        in_range = (t_hit >= MIN_RANGE_M) & (t_hit <= MAX_RANGE_M)
+        clean = np.where(in_range, t_hit, np.float32(0)).reshape(intr.height, intr.width)
+        if cfg.noise:
+            rng = np.random.default_rng([cfg.seed, 0xF7A3E, index])
+            cos_incidence = np.abs(np.einsum("ij,ij->i", normals, dirs)) * self._depth_inv_norm
+            depth = self._noisy_depth(clean, cos_incidence.reshape(clean.shape), rng)
+        else:
+            depth = clean.copy()
+        valid = depth.ravel() > 0
+        object_ids = np.where(valid, self._gid_object[gid], np.uint16(0))
+        affordance_ids = np.where(
+            valid, self._tri_aff[self._gid_offset[gid] + prim], np.uint8(NONE_ID)
+        )
+        color = self._render_color(T_world_depth @ self._T_depth_color, index)
+        frame = DepthFrame(
+            index=index,
+            topic=DEPTH_TOPIC,
+            frame_id=DEPTH_FRAME_ID,
+            stamp_ns=int(self._stamps_ns[index]),
+            log_time_ns=round(index * 1e9 / FPS),
+            depth_m=depth,
+            intrinsics=intr,
+            depth_scale=0.001,
+            color=color,
+            color_intrinsics=self.color_intrinsics,
+            color_frame_id=COLOR_FRAME_ID,
+            T_color_depth=self.T_color_depth.copy(),
+            ground_truth=GroundTruth(
+                object_ids=object_ids.reshape(intr.height, intr.width),
+                affordance_ids=affordance_ids.reshape(intr.height, intr.width),
+            ),
+        )
+        return RenderedFrame(frame=frame, depth_clean_m=clean, T_world_depth=T_world_depth.copy())
+
+    def _noisy_depth(
+        self,
+        clean: NDArray[np.float32],
+        cos_incidence: NDArray[np.float32],
+        rng: np.random.Generator,
+    ) -> NDArray[np.float32]:
+        """Apply the stereo sensor's errors to a clean z-depth image (H, W).
+
+        ``cos_incidence`` (H, W): |cos| of the angle between each pixel's ray and the surface.
+        """
+        h, w = clean.shape
+        valid = clean > 0
+        z = np.where(valid, clean, np.float32(np.inf))
+        # Right-imager occlusion: pixel u is hidden when a pixel to its right lands at or left
+        # of it in the right image (u' - d' <= u - d, d = fx B / z): the band left of objects.
+        fb = np.float32(self.depth_intrinsics.fx * STEREO_BASELINE_M)
+        right_u = np.where(valid, self._columns - fb / z, np.float32(np.inf))
+        suffix_min = np.minimum.accumulate(right_u[:, ::-1], axis=1)[:, ::-1]
+        holes = np.zeros((h, w), bool)
+        holes[:, :-1] = suffix_min[:, 1:] < right_u[:, :-1] - 0.5
+        # Depth discontinuities: the matcher fails next to a jump of more than 3 %.
+        u = rng.random((h, w), dtype=np.float32)
+        dz_x = np.abs(np.diff(clean, axis=1)) > 0.03 * np.minimum(z[:, 1:], z[:, :-1]) + 0.005
+        dz_y = np.abs(np.diff(clean, axis=0)) > 0.03 * np.minimum(z[1:], z[:-1]) + 0.005
+        jump = np.zeros((h, w), bool)
+        jump[:, 1:] |= dz_x
+        jump[:, :-1] |= dz_x
+        jump[1:] |= dz_y
+        jump[:-1] |= dz_y
+        holes |= jump & (u < 0.6)
+        # Grazing angles: little projector texture survives below ~6 degrees of incidence.
+        holes |= (cos_incidence < 0.1) & (u < 0.8)
+        holes |= u > 0.997  # random dropouts
+        sigma = np.float32(NOISE_K_PER_M) * clean * clean
+        noisy = clean + sigma * rng.standard_normal((h, w), dtype=np.float32)
+        noisy = np.round(noisy * np.float32(1000.0)) * np.float32(0.001)  # the 1 mm depth unit
+        keep = valid & ~holes & (noisy >= MIN_RANGE_M) & (noisy <= MAX_RANGE_M)
+        return np.where(keep, noisy, np.float32(0))
+
+    def _render_color(self, T_world_color: NDArray[np.float64], index: int) -> NDArray[np.uint8]:
+        """Shade the colour camera's view: Lambert + ambient over per-part / material colours."""
+        ci = self.color_intrinsics
+        t_hit, gid, prim, n, dirs = self._cast(T_world_color, ci)
+        base = self._tri_rgb[self._gid_offset[gid] + prim]  # (N, 3) objects; background below
+        material = self._gid_material[gid]
+        for kind, rgb in (
+            (_WALL, (0.86, 0.85, 0.80)),
+            (_METAL, (0.25, 0.25, 0.27)),
+            (-1, (0.8, 0.82, 0.86)),
+        ):
+            base[material == kind] = rgb
+        eye = T_world_color[:3, 3].astype(np.float32)
+        for kind in (_WOOD, _FLOOR):
+            rows = np.flatnonzero(material == kind)
+            x = eye[0] + dirs[rows, 0] * t_hit[rows]  # world x, y of the hit points
+            y = eye[1] + dirs[rows, 1] * t_hit[rows]
+            if kind == _WOOD:
+                grain = 0.5 + 0.5 * np.sin(2 * np.pi * (x * 40.0 + 1.5 * np.sin(y * 7.0 + 5.0 * x)))
+                base[rows] = np.array([0.58, 0.40, 0.24], np.float32) * (
+                    0.85 + 0.15 * grain[:, None]
+                )
+            else:
+                checker = (np.floor(x * 2.0) + np.floor(y * 2.0)) % 2
+                base[rows] = np.array([0.52, 0.50, 0.47], np.float32) * (
+                    0.9 + 0.1 * checker[:, None]
+                )
+        # Two-sided Lambert from a ceiling light plus a weak headlight, so no face is black.
+        n_dot_view = np.einsum("ij,ij->i", n, dirs) * self._color_inv_norm  # < 0: faces us
+        n_dot_light = np.einsum("ij,j->i", n, self._light) * -np.sign(n_dot_view)
+        shade = 0.30 + 0.55 * np.clip(n_dot_light, 0, None) + 0.15 * np.abs(n_dot_view)
+        shade[material < 0] = 1.0
+        rgb = base * (shade * np.float32(255.0))[:, None]
+        if self.cfg.noise:
+            rng = np.random.default_rng([self.cfg.seed, 0xC0102, index])
+            rgb += rng.integers(-3, 4, rgb.shape, dtype=np.int8)
+        return np.clip(rgb, 0, 255).astype(np.uint8).reshape(ci.height, ci.width, 3)
+
+    # checks for tests and tools ---------------------------------------------------------
+
+    def hit_points_world(self, index: int) -> NDArray[np.float32]:
+        """Return the ray-cast hit point (H*W, 3) of every depth pixel of frame ``index``.
+
+        World frame, row-major pixel order, NaN where no surface is hit within range.
+        """
+        T = self.poses[index]
+        t_hit, _, _, _, dirs = self._cast(T, self.depth_intrinsics)
+        points = T[:3, 3].astype(np.float32) + dirs * t_hit[:, None]
+        points[~((t_hit >= MIN_RANGE_M) & (t_hit <= MAX_RANGE_M))] = np.nan
+        return points
+
+    def color_object_ids(self, index: int) -> NDArray[np.uint16]:
+        """Return the object id (H, W) the colour camera sees at each pixel of frame ``index``."""
+        ci = self.color_intrinsics
+        _, gid, _, _, _ = self._cast(self.poses[index] @ self._T_depth_color, ci)
+        return self._gid_object[gid].reshape(ci.height, ci.width)
+
+    def surface_distance(self, points_world: NDArray[np.float32]) -> NDArray[np.float32]:
+        """Return the distance (N,) of world points to the nearest surface of the scene."""
+        import open3d as o3d
+
+        pts = o3d.core.Tensor(np.ascontiguousarray(points_world, np.float32))
+        return self._raycaster.compute_distance(pts).numpy()  # type: ignore[no-any-return]
+
+    def summary(self) -> dict[str, Any]:
+        """Return a JSON-able description: objects (id, category, position), table, frames."""
+        return {
+            "frames": self.cfg.frames,
+            "seed": self.cfg.seed,
+            "noise": self.cfg.noise,
+            "resolution": [self.cfg.width, self.cfg.height],
+            "table": {"size_m": list(self.table_size), "height_m": self.table_height},
+            "objects": [
+                {
+                    "id": o.object_id,
+                    "category": o.shape.category,
+                    "position_m": [round(float(c), 4) for c in o.T_world_object[:3, 3]],
+                }
+                for o in self.objects
+            ],
+        }
+
+
+def _part_colors(n: int, rng: np.random.Generator) -> NDArray[np.float32]:
+    """Return (n, 3) colours in 0-1: one hue per object, parts varied in shade and hue."""
+    hue = rng.uniform(0, 1)
+    out = np.empty((n, 3), np.float32)
+    for i in range(n):
+        h = (hue + 0.09 * i + rng.uniform(-0.02, 0.02)) % 1.0
+        s = rng.uniform(0.45, 0.85)
+        v = rng.uniform(0.55, 0.95) if i == 0 else rng.uniform(0.3, 0.9)
+        out[i] = _hsv_to_rgb(h, s, v)
+    return out
+
+
+def _hsv_to_rgb(h: float, s: float, v: float) -> tuple[float, float, float]:
+    i = int(h * 6) % 6
+    f = h * 6 - int(h * 6)
+    p, q, t = v * (1 - s), v * (1 - f * s), v * (1 - (1 - f) * s)
+    return [(v, t, p), (q, v, p), (p, v, t), (p, q, v), (t, p, v), (v, p, q)][i]
+
+
+def _check_config(cfg: SceneConfig) -> None:
+    if cfg.frames < 1:
+        raise AffordLogsError(f"frames must be at least 1, got {cfg.frames}")
+    if not 1 <= cfg.objects <= 12:
+        raise AffordLogsError(f"objects must be between 1 and 12, got {cfg.objects}")
+    if cfg.width < 64 or cfg.height < 48:
+        raise AffordLogsError(f"resolution {cfg.width}x{cfg.height} too small: use at least 64x48")
+    if not cfg.categories:
+        raise AffordLogsError("no categories given: pass at least one shape category")
+    unknown = sorted(set(cfg.categories) - set(CATEGORIES))
+    if unknown:
+        raise AffordLogsError(
+            f"unknown shape categories {unknown}: choose from {', '.join(CATEGORIES)}"
+        )
+
+
+def build_scene(cfg: SceneConfig) -> Scene:
+    """Build the scene of ``cfg``: table, placed objects, room, camera trajectory."""
+    return Scene(cfg)
+
+
+def render_frames(cfg: SceneConfig) -> Iterator[DepthFrame]:
+    """Yield the ``cfg.frames`` depth frames of the scene of ``cfg`` (with colour and ground truth)."""
+    scene = build_scene(cfg)
+    for i in range(cfg.frames):
+        yield scene.render(i).frame
+
+
+class _FrameStream:
+    """The frames of a scene as a sized iterable (progress bars know the total), timed."""
+
+    def __init__(self, scene: Scene) -> None:
+        self.scene = scene
+        self.render_s = 0.0
+
+    def __len__(self) -> int:
+        return self.scene.cfg.frames
+
+    def __iter__(self) -> Iterator[DepthFrame]:
+        for i in range(self.scene.cfg.frames):
+            t0 = time.perf_counter()
+            frame = self.scene.render(i).frame
+            self.render_s += time.perf_counter() - t0
+            yield frame
+
+
+def synth_recording(
+    out: str | Path,
+    *,
+    layout: str,
+    frames: int,
+    objects: int,
+    seed: int,
+    noise: bool = True,
+    progress: bool = True,
+    width: int = 640,
+    height: int = 480,
+    force: bool = False,
+) -> dict[str, Any]:
+    """Render a synthetic tabletop recording and write it in a RealSense ``layout``.
+
+    The container follows ``out``'s extension where the layout allows several (``.bag``;
+    ``.db3``, ``.mcap`` or none = a rosbag2 folder for realsense-ros2), see
+    :func:`afford_logs.io.writers.write_recording`; the ground truth goes on its
+    ``afford_gt`` topics. Returns a JSON-able summary: path, layout, frames, objects
+    (id, category, position), table, seconds, milliseconds of rendering per frame.
+
+    Raises:
+        AffordLogsError: bad scene parameters. OutputError: bad layout or extension, or
+        ``out`` exists and ``force`` is not set.
+    """
+    from afford_logs.io.writers import write_recording
+
+    if layout not in LAYOUTS:
+        raise OutputError(f"unknown layout {layout!r}: choose one of {', '.join(LAYOUTS)}")
+    out = Path(out)
+    if (out.exists() or out.is_symlink()) and not force:
+        raise OutputError(f"{out} exists: pass --force to overwrite it or choose another name")
+    cfg = SceneConfig(
+        frames=frames, objects=objects, seed=seed, width=width, height=height, noise=noise
+    )
+    t_start = time.perf_counter()
+    stream = _FrameStream(build_scene(cfg))
+    write_recording(out, layout=layout, frames=stream, progress=progress, force=force)
+    summary = stream.scene.summary()
+    summary.update(
+        path=str(out),
+        layout=layout,
+        seconds=round(time.perf_counter() - t_start, 3),
+        render_ms_per_frame=round(1000.0 * stream.render_s / cfg.frames, 2),
+    )
+    return summary

@@ -1,0 +1,98 @@
+"""``afford-logs synth recording``: a synthetic RealSense recording with ground truth."""
+
+from __future__ import annotations
+
+import re
+
+import click
+
+from afford_logs.data.scenes import LAYOUTS, synth_recording
+from cli.common import handle_errors
+
+
+def _parse_size(ctx: click.Context, param: click.Parameter, value: str) -> tuple[int, int]:
+    match = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", value)
+    if not match:
+        raise click.BadParameter(f"{value!r} is not WIDTHxHEIGHT, for example 640x480")
+    return int(match.group(1)), int(match.group(2))
+
+
+@click.command("recording")
+@click.argument("out", type=click.Path(dir_okay=True, writable=True))
+@click.option(
+    "--layout",
+    type=click.Choice(LAYOUTS),
+    default="realsense-ros1",
+    show_default=True,
+    help="Topic layout to write, as the real tool would (realsense-ros ROS 1 / ROS 2, "
+    "SDK v3 bag before / since 2.49, SDK 2.58 .db3).",
+)
+@click.option(
+    "--frames", type=click.IntRange(1), default=90, show_default=True, help="Frames at 30 fps."
+)
+@click.option(
+    "--objects",
+    type=click.IntRange(1, 12),
+    default=3,
+    show_default=True,
+    help="Shapes on the table.",
+)
+@click.option(
+    "--seed", type=int, default=0, show_default=True, help="Scene, camera path and noise."
+)
+@click.option(
+    "--noise/--no-noise", default=True, show_default=True, help="D435-like depth noise and holes."
+)
+@click.option(
+    "--size",
+    default="640x480",
+    show_default=True,
+    callback=_parse_size,
+    help="Depth and colour resolution WIDTHxHEIGHT (intrinsics scale with it).",
+)
+@click.option("--force", is_flag=True, help="Overwrite OUT if it exists.")
+@handle_errors
+def recording(
+    out: str,
+    layout: str,
+    frames: int,
+    objects: int,
+    seed: int,
+    noise: bool,
+    size: tuple[int, int],
+    force: bool,
+) -> None:
+    """Render a tabletop scene into a RealSense-style recording OUT with ground truth.
+
+    A table with OBJECTS procedural shapes on it, seen by a D435-like camera moving on a
+    smooth arc 0.6-1.4 m away: ray-cast depth (16-bit mm, noise growing with depth squared,
+    holes at edges), shaded colour through realistic depth-to-colour extrinsics, and per-pixel
+    object ids and affordance ids on extra topics (<ns>/afford_gt/object_ids and
+    <ns>/afford_gt/affordance_ids), so `afford-logs eval-recording` needs nothing else.
+
+    OUT's extension picks the container: .bag for realsense-ros1 and the sdk-bag layouts;
+    .db3, .mcap or none (a rosbag2 folder) for realsense-ros2; .db3 for sdk-db3.
+
+    \b
+    Example:
+      afford-logs synth recording table.bag --layout sdk-bag --frames 100 --objects 3
+    """
+    width, height = size
+    summary = synth_recording(
+        out,
+        layout=layout,
+        frames=frames,
+        objects=objects,
+        seed=seed,
+        noise=noise,
+        progress=True,
+        width=width,
+        height=height,
+        force=force,
+    )
+    names = ", ".join(o["category"] for o in summary["objects"])
+    click.echo(
+        f"wrote {summary['path']}: {layout}, {summary['frames']} frames {width}x{height}, "
+        f"{len(summary['objects'])} objects ({names}), {summary['seconds']:.1f} s "
+        f"({summary['render_ms_per_frame']:.0f} ms/frame rendering)"
+    )
