@@ -28,17 +28,22 @@ class LocalizeConfig:
     ``crop_box`` is ``((xmin, ymin, zmin), (xmax, ymax, zmax))`` in the camera frame.
     A plane is removed only when it holds at least ``min_plane_fraction`` of the voxels, and up
     to ``max_planes`` planes are removed (a room corner has a floor and two walls); everything
-    within ``plane_dist_m + plane_noise_per_m2 * z**2`` of a plane or beyond it goes.
+    within the plane's noise band (``plane_band_sigmas`` times the depth noise measured on the
+    plane, sigma = k z**2, at least ``plane_min_band_m``; k = ``plane_noise_per_m2`` when the
+    plane has too few points to measure) or beyond it goes.
     ``cluster_min_voxels`` well above the count of a line of voxels keeps the streaks of
     "flying pixels" between a foreground edge and the wall behind it from bridging clusters.
     """
 
     voxel_m: float = 0.01
     plane_dist_m: float = 0.015
+    plane_min_band_m: float = 0.004
+    plane_band_sigmas: float = 3.5
     plane_noise_per_m2: float = 0.01
     plane_iterations: int = 300
     min_plane_fraction: float = 0.15
-    max_planes: int = 3
+    max_planes: int = 5
+    min_structure_extent_m: float = 0.8
     cluster_eps_m: float = 0.03
     cluster_min_voxels: int = 12
     min_points: int = 200
@@ -66,13 +71,18 @@ def voxelize(
 
 
 def _fit_plane(
-    voxels: NDArray[np.float32], config: LocalizeConfig, *, first: bool
+    voxels: NDArray[np.float32],
+    config: LocalizeConfig,
+    *,
+    removed: list[NDArray[np.float64]],
 ) -> NDArray[np.float64] | None:
     """RANSAC plane (a, b, c, d), normal towards the camera, or None when it is no structure.
 
     A plane is structure (table, floor, wall) when it holds ``min_plane_fraction`` of the
-    voxels and, after the first one, when it is larger than any object may be
-    (``max_extent_m``): a big flat face of an object is not removed.
+    voxels and, after the first one, when its largest connected patch spans more than
+    ``min_structure_extent_m``: a flat face of an object is not removed, nor a plane that
+    merely cuts through several objects. The RANSAC model is refined by least squares on its
+    inliers.
     """
     import open3d as o3d
 
@@ -80,20 +90,56 @@ def _fit_plane(
         return None
     o3d.utility.random.seed(config.seed)
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(voxels.astype(np.float64)))
-    model, inliers = pcd.segment_plane(
+    _, inliers = pcd.segment_plane(
         distance_threshold=config.plane_dist_m, ransac_n=3, num_iterations=config.plane_iterations
     )
     if len(inliers) < config.min_plane_fraction * len(voxels):
         return None
-    if not first:
-        on_plane = voxels[np.asarray(inliers, np.int64)]
-        if float((on_plane.max(axis=0) - on_plane.min(axis=0)).max()) <= config.max_extent_m:
-            return None
-    plane = np.asarray(model, np.float64)
-    plane /= np.linalg.norm(plane[:3])
+    on_plane = voxels[np.asarray(inliers, np.int64)].astype(np.float64)
+    # RANSAC's 3-point model can be tilted by a fraction of a degree (a centimetre over a
+    # table): refit by least squares, re-select inliers, a few rounds.
+    for _ in range(3):
+        centre = on_plane.mean(axis=0)
+        normal = np.linalg.svd(on_plane - centre, full_matrices=False)[2][2]
+        plane = np.r_[normal, -normal @ centre]
+        near = np.abs(voxels @ normal + plane[3]) < config.plane_dist_m / 2
+        if near.sum() < 3:
+            break
+        on_plane = voxels[near].astype(np.float64)
     if plane[3] < 0:  # signed distance of the camera (origin) is d: make it positive
         plane = -plane
-    return plane
+    if removed and _largest_patch_extent(on_plane, config) <= config.min_structure_extent_m:
+        return None
+    return plane  # type: ignore[no-any-return]
+
+
+def _largest_patch_extent(on_plane: NDArray[np.float64], config: LocalizeConfig) -> float:
+    """Return the largest side of the box of the biggest connected patch of plane voxels."""
+    import open3d as o3d
+
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(on_plane))
+    labels = np.asarray(pcd.cluster_dbscan(eps=2.5 * config.voxel_m, min_points=4), np.int64)
+    if labels.size == 0 or labels.max() < 0:
+        return 0.0
+    patch = on_plane[labels == np.bincount(labels[labels >= 0]).argmax()]
+    return float((patch.max(axis=0) - patch.min(axis=0)).max())
+
+
+def _noise_band(
+    points: NDArray[np.float32], dist: NDArray[np.float64], config: LocalizeConfig
+) -> NDArray[np.float64]:
+    """Per-point thickness of the plane to remove: its measured noise, growing with z**2.
+
+    Stereo depth noise is sigma = k z**2; k is estimated robustly (MAD) from the points near
+    the plane, and the band is ``plane_band_sigmas`` sigma, at least ``plane_min_band_m``.
+    """
+    z2 = points[:, 2].astype(np.float64) ** 2
+    near = np.abs(dist) < config.plane_dist_m
+    if near.sum() < 100:
+        k = config.plane_noise_per_m2
+    else:
+        k = 1.4826 * float(np.median(np.abs(dist[near]) / z2[near]))
+    return np.maximum(config.plane_min_band_m, config.plane_band_sigmas * k * z2)
 
 
 def _signed_distance(
@@ -123,16 +169,26 @@ def localize_objects(
 
     voxel_keep = np.ones(len(voxels), bool)
     point_keep = np.ones(len(sub), bool)
-    # Depth noise of a stereo camera grows with z**2: widen the removal band with it.
-    margin_vox = cfg.plane_dist_m + cfg.plane_noise_per_m2 * voxels[:, 2] ** 2
-    margin_pts = cfg.plane_dist_m + cfg.plane_noise_per_m2 * sub[:, 2] ** 2
-    for i in range(cfg.max_planes):
-        plane = _fit_plane(voxels[voxel_keep], cfg, first=i == 0)
+    removed: list[NDArray[np.float64]] = []
+    for _ in range(cfg.max_planes):
+        plane = _fit_plane(voxels[voxel_keep], cfg, removed=removed)
         if plane is None:
             break
-        # Drop the plane and all that lies beyond it (floor seen past a table edge, the inside of a wall).
-        voxel_keep &= _signed_distance(voxels, plane) > margin_vox
-        point_keep &= _signed_distance(sub, plane) > margin_pts
+        # The support plane (the first, and any parallel to it: a table top above the floor)
+        # goes with all beyond it (floor past the table edge, table legs); other structure
+        # (walls) only with its noise band, since objects may stand in front of or behind it.
+        support = not removed or abs(float(plane[:3] @ removed[0][:3])) > np.cos(np.radians(10))
+        removed.append(plane)
+        dist_pts = _signed_distance(sub, plane)
+        band_pts = _noise_band(sub, dist_pts, cfg)
+        dist_vox = _signed_distance(voxels, plane)
+        band_vox = _noise_band(voxels, dist_vox, cfg)
+        if support:
+            point_keep &= dist_pts > band_pts
+            voxel_keep &= dist_vox > band_vox
+        else:
+            point_keep &= np.abs(dist_pts) > band_pts
+            voxel_keep &= np.abs(dist_vox) > band_vox
     kept_voxels = np.flatnonzero(voxel_keep)
     if kept_voxels.size < cfg.cluster_min_voxels:
         return []

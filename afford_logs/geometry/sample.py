@@ -12,13 +12,19 @@ import numpy as np
 from numpy.typing import NDArray
 
 NUM_POINTS = 2048
+FPS_PREFIX = 512  # centres of the model's first level (afford_logs.model.sampling)
 
 
-def farthest_point_sample(points: NDArray[np.float32], n: int = NUM_POINTS) -> NDArray[np.int64]:
+def farthest_point_sample(
+    points: NDArray[np.float32], n: int = NUM_POINTS, *, ordered_prefix: int = FPS_PREFIX
+) -> NDArray[np.int64]:
     """Return ``n`` row indices of ``points`` (N, 3) chosen by farthest point sampling.
 
-    When N < n every row is taken once and the list is padded by repeating rows from the
-    start (the model needs exactly ``n`` points). Raises ValueError on an empty set.
+    The first ``ordered_prefix`` indices come in greedy FPS selection order (every prefix of
+    them is itself an FPS sample), which is the order the model's first level takes its
+    centres from: pass ``fps_sorted=True`` to ``Predictor.predict``. When N < n every row is
+    taken once, in FPS order, and the list is padded by repeating it from the start (the model
+    needs exactly ``n`` points). Raises ValueError on an empty set.
     """
     import fpsample
 
@@ -27,10 +33,25 @@ def farthest_point_sample(points: NDArray[np.float32], n: int = NUM_POINTS) -> N
     if count == 0:
         raise ValueError("farthest_point_sample needs at least one point")
     if count <= n:
-        return np.arange(n, dtype=np.int64) % count
+        order = _fps_order(pts, count)
+        return np.resize(order, n)
     height = 5 if count < 20_000 else 7
-    idx = fpsample.bucket_fps_kdline_sampling(pts, n, h=height, start_idx=0)
-    return np.asarray(idx, np.int64)
+    idx = np.asarray(fpsample.bucket_fps_kdline_sampling(pts, n, h=height, start_idx=0), np.int64)
+    return idx[_fps_order(pts[idx], ordered_prefix)]
+
+
+def _fps_order(points: NDArray[np.float32], prefix: int) -> NDArray[np.int64]:
+    """Return a permutation of the rows whose first ``prefix`` rows are a greedy FPS order."""
+    import fpsample
+
+    count = len(points)
+    prefix = min(prefix, count)
+    if prefix <= 1:
+        return np.arange(count, dtype=np.int64)
+    first = np.asarray(fpsample.fps_sampling(points, prefix, start_idx=0), np.int64)
+    rest = np.ones(count, bool)
+    rest[first] = False
+    return np.concatenate([first, np.flatnonzero(rest)])
 
 
 def normalize_sample(

@@ -67,3 +67,16 @@ def test_propagation_gives_each_point_its_nearest_sample() -> None:
     assert propagate_to_points(pts, sampled, scores).shape == (20_000, 4)
     with pytest.raises(ValueError):
         propagate_to_points(pts, sampled, values[:10])
+
+
+@pytest.mark.parametrize("count", [700, 5000])
+def test_fps_prefix_is_in_greedy_selection_order(count: int) -> None:
+    """Every prefix of the first 512 indices is an FPS sample (what the model's levels take)."""
+    pts = np.random.default_rng(4).uniform(-1, 1, (count, 3)).astype(np.float32)
+    idx = farthest_point_sample(pts, 2048)
+    chosen = pts[idx]
+    pool = chosen if count >= 2048 else pts
+    for k in (1, 2, 10, 100, 511):
+        d_prefix = np.linalg.norm(pool[:, None] - chosen[None, :k], axis=2).min(axis=1)
+        # point k is (one of) the farthest from the first k
+        assert np.isclose(np.linalg.norm(chosen[k] - chosen[:k], axis=1).min(), d_prefix.max())
