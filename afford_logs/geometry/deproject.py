@@ -82,16 +82,36 @@ def colorize(
     (identity when None). Points outside the colour image get ``fill``.
     """
     pts = np.asarray(points, dtype=np.float32)
+    x, y, z = pts[:, 0], pts[:, 1], pts[:, 2]
     if T_color_depth is not None:
+        # nine scaled adds instead of a (N, 3) @ (3, 3) matmul: BLAS is slow (and threads)
+        # for an inner dimension of 3
         T = np.asarray(T_color_depth, dtype=np.float32)
-        pts = pts @ T[:3, :3].T + T[:3, 3]
-    u, v, ok = project(pts, color_intrinsics)
+        x, y, z = (
+            T[i, 0] * pts[:, 0] + T[i, 1] * pts[:, 1] + T[i, 2] * pts[:, 2] + T[i, 3]
+            for i in range(3)
+        )
     h, w = color.shape[:2]
+    ok = z > 1e-6
+    inv_z = np.divide(1.0, z, out=np.zeros_like(z), where=ok)
+    # floor(x + 0.5): nearest pixel; float32 throughout (300k points per 640x480 frame)
+    u = np.floor(
+        x * inv_z * np.float32(color_intrinsics.fx) + np.float32(color_intrinsics.cx + 0.5)
+    )
+    v = np.floor(
+        y * inv_z * np.float32(color_intrinsics.fy) + np.float32(color_intrinsics.cy + 0.5)
+    )
+    # a colour image whose size differs from its camera_info: clip to what exists
+    ok &= (
+        (u >= 0)
+        & (u < min(w, color_intrinsics.width))
+        & (v >= 0)
+        & (v < min(h, color_intrinsics.height))
+    )
+    flat = v.astype(np.int64) * w + u.astype(np.int64)
     out = np.empty((len(pts), 3), dtype=np.uint8)
     out[:] = fill
-    # a colour image whose size differs from its camera_info: clip to what exists
-    ok &= (u < w) & (v < h)
-    out[ok] = color[v[ok], u[ok], :3]
+    out[ok] = np.take(np.ascontiguousarray(color[:, :, :3]).reshape(-1, 3), flat[ok], axis=0)
     return out
 
 

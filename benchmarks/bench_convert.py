@@ -1,0 +1,98 @@
+"""Benchmark ``afford-logs convert`` against ``rosbags-convert`` on the same recording.
+
+Builds a 300-frame 640x480 synthetic realsense-ros1 recording (depth, colour, camera_info,
+extrinsics, ground truth; frames rendered by :mod:`afford_logs.data.scenes`, a few distinct
+views cycled so that rendering does not dominate), then times, in this run and on this input:
+
+- ``afford-logs convert IN.bag -o OUT.mcap``: every message carried to ROS 2 plus one coloured
+  PointCloud2 per frame (deprojection, colour lookup, packing, zstd MCAP);
+- ``rosbags-convert --src IN.bag --dst DIR``: the ROS 1 -> rosbag2 container conversion
+  (byte-level re-serialisation, no point clouds).
+
+Both run as command-line processes, start-up included. Prints frames per second and the ratio
+of the two wall times.
+
+    python benchmarks/bench_convert.py [--frames 300] [--distinct 10]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from itertools import cycle, islice
+from pathlib import Path
+
+
+def build_recording(path: Path, *, frames: int, distinct: int) -> float:
+    """Write the synthetic recording; return the seconds it took."""
+    from afford_logs.data.scenes import SceneConfig, render_frames
+    from afford_logs.io.writers import write_recording
+
+    t0 = time.perf_counter()
+    base = list(render_frames(SceneConfig(frames=distinct, objects=3, seed=0)))
+
+    def stream():
+        for i, f in enumerate(islice(cycle(base), frames)):
+            yield dataclasses.replace(
+                f,
+                index=i,
+                stamp_ns=base[0].stamp_ns + i * 33_333_333,
+                log_time_ns=i * 33_333_333,
+            )
+
+    write_recording(path, layout="realsense-ros1", frames=stream(), progress=False)
+    return time.perf_counter() - t0
+
+
+def timed(cmd: list[str]) -> float:
+    t0 = time.perf_counter()
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    return time.perf_counter() - t0
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=300)
+    parser.add_argument("--distinct", type=int, default=10, help="distinct rendered views, cycled")
+    args = parser.parse_args()
+    bindir = Path(sys.executable).parent
+    afford, rosbags = bindir / "afford-logs", bindir / "rosbags-convert"
+    for exe in (afford, rosbags):
+        if not exe.exists():
+            sys.exit(f"{exe.name} not found beside {sys.executable}")
+    with tempfile.TemporaryDirectory(prefix="bench_convert_") as tmp:
+        src = Path(tmp) / "synthetic_640x480.bag"
+        build_s = build_recording(src, frames=args.frames, distinct=args.distinct)
+        size_mb = src.stat().st_size / 1e6
+        ours_dst, theirs_dst = Path(tmp) / "out.mcap", Path(tmp) / "rosbag2_out"
+        ours = timed([str(afford), "convert", str(src), "-o", str(ours_dst), "--quiet"])
+        theirs = timed([str(rosbags), "--src", str(src), "--dst", str(theirs_dst)])
+        from afford_logs.io.bags import open_recording
+
+        with open_recording(ours_dst) as rec:
+            clouds = next(t.count for t in rec.topics if t.topic.endswith("/depth/points"))
+        out_mb = ours_dst.stat().st_size / 1e6
+        theirs_mb = sum(p.stat().st_size for p in theirs_dst.rglob("*") if p.is_file()) / 1e6
+        shutil.rmtree(theirs_dst, ignore_errors=True)
+    frames = args.frames
+    print(
+        f"input: {frames} frames 640x480 realsense-ros1 .bag, {size_mb:.0f} MB (built in {build_s:.1f} s)"
+    )
+    print(
+        f"afford-logs convert : {ours:7.2f} s  {frames / ours:6.1f} frames/s  "
+        f"({clouds} coloured PointCloud2 + all messages, {out_mb:.0f} MB MCAP)"
+    )
+    print(
+        f"rosbags-convert     : {theirs:7.2f} s  {frames / theirs:6.1f} frames/s  "
+        f"(container only, {theirs_mb:.0f} MB rosbag2)"
+    )
+    print(f"ratio afford-logs / rosbags-convert wall time: {ours / theirs:.2f}")
+
+
+if __name__ == "__main__":
+    main()
