@@ -64,6 +64,10 @@ STAMP_BASE_NS = 1_765_500_000_000_000_000  # device global time (host-epoch mapp
 
 # Materials of the background geometry (object triangles carry their own colours).
 _OBJECT, _WOOD, _FLOOR, _WALL, _METAL = range(5)
+_MATERIAL_RGB = np.array(
+    [[0, 0, 0], [0.58, 0.40, 0.24], [0.52, 0.50, 0.47], [0.86, 0.85, 0.80], [0.25, 0.25, 0.27]],
+    np.float32,
+)
 
 
 @dataclass(frozen=True)
@@ -101,9 +105,15 @@ class RenderedFrame:
     T_world_depth: NDArray[np.float64]
 
 
-def scaled_intrinsics(base: Intrinsics, *, width: int, height: int) -> Intrinsics:
-    """Return ``base`` (a 640x480 stream) rescaled to another resolution."""
-    sx, sy = width / base.width, height / base.height
+def scaled_intrinsics(
+    base: Intrinsics, *, width: int, height: int, scale: float | None = None
+) -> Intrinsics:
+    """Return ``base`` rescaled to a ``width`` x ``height`` image.
+
+    The scale is width / base.width and height / base.height unless ``scale`` is given (a
+    grid of 2x2 blocks is ``scale=0.5``, its last block may hang over an odd edge).
+    """
+    sx, sy = (scale, scale) if scale else (width / base.width, height / base.height)
     return Intrinsics(
         width=width,
         height=height,
@@ -136,6 +146,27 @@ def _rotvec_to_matrix(rv: NDArray[np.float64]) -> NDArray[np.float64]:
 def _rot_z(yaw: float) -> NDArray[np.float64]:
     c, s = np.cos(yaw), np.sin(yaw)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _upsample2(img: NDArray[np.float32]) -> NDArray[np.float32]:
+    """Bilinearly upsample an (h, w, C) image to (2h, 2w, C), pixel centres aligned."""
+
+    def along(a: NDArray[np.float32], axis: int) -> NDArray[np.float32]:
+        shape = list(a.shape)
+        shape[axis] *= 2
+        out = np.empty(shape, a.dtype)
+        src, dst = np.moveaxis(a, axis, 0), np.moveaxis(out, axis, 0)
+        quarter = 0.25 * src
+        even, odd = dst[0::2], dst[1::2]  # full-res pixel 2j sits at j - 1/4, 2j + 1 at j + 1/4
+        np.multiply(src, 0.75, out=even)
+        odd[...] = even
+        even[1:] += quarter[:-1]
+        even[0] += quarter[0]
+        odd[:-1] += quarter[1:]
+        odd[-1] += quarter[-1]
+        return out
+
+    return along(along(img, 0), 1)
 
 
 def _pixel_rays(intr: Intrinsics) -> NDArray[np.float32]:
@@ -244,7 +275,7 @@ class Scene:
             gid_object.append(0)
             gid_material.append(material)
             tri_aff.append(np.full(len(triangles), NONE_ID, np.uint8))
-            tri_rgb.append(np.zeros((len(triangles), 3), np.float32))
+            tri_rgb.append(np.tile(_MATERIAL_RGB[material], (len(triangles), 1)))
         for obj in self.objects:
             v = obj.shape.vertices @ obj.T_world_object[:3, :3].T + obj.T_world_object[:3, 3]
             self._add_mesh(v, obj.shape.triangles)
@@ -258,10 +289,14 @@ class Scene:
         self._gid_material = np.array(gid_material + [-1], np.int64)
         self._gid_offset = np.cumsum([0] + [len(a) for a in tri_aff]).astype(np.int64)
         self._tri_aff = np.concatenate(tri_aff + [np.array([NONE_ID], np.uint8)])
-        self._tri_rgb = np.concatenate(tri_rgb + [np.zeros((1, 3), np.float32)])
+        self._tri_rgb = np.concatenate(tri_rgb + [np.array([[0.8, 0.82, 0.86]], np.float32)])
 
         self._depth_inv_norm = 1.0 / np.linalg.norm(_pixel_rays(self.depth_intrinsics), axis=1)
-        self._color_inv_norm = 1.0 / np.linalg.norm(_pixel_rays(self.color_intrinsics), axis=1)
+        ci = self.color_intrinsics
+        self._color_half = scaled_intrinsics(
+            ci, width=(ci.width + 1) // 2, height=(ci.height + 1) // 2, scale=0.5
+        )
+        self._color_inv_norm = 1.0 / np.linalg.norm(_pixel_rays(self._color_half), axis=1)
         self._columns = np.arange(cfg.width, dtype=np.float32)[None, :]
         self.poses = self._make_trajectory(rng)  # (F, 4, 4) T_world_depth
         self._stamps_ns = self._make_stamps(rng)
@@ -428,8 +463,8 @@ class Scene:
         self, T_world_cam: NDArray[np.float64], intr: Intrinsics
     ) -> tuple[
         NDArray[np.float32],
-        NDArray[np.int64],
-        NDArray[np.int64],
+        NDArray[np.uint32],
+        NDArray[np.uint32],
         NDArray[np.float32],
         NDArray[np.float32],
     ]:
@@ -449,10 +484,10 @@ class Scene:
             o3d.core.Tensor(K), o3d.core.Tensor(np.linalg.inv(T_world_cam)), intr.width, intr.height
         )
         hit = self._raycaster.cast_rays(rays)
-        gid = hit["geometry_ids"].numpy().reshape(-1).astype(np.int64)
+        gid = hit["geometry_ids"].numpy().reshape(-1)  # uint32
         miss = gid == o3d.t.geometry.RaycastingScene.INVALID_ID
         gid[miss] = len(self._gid_object) - 1
-        prim = hit["primitive_ids"].numpy().reshape(-1).astype(np.int64)
+        prim = hit["primitive_ids"].numpy().reshape(-1)
         prim[miss] = 0
         normals = hit["primitive_normals"].numpy().reshape(-1, 3)
         dirs = rays.numpy().reshape(-1, 6)[:, 3:]
@@ -539,42 +574,40 @@ class Scene:
         return np.where(keep, noisy, np.float32(0))
 
     def _render_color(self, T_world_color: NDArray[np.float64], index: int) -> NDArray[np.uint8]:
-        """Shade the colour camera's view: Lambert + ambient over per-part / material colours."""
+        """Shade the colour camera's view: Lambert + ambient over per-part / material colours.
+
+        Cast at half resolution and upsampled bilinearly (a real colour stream is no sharper
+        after demosaicing and compression); this halves the cost of a frame.
+        """
         ci = self.color_intrinsics
-        t_hit, gid, prim, n, dirs = self._cast(T_world_color, ci)
-        base = self._tri_rgb[self._gid_offset[gid] + prim]  # (N, 3) objects; background below
+        half = self._color_half
+        t_hit, gid, prim, n, dirs = self._cast(T_world_color, half)
+        base = self._tri_rgb[self._gid_offset[gid] + prim]  # (N, 3)
         material = self._gid_material[gid]
-        for kind, rgb in (
-            (_WALL, (0.86, 0.85, 0.80)),
-            (_METAL, (0.25, 0.25, 0.27)),
-            (-1, (0.8, 0.82, 0.86)),
-        ):
-            base[material == kind] = rgb
         eye = T_world_color[:3, 3].astype(np.float32)
         for kind in (_WOOD, _FLOOR):
             rows = np.flatnonzero(material == kind)
             x = eye[0] + dirs[rows, 0] * t_hit[rows]  # world x, y of the hit points
             y = eye[1] + dirs[rows, 1] * t_hit[rows]
             if kind == _WOOD:
-                grain = 0.5 + 0.5 * np.sin(2 * np.pi * (x * 40.0 + 1.5 * np.sin(y * 7.0 + 5.0 * x)))
-                base[rows] = np.array([0.58, 0.40, 0.24], np.float32) * (
-                    0.85 + 0.15 * grain[:, None]
+                pattern = 0.85 + 0.15 * np.sin(
+                    2 * np.pi * (x * 40.0 + 1.5 * np.sin(y * 7.0 + 5.0 * x))
                 )
             else:
-                checker = (np.floor(x * 2.0) + np.floor(y * 2.0)) % 2
-                base[rows] = np.array([0.52, 0.50, 0.47], np.float32) * (
-                    0.9 + 0.1 * checker[:, None]
-                )
+                pattern = 0.9 + 0.1 * ((np.floor(x * 2.0) + np.floor(y * 2.0)) % 2)
+            base[rows] *= pattern[:, None]
         # Two-sided Lambert from a ceiling light plus a weak headlight, so no face is black.
         n_dot_view = np.einsum("ij,ij->i", n, dirs) * self._color_inv_norm  # < 0: faces us
         n_dot_light = np.einsum("ij,j->i", n, self._light) * -np.sign(n_dot_view)
         shade = 0.30 + 0.55 * np.clip(n_dot_light, 0, None) + 0.15 * np.abs(n_dot_view)
         shade[material < 0] = 1.0
-        rgb = base * (shade * np.float32(255.0))[:, None]
+        rgb = _upsample2(
+            (base * (shade * np.float32(255.0))[:, None]).reshape(half.height, half.width, 3)
+        )[: ci.height, : ci.width]
         if self.cfg.noise:
             rng = np.random.default_rng([self.cfg.seed, 0xC0102, index])
             rgb += rng.integers(-3, 4, rgb.shape, dtype=np.int8)
-        return np.clip(rgb, 0, 255).astype(np.uint8).reshape(ci.height, ci.width, 3)
+        return np.clip(rgb, 0, 255).astype(np.uint8)
 
     # checks for tests and tools ---------------------------------------------------------
 

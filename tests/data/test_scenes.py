@@ -306,3 +306,21 @@ def test_cli_synth_recording(tmp_path):
         assert rec.layout == "sdk-bag-249" and len(list(rec.depth_frames())) == 2
     again = CliRunner().invoke(recording, args)
     assert again.exit_code == 1 and "exists" in again.output and "Traceback" not in again.output
+
+
+def test_upsample2_is_bilinear_with_aligned_centres():
+    rng = np.random.default_rng(0)
+    img = rng.random((5, 7, 3)).astype(np.float32)
+    h, w = img.shape[:2]
+    ys = np.clip(np.arange(2 * h) / 2 - 0.25, 0, h - 1)  # full-res pixel u sits at u/2 - 1/4
+    xs = np.clip(np.arange(2 * w) / 2 - 0.25, 0, w - 1)
+    y0, x0 = np.floor(ys).astype(int), np.floor(xs).astype(int)
+    y1, x1 = np.minimum(y0 + 1, h - 1), np.minimum(x0 + 1, w - 1)
+    fy, fx = (ys - y0)[:, None, None], (xs - x0)[None, :, None]
+    expected = (
+        img[y0][:, x0] * (1 - fy) * (1 - fx)
+        + img[y1][:, x0] * fy * (1 - fx)
+        + img[y0][:, x1] * (1 - fy) * fx
+        + img[y1][:, x1] * fy * fx
+    )
+    np.testing.assert_allclose(scenes._upsample2(img), expected, atol=1e-6)
