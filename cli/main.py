@@ -16,6 +16,9 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "train": ("cli.train", "train", "Train the part teacher, the student (KD, TPC) or the OpenAD baseline."),
     "eval": ("cli.eval", "eval_cmd", "OpenAD metrics (mIoU, Acc, mAcc) of a checkpoint on a split."),
     "predict": ("cli.predict", "predict", "Label every point of one object cloud (.ply/.pcd/.npy)."),
+    "infer": ("cli.infer", "infer", "Find objects per frame, predict affordances, write them into MCAP."),
+    "eval-recording": ("cli.eval_recording", "eval_recording", "Object precision/recall and point mIoU of an infer output."),
+    "export": ("cli.export", "export", "Write a recording's object crops as OpenAD pkl records."),
 }
 
 

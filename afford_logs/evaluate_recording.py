@@ -1,0 +1,200 @@
+"""``eval-recording``: score an ``infer`` output of a synthetic recording against its ground truth.
+
+The output MCAP carries the recording's ground-truth images (object id and affordance class
+per depth pixel, see docs/recordings.md) next to ``/afford/points``, whose ``pixel_index``
+field says which depth pixel each predicted point came from. So both sides are sets of pixels:
+
+* Objects: a predicted object matches a ground-truth object when the IoU of their pixel sets
+  is at least ``iou_threshold`` (0.5); each is matched at most once, best IoU first. The
+  ground-truth set of object k is its pixels with valid depth; objects with fewer than
+  ``min_gt_points`` such pixels (a sliver at the image border) are left out. Precision =
+  matched / predicted, recall = matched / ground-truth objects, over all frames.
+* Points: over the matched pairs, the pixels in both sets; the predicted class is the query
+  label of the point mapped to the 19 OpenAD classes (the class name, spaces or underscores
+  alike, or OpenAD's synonym of it); a label that is neither never counts as correct. mIoU is
+  OpenAD's IoU_c = TP_c / (TP_c + FP_c + FN_c) averaged over the classes that occur in the
+  ground truth or the predictions (a recording holds a few classes, not all 19); Acc =
+  correct / all; mAcc = mean over ground-truth classes of TP_c / GT_c.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from afford_logs.errors import RecordingError
+from afford_logs.labels import AFFORDANCES, NUM_CLASSES, SYNONYMS
+
+
+def label_to_class(label: str) -> int:
+    """Return the OpenAD class id of a query label (name or synonym), -1 when it is neither."""
+    key = " ".join(label.strip().lower().replace("_", " ").split())
+    names = [a.replace("_", " ") for a in AFFORDANCES]
+    if key in names:
+        return names.index(key)
+    syn = [s.lower() for s in SYNONYMS]
+    if key in syn:
+        return syn.index(key)
+    return -1
+
+
+def _read_predictions(path: Path) -> dict[int, tuple[Any, dict[str, NDArray[Any]]]]:
+    """Return stamp_ns -> (FrameSummary, point arrays) of every /afford/frame in ``path``."""
+    from afford_logs.io.afford_msgs import (
+        FRAME_MSGTYPE,
+        FRAME_TOPIC,
+        POINTS_MSGTYPE,
+        POINTS_TOPIC,
+        frame_from_msg,
+        points_fields,
+    )
+    from afford_logs.io.mcap_in import pointcloud2_array, read_messages, stamp_ns
+
+    frames: dict[int, Any] = {}
+    clouds: dict[int, Any] = {}
+    for m in read_messages(
+        path, decode={FRAME_MSGTYPE, POINTS_MSGTYPE}, topics=[FRAME_TOPIC, POINTS_TOPIC]
+    ):
+        if m.topic == FRAME_TOPIC:
+            summary = frame_from_msg(m.msg)
+            frames[summary.stamp_ns] = summary
+        else:
+            clouds[stamp_ns(m.msg.header)] = pointcloud2_array(m.msg, topic=POINTS_TOPIC)
+    if not frames:
+        raise RecordingError(
+            f"{path} has no {FRAME_TOPIC} messages: pass an output of `afford-logs infer`"
+        )
+    out = {}
+    for stamp, summary in frames.items():
+        if stamp not in clouds:
+            raise RecordingError(f"{path}: {FRAME_TOPIC} at stamp {stamp} has no {POINTS_TOPIC}")
+        arrays = points_fields(clouds[stamp], summary.label_fields)
+        if "pixel_index" not in arrays:
+            raise RecordingError(f"{path}: {POINTS_TOPIC} has no pixel_index field")
+        out[stamp] = (summary, arrays)
+    return out
+
+
+def evaluate_recording(
+    *, src: str | Path, iou_threshold: float = 0.5, min_gt_points: int = 100
+) -> dict[str, Any]:
+    """Score an infer output of a synthetic recording; see the module docstring.
+
+    Returns {"precision", "recall", "miou", "acc", "macc", "frames", "tp", "fp", "fn",
+    "per_class_iou", "labels", "label_classes"}. Raises RecordingError when ``src`` is not an
+    infer output or carries no ground truth.
+    """
+    from afford_logs.io.bags import open_recording
+
+    path = Path(src)
+    preds = _read_predictions(path)
+    tp = fp = fn = 0
+    confusion = np.zeros((NUM_CLASSES, NUM_CLASSES + 1), np.int64)  # gt x (pred, unknown)
+    frames = 0
+    labels: tuple[str, ...] = ()
+    classes = np.zeros(0, np.int64)
+    with open_recording(path) as rec:
+        for frame in rec.depth_frames():
+            if frame.stamp_ns not in preds:
+                continue  # not processed (--stride, --max-frames)
+            gt = frame.ground_truth
+            if gt is None:
+                raise RecordingError(
+                    f"{path} carries no ground-truth images for {frame.topic}: eval-recording "
+                    "needs the infer output of a synthetic recording (afford-logs synth recording)"
+                )
+            summary, pts = preds[frame.stamp_ns]
+            if summary.labels != labels:
+                labels = summary.labels
+                classes = np.array([label_to_class(lab) for lab in labels], np.int64)
+            frames += 1
+            depth = frame.depth_m.reshape(-1)
+            valid = np.isfinite(depth) & (depth > 0)
+            gt_obj = np.where(valid, gt.object_ids.reshape(-1).astype(np.int64), 0)
+            gt_aff = gt.affordance_ids.reshape(-1).astype(np.int64)
+            gt_sizes = np.bincount(gt_obj)
+            gt_ids = [k for k in range(1, len(gt_sizes)) if gt_sizes[k] >= min_gt_points]
+            pairs = _match(
+                pts["object_id"], pts["pixel_index"], gt_obj, gt_sizes, gt_ids, iou_threshold
+            )
+            pred_ids = np.unique(pts["object_id"])
+            tp += len(pairs)
+            fp += len(pred_ids) - len(pairs)
+            fn += len(gt_ids) - len(pairs)
+            for pred_id, gt_id in pairs:
+                pix = pts["pixel_index"][pts["object_id"] == pred_id]
+                both = gt_obj[pix] == gt_id
+                pred_cls = classes[pts["affordance_id"][pts["object_id"] == pred_id][both]]
+                pred_cls = np.where(pred_cls < 0, NUM_CLASSES, pred_cls)
+                flat = gt_aff[pix[both]] * (NUM_CLASSES + 1) + pred_cls
+                confusion += np.bincount(flat, minlength=confusion.size).reshape(confusion.shape)
+    if frames == 0:
+        raise RecordingError(f"{path}: no /afford/frame matches a depth frame of the recording")
+    return _metrics(confusion, tp=tp, fp=fp, fn=fn, frames=frames, labels=labels, classes=classes)
+
+
+def _match(
+    object_id: NDArray[np.int64],
+    pixel_index: NDArray[np.int64],
+    gt_obj: NDArray[np.int64],
+    gt_sizes: NDArray[np.int64],
+    gt_ids: list[int],
+    threshold: float,
+) -> list[tuple[int, int]]:
+    """Greedy one-to-one matching of predicted to ground-truth objects by pixel IoU."""
+    candidates = []
+    for pred_id in np.unique(object_id):
+        pix = pixel_index[object_id == pred_id]
+        inter = np.bincount(gt_obj[pix], minlength=len(gt_sizes))
+        for k in gt_ids:
+            iou = inter[k] / (len(pix) + gt_sizes[k] - inter[k])
+            if iou >= threshold:
+                candidates.append((float(iou), int(pred_id), k))
+    pairs, used_p, used_g = [], set(), set()
+    for _, p, g in sorted(candidates, reverse=True):
+        if p not in used_p and g not in used_g:
+            pairs.append((p, g))
+            used_p.add(p)
+            used_g.add(g)
+    return pairs
+
+
+def _metrics(
+    confusion: NDArray[np.int64],
+    *,
+    tp: int,
+    fp: int,
+    fn: int,
+    frames: int,
+    labels: tuple[str, ...],
+    classes: NDArray[np.int64],
+) -> dict[str, Any]:
+    hits = np.diag(confusion[:, :NUM_CLASSES]).astype(np.float64)
+    gt_count = confusion.sum(axis=1).astype(np.float64)
+    pred_count = confusion[:, :NUM_CLASSES].sum(axis=0).astype(np.float64)
+    union = gt_count + pred_count - hits
+    present = union > 0
+    iou = np.divide(hits, union, out=np.zeros_like(hits), where=present)
+    total = float(gt_count.sum())
+    in_gt = gt_count > 0
+    return {
+        "precision": tp / (tp + fp) if tp + fp else 0.0,
+        "recall": tp / (tp + fn) if tp + fn else 0.0,
+        "miou": float(iou[present].mean()) if present.any() else 0.0,
+        "acc": float(hits.sum() / total) if total else 0.0,
+        "macc": float((hits[in_gt] / gt_count[in_gt]).mean()) if in_gt.any() else 0.0,
+        "frames": frames,
+        "tp": tp,
+        "fp": fp,
+        "fn": fn,
+        "points": int(total),
+        "per_class_iou": {AFFORDANCES[c]: float(iou[c]) for c in np.flatnonzero(present)},
+        "labels": list(labels),
+        "label_classes": {
+            lab: (AFFORDANCES[c] if c >= 0 else None)
+            for lab, c in zip(labels, classes.tolist(), strict=True)
+        },
+    }

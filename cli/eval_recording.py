@@ -1,0 +1,50 @@
+"""``afford-logs eval-recording OUT.mcap``: object and point scores of an infer output."""
+
+from __future__ import annotations
+
+import json
+
+import click
+
+from cli.common import handle_errors
+
+JSON_KEYS = ("precision", "recall", "miou", "acc", "macc", "frames")
+
+
+@click.command("eval-recording")
+@click.argument("output", type=click.Path(path_type=str))
+@click.option("--json", "as_json", is_flag=True, help="Print " + ", ".join(JSON_KEYS) + " as JSON.")
+@click.option(
+    "--iou",
+    default=0.5,
+    show_default=True,
+    type=click.FloatRange(0, 1, min_open=True),
+    help="Point IoU for a predicted object to match a ground-truth object.",
+)
+@handle_errors
+def eval_recording(output: str, as_json: bool, iou: float) -> None:
+    """Score OUTPUT, an `afford-logs infer` output of a synthetic recording (one made by
+    `afford-logs synth recording`, which carries per-pixel ground truth).
+
+    Objects: precision and recall of predicted clusters matched to ground-truth objects by
+    point IoU >= --iou. Points of matched objects: mIoU, Acc, mAcc against the ground-truth
+    affordance classes (query labels mapped to the 19 OpenAD classes by name or synonym).
+    """
+    from afford_logs.evaluate_recording import evaluate_recording
+
+    res = evaluate_recording(src=output, iou_threshold=iou)
+    if as_json:
+        click.echo(json.dumps({k: res[k] for k in JSON_KEYS}))
+        return
+    click.echo(
+        f"frames {res['frames']}  objects: precision {res['precision']:.3f}  "
+        f"recall {res['recall']:.3f}  (matched {res['tp']}, false {res['fp']}, missed {res['fn']})"
+    )
+    click.echo(
+        f"points of matched objects ({res['points']}): mIoU {100 * res['miou']:.2f}  "
+        f"Acc {100 * res['acc']:.2f}  mAcc {100 * res['macc']:.2f}"
+    )
+    mapped = ", ".join(f"{k} -> {v or 'no class'}" for k, v in res["label_classes"].items())
+    click.echo(f"labels: {mapped}")
+    for name, value in res["per_class_iou"].items():
+        click.echo(f"  IoU {name:<12}{100 * value:6.2f}")
