@@ -205,7 +205,8 @@ class Recording:
             vals = [float(v) for v in intrinsics]
             if len(vals) != 4:
                 raise RecordingError("--intrinsics takes four numbers: fx,fy,cx,cy")
-            self._intrinsics_override = Intrinsics(0, 0, *vals)
+            fx, fy, cx, cy = vals
+            self._intrinsics_override = Intrinsics(0, 0, fx, fy, cx, cy)
         self._statics: dict[str, _Static] = {}
 
     # -------------------------------------------------------------- helpers
@@ -276,20 +277,17 @@ class Recording:
                 return None
             T_color_ref = transform_matrix(color.translation, color.rotation)
             depth = self._first(spec.depth_tf_topic)
-            T_depth_ref = (
-                transform_matrix(depth.translation, depth.rotation) if depth else np.eye(4)
-            )
-            return T_color_ref @ np.linalg.inv(T_depth_ref)
+            T_depth = transform_matrix(depth.translation, depth.rotation) if depth else np.eye(4)
+            return np.asarray(T_color_ref @ np.linalg.inv(T_depth), dtype=np.float64)
         if spec.extrinsics == "sdk-string":
             color = self._first(spec.color_tf_topic)
-            T_color_ref = _sdk_string_extrinsics(color.data) if color is not None else None
-            if T_color_ref is None:
+            T_color_s = _sdk_string_extrinsics(color.data) if color is not None else None
+            if T_color_s is None:
                 return None
             depth = self._first(spec.depth_tf_topic)
-            T_depth_ref = _sdk_string_extrinsics(depth.data) if depth is not None else None
-            return T_color_ref @ np.linalg.inv(
-                T_depth_ref if T_depth_ref is not None else np.eye(4)
-            )
+            T_depth_s = _sdk_string_extrinsics(depth.data) if depth is not None else None
+            T_ref = T_depth_s if T_depth_s is not None else np.eye(4)
+            return np.asarray(T_color_s @ np.linalg.inv(T_ref), dtype=np.float64)
         if spec.extrinsics == "ros":
             ext = self._first(spec.extrinsics_topic)
             if ext is not None:
@@ -313,7 +311,7 @@ class Recording:
             if ts.header.frame_id == color_frame and ts.child_frame_id == depth_frame:
                 return T
             if ts.header.frame_id == depth_frame and ts.child_frame_id == color_frame:
-                return np.linalg.inv(T)
+                return np.asarray(np.linalg.inv(T), dtype=np.float64)
         return None
 
     def _frame_id_of(self, topic: str | None) -> str:

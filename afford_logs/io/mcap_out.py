@@ -244,11 +244,12 @@ def encode_pointcloud2(
     arr = pointcloud2_array(points, fields, rgb)
     t = _types()
     dt = arr.dtype
+    layout: Mapping[str, Any] = dt.fields or {}
     pfields = [
         t["sensor_msgs/msg/PointField"](
             name=name,
-            offset=int(dt.fields[name][1]),
-            datatype=_POINTFIELD[dt.fields[name][0].str[1:]],
+            offset=int(layout[name][1]),
+            datatype=_POINTFIELD[layout[name][0].str[1:]],
             count=1,
         )
         for name in dt.names or ()

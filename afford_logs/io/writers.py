@@ -12,7 +12,7 @@ from __future__ import annotations
 import shutil
 import struct
 import sys
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Sized
 from itertools import chain
 from pathlib import Path
 from typing import Any
@@ -227,7 +227,7 @@ def _progress(frames: Iterable[DepthFrame], progress: bool, desc: str) -> Iterat
         return
     from tqdm import tqdm
 
-    total = len(frames) if hasattr(frames, "__len__") else None
+    total = len(frames) if isinstance(frames, Sized) else None
     yield from tqdm(frames, total=total, desc=desc, unit="frame", file=sys.stderr, leave=False)
 
 
@@ -372,8 +372,9 @@ def _write_sdk_bag(sink: _Sink, m: _Msgs, frames: Iterator[DepthFrame], *, trail
         m.string("Number of meters represented by a single depth unit"),
     )
     sink.write(f"{SDK_DEPTH}/tf/0", "geometry_msgs/msg/Transform", t0, m.transform(np.eye(4)))
-    color = first.color is not None and first.color_intrinsics is not None
-    if color:
+    color_intr = first.color_intrinsics
+    color = first.color is not None and color_intr is not None
+    if color and color_intr is not None:
         sink.write(
             "/device_0/sensor_1/info",
             "diagnostic_msgs/msg/KeyValue",
@@ -390,7 +391,7 @@ def _write_sdk_bag(sink: _Sink, m: _Msgs, frames: Iterator[DepthFrame], *, trail
             f"{SDK_COLOR}/info/camera_info",
             "sensor_msgs/msg/CameraInfo",
             t0,
-            m.camera_info(_sdk_model(first.color_intrinsics), 0, "", k_only=True),
+            m.camera_info(_sdk_model(color_intr), 0, "", k_only=True),
         )
         T = first.T_color_depth if first.T_color_depth is not None else np.eye(4)
         # librealsense stores the extrinsics reference (depth) -> stream (colour)
