@@ -264,19 +264,33 @@ def object_boxes(
     return lo, hi
 
 
+def _eye() -> rrb.EyeControls3D:
+    # Just behind and above the depth camera, looking along its optical axis (y is down).
+    return rrb.EyeControls3D(
+        position=[0.0, -0.35, -0.7], look_target=[0.0, 0.0, 1.2], eye_up=[0.0, -1.0, 0.0]
+    )
+
+
 def make_blueprint(
-    *, labels: Sequence[str], calibrated_color: bool = True, depth_in_3d: bool = False
+    *,
+    labels: Sequence[str],
+    calibrated_color: bool = True,
+    depth_in_3d: bool = False,
+    scores: bool = True,
+    timings: bool = True,
 ) -> rrb.Blueprint:
-    """Return the default layout: 3D (affordances, and one tab per label score), images, plots.
+    """Return the default layout: 3D views (affordances, one tab per label's score), images, plots.
 
     ``depth_in_3d``: no raw cloud was logged, so the 3D views show the depth image back-projected
-    (Rerun does that for a DepthImage under a Pinhole) as the raw cloud instead.
+    (Rerun does that for a DepthImage under a Pinhole, here in grey) as the raw cloud instead.
+    ``scores`` / ``timings``: whether score colourings and stage timings were logged.
     """
     hide_depth = [] if depth_in_3d else ["- world/camera/depth/image"]
     affordance_view = rrb.Spatial3DView(
         origin="world",
         name="affordances",
         contents=["+ world/**", "- world/scores/**", *hide_depth],
+        eye_controls=_eye(),
     )
     score_views = [
         rrb.Spatial3DView(
@@ -289,22 +303,24 @@ def make_blueprint(
                 "+ world/camera/**",
                 *hide_depth,
             ],
+            eye_controls=_eye(),
         )
-        for label in labels
+        for label in (labels if scores else ())
     ]
     color_origin = "world/camera/color" if calibrated_color else "images/color"
-    images = rrb.Vertical(
+    side: list[Any] = [
         rrb.Spatial2DView(origin=color_origin, name="colour"),
         rrb.Spatial2DView(origin="world/camera/depth", name="depth"),
-        rrb.TimeSeriesView(origin="timings", name="milliseconds per stage"),
-        row_shares=[2, 2, 1],
-    )
+    ]
+    if timings:
+        side.append(rrb.TimeSeriesView(origin="timings", name="milliseconds per stage"))
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Tabs(affordance_view, *score_views, active_tab=0),
-            images,
+            rrb.Vertical(*side, row_shares=[2, 2, 1][: len(side)]),
             column_shares=[3, 2],
         ),
-        rrb.TimePanel(timeline=TIMELINE_FRAME),
-        collapse_panels=False,
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(timeline=TIMELINE_FRAME, state="collapsed"),
     )

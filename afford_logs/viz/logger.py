@@ -68,6 +68,8 @@ class RerunLogger:
         self._blueprint_sent = False
         self._color_calibrated = True
         self._cloud_logged = False
+        self._scores_logged = False
+        self._timings_logged = False
         if self.path is not None:
             if self.path.suffix.lower() != ".rrd":
                 raise OutputError(f"Rerun output {self.path} must end in .rrd")
@@ -141,6 +143,7 @@ class RerunLogger:
             )
         if timings_ms:
             log.log_timings(rec, timings_ms=timings_ms)
+            self._timings_logged = True
 
     def log_camera(
         self,
@@ -198,6 +201,8 @@ class RerunLogger:
                 labels=self.labels,
                 calibrated_color=self._color_calibrated,
                 depth_in_3d=not self._cloud_logged,
+                scores=self._scores_logged,
+                timings=self._timings_logged,
             )
         )
 
@@ -250,6 +255,7 @@ class RerunLogger:
         log.log_object_count(rec, count=int(ids.size))
         if scores is not None:
             log.log_scores(rec, points_cam=pts, scores=scores, labels=self.labels)
+            self._scores_logged = True
 
     # ------------------------------------------------------------------ lifecycle
 

@@ -203,7 +203,7 @@ def convert_mcap(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def test_view_infer_output_reads_back_with_rerun(infer_mcap: Path, tmp_path: Path) -> None:
-    from viz_rrd_helpers import read_rrd
+    from viz_rrd_helpers import blueprint_views, read_rrd
 
     out = tmp_path / "run.rrd"
     summary = view_recording(src=infer_mcap, save=out, progress=False)
@@ -240,6 +240,15 @@ def test_view_infer_output_reads_back_with_rerun(infer_mcap: Path, tmp_path: Pat
     assert translation[0] == pytest.approx([0.015, 0.0, 0.0], abs=1e-6)
     # no raw cloud in an infer output of a bag: the depth image is shown in 3D instead
     assert "/world/cloud" not in rrd
+    assert blueprint_views(out) == {
+        "affordances": "3D",
+        "score: grasp": "3D",
+        "score: pour": "3D",
+        "score: none": "3D",
+        "colour": "2D",
+        "depth": "2D",
+        "milliseconds per stage": "TimeSeries",
+    }
 
 
 def test_view_output_verifies_with_rerun_cli(infer_mcap: Path, tmp_path: Path) -> None:
@@ -253,7 +262,7 @@ def test_view_output_verifies_with_rerun_cli(infer_mcap: Path, tmp_path: Path) -
 
 
 def test_view_convert_output(convert_mcap: Path, tmp_path: Path) -> None:
-    from viz_rrd_helpers import read_rrd
+    from viz_rrd_helpers import blueprint_views, read_rrd
 
     out = tmp_path / "conv.rrd"
     summary = view_recording(src=convert_mcap, save=out, progress=False)
@@ -264,6 +273,8 @@ def test_view_convert_output(convert_mcap: Path, tmp_path: Path) -> None:
     assert rrd["/world/cloud"]["frames"] == list(range(n))
     assert rrd["/world/camera/color/image"]["frames"] == list(range(n))
     assert "/world/objects/points" not in rrd
+    # a convert output has no predictions: no score tabs, no timing plot
+    assert blueprint_views(out) == {"affordances": "3D", "colour": "2D", "depth": "2D"}
     # packed rgb carried into point colours (0xRRGGBBAA)
     colors = np.asarray(rrd["/world/cloud"]["Points3D:colors"][0], np.uint32)
     assert np.all(colors == (10 << 24 | 20 << 16 | 30 << 8 | 255))

@@ -34,6 +34,23 @@ def read_rrd(path: Path) -> dict[str, dict[str, Any]]:
     return dict(out)
 
 
+def blueprint_views(path: Path) -> dict[str, str]:
+    """Return view name -> view class ("3D", "2D", "TimeSeries") of the .rrd's blueprint."""
+    import rerun as rr
+
+    reader = rr.chunk.RrdReader(path)
+    (blueprint,) = reader.blueprints()
+    views: dict[str, str] = {}
+    for chunk in reader.stream(store=blueprint):
+        batch = chunk.to_record_batch()
+        if "ViewBlueprint:display_name" in batch.schema.names:
+            names = batch.column("ViewBlueprint:display_name").to_pylist()
+            kinds = batch.column("ViewBlueprint:class_identifier").to_pylist()
+            for name, kind in zip(names, kinds, strict=True):
+                views[name[0]] = kind[0]
+    return views
+
+
 def rerun_cli(*args: str) -> Any:
     """Run the rerun CLI of this Python environment and return the completed process."""
     import subprocess
