@@ -165,7 +165,7 @@ def _ros_specs(topics: Sequence[Topic], depth_topics: Sequence[str]) -> list[Str
         info = _present(by_name, f"{stream_ns}/camera_info")
         color = _present(by_name, f"{ns}/color/image_raw")
         color_info = _present(by_name, f"{ns}/color/camera_info")
-        aligned = kind == "aligned_depth_to_color"
+        aligned = kind.startswith("aligned_depth_to_color")
         ext_topic = _present(by_name, f"{ns}/extrinsics/depth_to_color")
         if aligned:
             extrinsics = "identity"
