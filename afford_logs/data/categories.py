@@ -945,10 +945,15 @@ def build_clock(rng: np.random.Generator, m: PartMesh) -> None:
         m.add(
             "hand", pr.box((width, 0.002, length), c + [0, 0, length / 2]), R=pr.rot_y(a), pivot=c
         )
-    for sx in (-1, 1):
-        m.add(
-            "stand", pr.box((R * 0.25, T * 1.4, feet + 0.01), (sx * R * 0.5, 0, (feet + 0.01) / 2))
-        )
+    if rng.random() < 0.5:  # two block feet
+        for sx in (-1, 1):
+            m.add(
+                "stand",
+                pr.box((R * 0.25, T * 1.4, feet + 0.01), (sx * R * 0.5, 0, (feet + 0.01) / 2)),
+            )
+    else:  # two cone feet
+        for sx in (-1, 1):
+            m.add("stand", pr.cone(R * 0.14, feet + 0.03, (sx * R * 0.5, 0, 0), resolution=16))
 
 
 # ---------------------------------------------------------------- source-set extras

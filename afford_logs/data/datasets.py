@@ -12,7 +12,8 @@ Files (one folder per dataset; the names OpenAD's loader opens):
 - ``part_{train,val,test}_data.pkl``: the part-segmentation task for teacher pre-training;
   the same record shape with ``full_shape.label`` = global part id, and ``part_names.json``
   beside them: ``{"part_names": ["mug/body", ...]}``, the index being the id.
-- ``dataset.json``: what :func:`generate_dataset` made (task, seed, counts, label fractions).
+- ``synth_affordance.json`` / ``synth_parts.json``: what :func:`generate_dataset` made (task,
+  seed, counts, label fractions); a folder can hold both tasks.
 
 Original 3D AffordanceNet records are read too: their ``label`` is a dict of per-affordance
 float scores (N,) or (N, 1). They become one class per point: the affordance with the highest
@@ -26,7 +27,6 @@ numpy arrays and plain containers, so a dataset file cannot execute anything.
 
 from __future__ import annotations
 
-import io
 import json
 import os
 import pickle
@@ -71,6 +71,7 @@ class _ArrayUnpickler(pickle.Unpickler):
         ("numpy.core.numeric", "_frombuffer"),
         ("numpy._core.numeric", "_frombuffer"),
         ("collections", "OrderedDict"),
+        ("_codecs", "encode"),  # bytes in protocol-2 pickles
     }
 
     def find_class(self, module: str, name: str) -> Any:
@@ -146,7 +147,7 @@ def read_records(path: str | Path) -> list[dict[str, Any]]:
         )
     try:
         with path.open("rb") as f:
-            raw = _ArrayUnpickler(io.BufferedReader(f)).load()  # type: ignore[arg-type]
+            raw = _ArrayUnpickler(f).load()
     except (
         pickle.UnpicklingError,
         EOFError,
@@ -362,6 +363,20 @@ def _fractions(counts: NDArray[np.int64], names: Sequence[str]) -> dict[str, flo
     return {name: float(c) / total for name, c in zip(names, counts, strict=True)}
 
 
+def dataset_files(task: str) -> list[str]:
+    """Return the file names :func:`generate_dataset` writes for ``task``."""
+    if task not in GENERATE_TASKS:
+        raise DatasetError(f"unknown task {task!r}: use one of {', '.join(GENERATE_TASKS)}")
+    keys = ("full", "partial") if task == "affordance" else ("parts",)
+    names = [FILE_PATTERNS[k].format(split=s) for s in SPLITS for k in keys]
+    return names + ([PART_NAMES_FILE] if task == "parts" else []) + [summary_file(task)]
+
+
+def summary_file(task: str) -> str:
+    """Name of the JSON summary :func:`generate_dataset` writes (one per task, so both fit)."""
+    return f"synth_{task}.json"
+
+
 def make_record(
     index: int, *, seed: int, task: str, points: int = 2048, views: int = 4
 ) -> tuple[dict[str, Any], dict[str, Any] | None]:
@@ -428,7 +443,7 @@ def generate_dataset(
     files over the larger source set :data:`afford_logs.data.shapes.SOURCE_CATEGORIES` plus
     ``part_names.json``. Shapes come from :func:`make_record`, so the result is the same for
     any number of ``workers`` (processes). Returns a JSON-able summary (also written to
-    ``dataset.json``): counts per split and category, and the fraction of points per label.
+    ``synth_{task}.json``): counts per split and category, and the fraction of points per label.
     """
     from tqdm import tqdm
 
@@ -511,7 +526,7 @@ def generate_dataset(
     }
     if task == "affordance":
         summary["partial_label_fractions"] = _fractions(counts_partial, names)
-    _write_json(out / "dataset.json", summary)
+    _write_json(out / summary_file(task), summary)
     return summary
 
 

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from afford_logs.data.shapes import CATEGORIES, make_shape, visible_surface
-from afford_logs.errors import OutputError
+from afford_logs.data.shapes import CATEGORIES, SOURCE_CATEGORIES, make_shape, visible_surface
+from afford_logs.errors import DatasetError, OutputError
 from afford_logs.labels import AFFORDANCES, COLORS
 
 _ELEV, _AZIM = 22.0, -62.0
@@ -28,6 +28,7 @@ def render_gallery(
     categories: Sequence[str] = CATEGORIES,
     columns: int = 6,
     dpi: int = 110,
+    force: bool = False,
 ) -> Path:
     """Draw one random shape of each category as a coloured point cloud into a PNG.
 
@@ -45,6 +46,13 @@ def render_gallery(
     out = Path(out)
     if out.suffix.lower() != ".png":
         raise OutputError(f"{out}: the gallery is a PNG, give a file name ending in .png")
+    if out.exists() and not force:
+        raise OutputError(f"{out}: exists; pass --force to replace it")
+    unknown = [c for c in categories if c not in SOURCE_CATEGORIES]
+    if unknown or not categories:
+        raise DatasetError(
+            f"unknown or no categories {unknown}: choose from {', '.join(SOURCE_CATEGORIES)}"
+        )
     if not out.parent.is_dir():
         raise OutputError(f"{out}: folder {out.parent} does not exist; create it first")
     colors = np.asarray([COLORS[a] for a in AFFORDANCES], dtype=np.float64) / 255.0
@@ -89,8 +97,28 @@ def render_gallery(
     tmp = out.with_name(f".{out.name}.tmp.png")
     try:
         fig.savefig(tmp, dpi=dpi)
+        _shrink_png(tmp)
         tmp.replace(out)
     finally:
         plt.close(fig)
         tmp.unlink(missing_ok=True)
     return out
+
+
+def _shrink_png(path: Path) -> None:
+    """Re-save a PNG with a fixed palette (label colours, their edges and tints, greys).
+
+    A fraction of the bytes, and unlike an adaptive palette it cannot merge two label colours.
+    """
+    from PIL import Image
+
+    base = np.asarray([COLORS[a] for a in AFFORDANCES], dtype=np.float64)
+    greys = np.repeat(np.linspace(0, 255, 48)[:, None], 3, axis=1)
+    colours = np.concatenate([base, base * 0.6, base * 0.8, (base + 255) / 2, greys])
+    palette = np.clip(np.round(colours), 0, 255).astype(np.uint8)
+    flat = palette.ravel().tolist()
+    pal = Image.new("P", (1, 1))
+    pal.putpalette(flat + flat[:3] * (256 - len(palette)))
+    with Image.open(path) as im:
+        small = im.convert("RGB").quantize(palette=pal, dither=Image.Dither.NONE)
+    small.save(path, format="PNG", optimize=True)

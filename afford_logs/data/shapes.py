@@ -17,7 +17,8 @@ on the tips of knives and scissors.
 
 Samples: :func:`sample_full` draws points area-uniform over the whole surface (hidden faces
 included, as for the 3D AffordanceNet meshes); :func:`sample_partial` keeps only the points a
-camera at a random viewpoint sees (open3d hidden point removal on a dense surface sample) and
+camera at a random viewpoint sees (hidden point removal on a dense surface sample: exact ray
+casting against the mesh by default, open3d's ``hidden_point_removal`` on request) and
 resamples them. Both normalise the points to the unit sphere the OpenAD way
 (:func:`afford_logs.geometry.normalize.normalize_points`).
 """
@@ -322,26 +323,60 @@ def random_viewpoint(shape: ShapeMesh, rng: np.random.Generator) -> NDArray[np.f
     return center + direction * radius * rng.uniform(2.5, 4.0)
 
 
+VISIBILITY_METHODS: tuple[str, ...] = ("raycast", "hpr")
+
+HPR_RADIUS_FACTOR = 30.0
+"""Spherical-flip radius of hidden point removal (``method="hpr"``), times the camera distance.
+
+Measured against exact ray casting on one shape per category (8192 points, random views):
+factor 30 gives 98 % precision (points it calls visible are visible) at 76 % recall; open3d's
+customary 100 lets 5 % hidden points through (17 % on thin-walled bins: inside labels on the
+outside of a view), while 10 or less also drops concave regions that are in plain view (the
+inside of a bowl seen from above).
+"""
+
+
 def visible_surface(
     shape: ShapeMesh,
     *,
     n_dense: int,
     rng: np.random.Generator,
     viewpoint: ArrayLike | None = None,
+    method: str = "raycast",
 ) -> tuple[NDArray[np.float32], NDArray[np.int64], NDArray[np.int64]]:
     """Sample the surface densely and keep what a camera at ``viewpoint`` sees.
 
     Returns the dense points (n_dense, 3), their triangle indices (n_dense,) and the indices of
-    the visible ones (K,), by open3d's hidden point removal (Katz et al. 2007).
+    the visible ones (K,). ``method="raycast"`` (default) removes hidden points exactly: a ray
+    from the camera to each point (open3d RaycastingScene over the mesh) must not hit anything
+    before it. ``method="hpr"`` uses open3d's ``hidden_point_removal`` (Katz et al. 2007) on the
+    points alone, as one would without a mesh; it is about 3x slower and approximate (see
+    :data:`HPR_RADIUS_FACTOR`).
     """
     import open3d as o3d
 
+    if method not in VISIBILITY_METHODS:
+        raise ValueError(f"unknown visibility method {method!r}: use {VISIBILITY_METHODS}")
     eye = random_viewpoint(shape, rng) if viewpoint is None else np.asarray(viewpoint, float)
     points, tri = sample_surface(shape, n=n_dense, rng=rng)
-    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points.astype(np.float64)))
-    distance = float(np.linalg.norm(points.mean(axis=0) - eye))
-    _, visible = cloud.hidden_point_removal(eye, distance * 100.0)
-    return points, tri, np.asarray(visible, dtype=np.int64)
+    if method == "hpr":
+        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points.astype(np.float64)))
+        distance = float(np.linalg.norm(points.mean(axis=0) - eye))
+        _, visible = cloud.hidden_point_removal(eye, distance * HPR_RADIUS_FACTOR)
+        return points, tri, np.sort(np.asarray(visible, dtype=np.int64))
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(
+        o3d.core.Tensor(shape.vertices.astype(np.float32)),
+        o3d.core.Tensor(shape.triangles.astype(np.uint32)),
+    )
+    ray = points.astype(np.float64) - eye  # (n, 3)
+    dist = np.linalg.norm(ray, axis=1)
+    rays = np.concatenate([np.broadcast_to(eye, ray.shape), ray / dist[:, None]], axis=1)
+    t_hit = scene.cast_rays(o3d.core.Tensor(rays.astype(np.float32)))["t_hit"].numpy()
+    # a point is visible when the first hit is the point itself (up to float32 and a
+    # tolerance far below the thinnest part, 1/2000 of the object's size)
+    tol = 5e-4 * float(shape.extent.max())
+    return points, tri, np.flatnonzero(t_hit >= dist - tol).astype(np.int64)
 
 
 def sample_partial(
@@ -351,17 +386,21 @@ def sample_partial(
     rng: np.random.Generator,
     viewpoint: ArrayLike | None = None,
     dense: int | None = None,
+    method: str = "raycast",
 ) -> dict[str, NDArray]:
     """Partial-view sample: the points visible from a (random) viewpoint, resampled to ``n``.
 
-    A dense surface sample (``dense``, default 4 n) goes through hidden point removal; the
-    visible points are drawn without replacement when there are at least ``n`` of them, with
-    replacement otherwise, then normalised by their own centroid and radius (as a crop from a
-    real depth camera would be). Same dict as :func:`sample_full`.
+    A dense surface sample (``dense``, default 4 n) goes through hidden point removal
+    (:func:`visible_surface`, ``method``); the visible points are drawn without replacement
+    when there are at least ``n`` of them, with replacement otherwise, then normalised by
+    their own centroid and radius (as a crop from a real depth camera would be). Same dict as
+    :func:`sample_full`.
     """
     points, tri, visible = visible_surface(
-        shape, n_dense=dense or 4 * n, rng=rng, viewpoint=viewpoint
+        shape, n_dense=dense or 4 * n, rng=rng, viewpoint=viewpoint, method=method
     )
+    if len(visible) == 0:
+        raise ValueError(f"nothing of the {shape.category} is visible from {viewpoint}")
     pick = rng.choice(len(visible), size=n, replace=len(visible) < n)
     keep = visible[pick]
     return _sample_dict(shape, points[keep], tri[keep])

@@ -1,0 +1,156 @@
+"""``afford-logs synth``: synthetic affordance shapes, datasets and (later) recordings."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import click
+
+from cli.common import handle_errors
+
+
+def format_label_table(summary: dict[str, Any]) -> str:
+    """Render the per-label point fractions of a :func:`generate_dataset` summary as a table."""
+    names = summary["label_names"]
+    full = summary["label_fractions"]
+    part = summary.get("partial_label_fractions")
+    width = max(len(n) for n in names)
+    lines = [
+        f"{summary['shapes']} shapes (seed {summary['seed']}, task {summary['task']}) "
+        f"in {summary['seconds']:.1f} s -> {summary['out_dir']}"
+    ]
+    lines.append("splits: " + ", ".join(f"{k} {v}" for k, v in summary["splits"].items()))
+    header = f"{'label':<{width}}  {'full %':>7}" + (f"  {'partial %':>9}" if part else "")
+    lines += ["", header, "-" * len(header)]
+    for name in names:
+        if not part and full[name] == 0.0:
+            continue  # parts task: skip parts of categories not drawn
+        row = f"{name:<{width}}  {100 * full[name]:>7.2f}"
+        if part:
+            row += f"  {100 * part[name]:>9.2f}"
+        lines.append(row)
+    return "\n".join(lines)
+
+
+@click.group("synth")
+def synth() -> None:
+    """Synthetic affordance shapes, datasets and recordings.
+
+    \b
+    afford-logs synth dataset data/synth --shapes 1000 --seed 0
+    afford-logs synth dataset data/parts --shapes 3000 --task parts
+    afford-logs synth preview shapes.png
+    """
+
+
+@synth.command("dataset")
+@click.argument("out_dir", type=click.Path(file_okay=False, path_type=Path))
+@click.option(
+    "--shapes",
+    default=1000,
+    show_default=True,
+    type=click.IntRange(min=1),
+    help="Number of shapes; shape i is category i mod C.",
+)
+@click.option(
+    "--seed",
+    default=0,
+    show_default=True,
+    type=int,
+    help="Dataset seed; shape i is generated from (seed, i).",
+)
+@click.option(
+    "--task",
+    type=click.Choice(["affordance", "parts"]),
+    default="affordance",
+    show_default=True,
+    help="affordance: full_shape_* and partial_view_* files (OpenAD schema); "
+    "parts: part_* files and part_names.json for teacher pre-training.",
+)
+@click.option(
+    "--points",
+    default=2048,
+    show_default=True,
+    type=click.IntRange(min=16),
+    help="Points per cloud.",
+)
+@click.option(
+    "--views",
+    default=4,
+    show_default=True,
+    type=click.IntRange(min=1),
+    help="Partial views per shape (affordance task).",
+)
+@click.option(
+    "--workers",
+    default=1,
+    show_default=True,
+    type=click.IntRange(min=1),
+    help="Processes generating shapes (the result does not depend on it).",
+)
+@click.option("--force", is_flag=True, help="Replace dataset files already in OUT_DIR.")
+@handle_errors
+def dataset(
+    out_dir: Path,
+    shapes: int,
+    seed: int,
+    task: str,
+    points: int,
+    views: int,
+    workers: int,
+    force: bool,
+) -> None:
+    """Write a synthetic affordance dataset of procedural shapes into OUT_DIR.
+
+    Splits are train/val/test 70/10/20, stratified by category. Labels are the 19 OpenAD
+    classes (or global part ids with --task parts). Prints the fraction of points per label.
+    """
+    from afford_logs.data.datasets import dataset_files, generate_dataset
+    from afford_logs.errors import OutputError
+
+    existing = [n for n in dataset_files(task) if (out_dir / n).exists()]
+    if existing and not force:
+        raise OutputError(f"{out_dir / existing[0]}: exists; pass --force to replace the dataset")
+    summary = generate_dataset(
+        out_dir,
+        shapes=shapes,
+        seed=seed,
+        task=task,
+        points=points,
+        views=views,
+        workers=workers,
+        progress=True,
+    )
+    click.echo(format_label_table(summary))
+
+
+@synth.command("preview")
+@click.argument("out_png", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--seed", default=0, show_default=True, type=int, help="Seed of the shapes drawn.")
+@click.option(
+    "--points",
+    default=16000,
+    show_default=True,
+    type=click.IntRange(min=100),
+    help="Surface samples per shape before hidden-point removal.",
+)
+@click.option(
+    "--categories",
+    default=None,
+    help="Comma-separated categories (default: all 23 AffordanceNet categories).",
+)
+@click.option("--force", is_flag=True, help="Replace OUT_PNG if it exists.")
+@handle_errors
+def preview(out_png: Path, seed: int, points: int, categories: str | None, force: bool) -> None:
+    """Draw a gallery PNG: one random shape per category, points coloured by affordance."""
+    from afford_logs.data.gallery import render_gallery
+    from afford_logs.data.shapes import CATEGORIES
+
+    cats = (
+        CATEGORIES
+        if categories is None
+        else tuple(c.strip() for c in categories.split(",") if c.strip())
+    )
+    path = render_gallery(out_png, seed=seed, points=points, categories=cats, force=force)
+    click.echo(f"wrote {path} ({len(cats)} shapes)")

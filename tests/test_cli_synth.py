@@ -1,0 +1,75 @@
+"""``afford-logs synth dataset`` and ``synth preview`` through click's CliRunner."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from click.testing import CliRunner
+from PIL import Image
+
+from afford_logs.data.datasets import load_split
+from cli.main import main
+
+
+def test_synth_dataset_writes_splits_and_prints_table(tmp_path: Path) -> None:
+    out = tmp_path / "ds"
+    args = [
+        "synth",
+        "dataset",
+        str(out),
+        "--shapes",
+        "12",
+        "--seed",
+        "2",
+        "--points",
+        "128",
+        "--views",
+        "2",
+    ]
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code == 0, result.output
+    assert "12 shapes (seed 2, task affordance)" in result.output
+    assert "partial %" in result.output
+    rows = {
+        line.split()[0]: line.split()[1:]
+        for line in result.output.splitlines()
+        if line and line.split()[0] in {"grasp", "none", "stab"}
+    }
+    assert set(rows) == {"grasp", "none", "stab"}
+    arrays = load_split(out, split="train", task="partial")
+    assert arrays.points.shape[1:] == (128, 3) and len(arrays.points) % 2 == 0
+    none_share = float(np.mean(load_split(out, split="train").labels == 18))
+    assert 0 < none_share < 1
+    again = CliRunner().invoke(main, args)
+    assert again.exit_code == 1 and "exists; pass --force" in again.output
+    assert CliRunner().invoke(main, [*args, "--force"]).exit_code == 0
+
+
+def test_synth_dataset_parts(tmp_path: Path) -> None:
+    result = CliRunner().invoke(
+        main,
+        ["synth", "dataset", str(tmp_path), "--shapes", "6", "--task", "parts", "--points", "64"],
+    )
+    assert result.exit_code == 0, result.output
+    assert "mug/handle" in result.output
+    assert (tmp_path / "part_names.json").is_file()
+
+
+def test_synth_preview_png(tmp_path: Path) -> None:
+    png = tmp_path / "gallery.png"
+    result = CliRunner().invoke(
+        main,
+        ["synth", "preview", str(png), "--categories", "mug,knife,earphone", "--points", "3000"],
+    )
+    assert result.exit_code == 0, result.output
+    with Image.open(png) as im:
+        assert im.format == "PNG" and im.width > 500 and im.height > 300
+        pixels = np.asarray(im.convert("RGB"))
+    assert len(np.unique(pixels.reshape(-1, 3), axis=0)) > 50  # a picture, not a blank page
+    bad = CliRunner().invoke(
+        main, ["synth", "preview", str(tmp_path / "x.png"), "--categories", "spaceship"]
+    )
+    assert bad.exit_code == 1 and "unknown or no categories" in bad.output
+    exists = CliRunner().invoke(main, ["synth", "preview", str(png), "--categories", "mug"])
+    assert exists.exit_code == 1 and "--force" in exists.output
