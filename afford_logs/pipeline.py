@@ -222,7 +222,12 @@ def convert_recording(
                 meta = {**meta, "streams": "[]", "points_only": "true"}
             writer.write_metadata(METADATA_NAME, meta)
             edges = _tf_edges(rec)
+            # topics this run writes replace the input's (e.g. converting a convert output)
+            generated = {s.points_topic for s in rec.specs} | set(color_info_written)
+            if write_depth_info:
+                generated |= {s.camera_info_out for s in rec.specs}
             if edges and (points_only or "/tf_static" not in topics):
+                generated.add("/tf_static")
                 t0 = rec.start_ns
                 cdr = encode_tf_message(edges, stamp_ns=0)
                 writer.write(
@@ -236,7 +241,7 @@ def convert_recording(
                 streams: Iterator[_Out] = clouds
             else:
                 streams = heapq.merge(
-                    _carried(rec_msgs, start_ns, end_ns),
+                    _carried(rec_msgs, start_ns, end_ns, skip=generated),
                     clouds,
                     key=lambda o: (o.log_time_ns, o.order),
                 )
@@ -269,7 +274,9 @@ def convert_recording(
     }
 
 
-def _carried(rec: Any, start_ns: int | None, end_ns: int | None) -> Iterator[_Out]:
+def _carried(
+    rec: Any, start_ns: int | None, end_ns: int | None, *, skip: set[str]
+) -> Iterator[_Out]:
     origin = rec.start_ns
     lo = origin + start_ns if start_ns is not None else None
     hi = origin + end_ns if end_ns is not None else None
@@ -279,7 +286,7 @@ def _carried(rec: Any, start_ns: int | None, end_ns: int | None) -> Iterator[_Ou
             hi is not None and msg.log_time_ns > hi
         )
         # one-message topics (device info, options, extrinsics) describe the whole recording
-        if outside and msg.topic not in single:
+        if (outside and msg.topic not in single) or msg.topic in skip:
             continue
         cdr = msg.cdr
         if msg.msgtype == "sensor_msgs/msg/CameraInfo":

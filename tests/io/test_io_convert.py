@@ -115,6 +115,10 @@ def test_convert_output_reads_back_as_afford_mcap(tmp_path, scene):
     # and converting the converted file again works (infer reads convert outputs this way)
     again = tmp_path / "again.mcap"
     assert convert_recording(src=dst, dst=again, progress=False)["frames"] == 3
+    first, second = read_mcap(dst), read_mcap(again)
+    assert sorted((m[0], m[3]) for m in first) == sorted((m[0], m[3]) for m in second)
+    with open_recording(again) as rec:
+        np.testing.assert_allclose(next(rec.depth_frames()).depth_m, frames[0].depth_m, atol=1e-6)
 
 
 def test_points_only_stride_voxel(tmp_path, scene):
