@@ -86,7 +86,8 @@ float32 dominant_fraction
     "afford_logs/msg/StageTiming": """\
 # Wall-clock time of one pipeline stage for one frame (afford-logs).
 
-# stage name: deproject, localize, sample, model, write
+# stage name: deproject, localize, sample (FPS, normalisation, mapping back), model;
+# writing the frame's own messages comes after and is in the run summary only
 string name
 float32 ms
 """,

@@ -1,0 +1,353 @@
+"""infer end to end on real files: synthetic recordings with ground truth, the real RealSense bag.
+
+The model is a small untrained checkpoint made with the model package's own API (the shipped
+default is not needed to test the pipeline); labels go through the bundled MiniLM encoder.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from afford_logs.errors import (
+    AffordLogsError,
+    CheckpointError,
+    LabelError,
+    OutputError,
+    RecordingError,
+)
+from afford_logs.infer import FrameResult, infer_recording
+from afford_logs.io import afford_msgs
+
+REPO = Path(__file__).resolve().parents[1]
+SCHEMAS = REPO / "schemas" / "afford_logs" / "msg"
+LABELS = "grasp, contain, cut"
+
+
+@pytest.fixture(scope="module")
+def tiny_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    import torch
+
+    from afford_logs.labels import AFFORDANCES
+    from afford_logs.model.network import AffordanceNet, ModelConfig, save_checkpoint
+
+    torch.manual_seed(0)
+    cfg = ModelConfig.default()
+    path = tmp_path_factory.mktemp("model") / "tiny.pt"
+    save_checkpoint(
+        path,
+        model=AffordanceNet(cfg),
+        kind="affordance",
+        config=dataclasses.asdict(cfg),
+        labels=AFFORDANCES,
+        text_encoder="minilm",
+    )
+    return path
+
+
+@pytest.fixture(scope="module")
+def scene_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A 3-object, 2-frame, 640x480 synthetic recording (realsense-ros ROS 1 bag)."""
+    from afford_logs.data.scenes import synth_recording
+
+    path = tmp_path_factory.mktemp("scene") / "scene.bag"
+    synth_recording(path, layout="realsense-ros1", frames=2, objects=3, seed=1, progress=False)
+    return path
+
+
+@pytest.fixture(scope="module")
+def scene_out(scene_bag: Path, tiny_model: Path) -> tuple[Path, Any, list[FrameResult]]:
+    results: list[FrameResult] = []
+    out = scene_bag.with_name("scene-afford.mcap")
+    summary = infer_recording(
+        src=scene_bag,
+        dst=out,
+        labels=LABELS,
+        model=tiny_model,
+        progress=False,
+        on_frame=results.append,
+    )
+    return out, summary, results
+
+
+# ---------------------------------------------------------------- schemas
+
+
+def test_embedded_definitions_equal_the_schema_files() -> None:
+    files = {f"afford_logs/msg/{p.stem}": p.read_text() for p in SCHEMAS.glob("*.msg")}
+    assert files == afford_msgs.MSG_TEXTS
+    # the registered schema starts with the frame definition, then each dependency
+    text = afford_msgs.frame_msgdef()
+    assert text.startswith(files["afford_logs/msg/AffordanceFrame"].rstrip("\n"))
+    for dep in ("AffordanceObject", "StageTiming"):
+        assert f"MSG: afford_logs/{dep}\n{files['afford_logs/msg/' + dep].rstrip()}" in text
+
+
+def test_schema_files_parse_with_rosbags() -> None:
+    from rosbags.typesys import get_types_from_msg
+
+    for path in SCHEMAS.glob("*.msg"):
+        types = get_types_from_msg(path.read_text(), f"afford_logs/msg/{path.stem}")
+        assert f"afford_logs/msg/{path.stem}" in types
+    fields = dict(
+        (name, kind)
+        for name, kind in get_types_from_msg(
+            (SCHEMAS / "AffordanceObject.msg").read_text(), "afford_logs/msg/AffordanceObject"
+        )["afford_logs/msg/AffordanceObject"][1]
+    )
+    assert {"id", "centroid", "box_min", "box_max", "point_count", "label_fraction"} <= set(fields)
+
+
+def test_label_field_names_are_unique_and_safe() -> None:
+    names = afford_msgs.label_field_names(["wrap grasp", "score", "x", "wrap-grasp", "none"])
+    assert names == ["wrap_grasp", "score_score", "x_score", "wrap_grasp_score", "none"]
+
+
+# ---------------------------------------------------------------- output content
+
+
+def _raw_by_topic(path: Path) -> dict[str, list[bytes]]:
+    from mcap.reader import make_reader
+
+    out: dict[str, list[bytes]] = defaultdict(list)
+    with path.open("rb") as f:
+        for _, channel, message in make_reader(f).iter_messages(log_time_order=True):
+            out[channel.topic].append(bytes(message.data))
+    return out
+
+
+def test_output_holds_every_input_message_unchanged(scene_bag: Path, scene_out: Any) -> None:
+    from afford_logs.io.bags import open_recording
+
+    out, summary, _ = scene_out
+    expected: dict[str, list[bytes]] = defaultdict(list)
+    with open_recording(scene_bag) as rec:
+        for msg in rec.messages():
+            expected[msg.topic].append(msg.cdr)
+    got = _raw_by_topic(out)
+    assert set(got) == set(expected) | {"/afford/points", "/afford/frame"}
+    for topic, payloads in expected.items():
+        assert len(got[topic]) == len(payloads), topic
+        assert got[topic] == payloads, topic
+    assert len(got["/afford/frame"]) == len(got["/afford/points"]) == summary.frames == 2
+    assert summary.messages_in == sum(len(v) for v in expected.values())
+
+
+def test_afford_channels_decode_with_mcap_ros2(scene_bag: Path, scene_out: Any) -> None:
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    from afford_logs.io.bags import open_recording
+    from afford_logs.io.mcap_in import pointcloud2_array
+
+    out, _, results = scene_out
+    with open_recording(scene_bag) as rec:
+        depth = [(f.stamp_ns, f.log_time_ns, f.frame_id) for f in rec.depth_frames()]
+    frames, clouds = [], []
+    with out.open("rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for schema, channel, message, msg in reader.iter_decoded_messages(
+            topics=["/afford/frame", "/afford/points"]
+        ):
+            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            (frames if channel.topic == "/afford/frame" else clouds).append(
+                (stamp, message.log_time, msg.header.frame_id, msg)
+            )
+            if channel.topic == "/afford/frame":
+                assert schema.name == "afford_logs/msg/AffordanceFrame"
+                assert schema.data.decode() == afford_msgs.frame_msgdef()
+    assert [f[:3] for f in frames] == depth
+    assert [c[:3] for c in clouds] == depth
+    for (_, _, _, fmsg), (_, _, _, cmsg), result in zip(frames, clouds, results, strict=True):
+        assert list(fmsg.labels) == ["grasp", "contain", "cut", "none"]
+        assert [t.name for t in fmsg.timings] == ["deproject", "localize", "sample", "model"]
+        cloud = pointcloud2_array(cmsg)
+        assert cloud.dtype.names == (
+            "x", "y", "z", "object_id", "affordance_id", "score",
+            "grasp", "contain", "cut", "none", "pixel_index",
+        )  # fmt: skip
+        ids = sorted(int(o.id) for o in fmsg.objects)
+        assert sorted(np.unique(cloud["object_id"]).tolist()) == ids
+        assert sum(int(o.point_count) for o in fmsg.objects) == len(cloud)
+        scores = np.stack([cloud[n] for n in ("grasp", "contain", "cut", "none")], axis=1)
+        assert np.allclose(scores.sum(axis=1), 1.0, atol=1e-4)
+        assert (cloud["affordance_id"] == scores.argmax(axis=1)).all()
+        assert np.allclose(cloud["score"], scores.max(axis=1))
+        for o in fmsg.objects:
+            assert np.isclose(sum(o.label_fraction), 1.0, atol=1e-5)
+            pts = cloud[cloud["object_id"] == o.id]
+            assert np.isclose(o.box_min.z, pts["z"].min()) and np.isclose(
+                o.box_max.z, pts["z"].max()
+            )
+        assert len(cloud) == len(result.object_points)
+
+
+def test_synthetic_recording_localization_acceptance(scene_out: Any) -> None:
+    """Acceptance: object precision and recall >= 0.9 on a 3-object synthetic recording."""
+    from afford_logs.evaluate_recording import evaluate_recording
+
+    out, summary, _ = scene_out
+    res = evaluate_recording(src=out)
+    assert res["frames"] == 2
+    assert res["tp"] + res["fn"] == 6  # 3 objects in view in both frames
+    assert res["precision"] >= 0.9, res
+    assert res["recall"] >= 0.9, res
+    assert 0.0 <= res["miou"] <= 1.0 and 0.0 <= res["acc"] <= 1.0 and res["points"] > 1000
+    assert res["label_classes"] == {"grasp": "grasp", "contain": "contain", "cut": "cut",
+                                    "none": "none"}  # fmt: skip
+    # object ids stay the same over the two frames (the camera moves little in 1/30 s)
+    assert summary.objects_per_frame == [3, 3]
+    assert sorted(summary.dominant) == [1, 2, 3]
+
+
+def test_tracker_ids_and_stage_timings_in_summary(scene_out: Any) -> None:
+    _, summary, results = scene_out
+    assert [sorted(o.id for o in r.objects) for r in results] == [[1, 2, 3], [1, 2, 3]]
+    assert set(summary.median_ms) == {"deproject", "localize", "sample", "model", "write"}
+    assert all(v > 0 for v in summary.median_ms.values())
+    json.dumps(summary.as_dict())
+
+
+# ---------------------------------------------------------------- real recording
+
+
+def test_real_recording_finds_the_backpack_in_both_frames(
+    real_bag: Path, tiny_model: Path, tmp_path: Path
+) -> None:
+    results: list[FrameResult] = []
+    summary = infer_recording(
+        src=real_bag,
+        dst=tmp_path / "real.mcap",
+        labels="grasp, contain",
+        model=tiny_model,
+        rrd=tmp_path / "real.rrd",
+        progress=False,
+        on_frame=results.append,
+    )
+    assert summary.frames == 2
+    assert (tmp_path / "real.rrd").stat().st_size > 0
+    for r in results:
+        plausible = []
+        for o in r.objects:
+            pts = r.object_points[r.object_ids == o.id]
+            extent = float((o.box_max - o.box_min).max())
+            if 0.5 <= float(np.median(pts[:, 2])) <= 1.5 and 0.3 <= extent <= 1.2:
+                plausible.append(o.point_count)
+        # the backpack on the chair: tens of thousands of points at about 1.4 m
+        assert plausible and max(plausible) > 5000, [
+            (o.point_count, float(o.centroid[2])) for o in r.objects
+        ]
+
+
+# ---------------------------------------------------------------- bad input
+
+
+def _one_line(err: pytest.ExceptionInfo[AffordLogsError]) -> str:
+    msg = str(err.value)
+    assert "\n" not in msg and msg
+    return msg
+
+
+def test_checkpoint_that_is_not_one(scene_bag: Path, tmp_path: Path) -> None:
+    bad = tmp_path / "model.pt"
+    bad.write_text("not a checkpoint")
+    out = tmp_path / "out.mcap"
+    with pytest.raises(CheckpointError) as err:
+        infer_recording(src=scene_bag, dst=out, labels=LABELS, model=bad, progress=False)
+    assert "model.pt" in _one_line(err)
+    assert not out.exists() and list(tmp_path.iterdir()) == [bad]
+
+
+@pytest.mark.parametrize("labels", ["", " , ,", ",;", "none"])
+def test_empty_labels(scene_bag: Path, tmp_path: Path, labels: str) -> None:
+    with pytest.raises(LabelError) as err:
+        infer_recording(src=scene_bag, dst=tmp_path / "o.mcap", labels=labels, progress=False)
+    assert "--labels" in _one_line(err)
+
+
+def test_recording_without_depth_stream(tmp_path: Path, tiny_model: Path) -> None:
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    bag = tmp_path / "chatter"
+    with Writer(bag, version=8, storage_plugin=StoragePlugin.MCAP) as w:
+        conn = w.add_connection("/chatter", "std_msgs/msg/String", typestore=store)
+        for i in range(3):
+            msg = store.types["std_msgs/msg/String"](data=f"hello {i}")
+            w.write(conn, i * 1000, store.serialize_cdr(msg, "std_msgs/msg/String"))
+    with pytest.raises(RecordingError) as err:
+        infer_recording(
+            src=bag, dst=tmp_path / "o.mcap", labels=LABELS, model=tiny_model, progress=False
+        )
+    _one_line(err)
+    assert not (tmp_path / "o.mcap").exists()
+
+
+def test_frames_without_valid_depth_get_zero_objects(tmp_path: Path, tiny_model: Path) -> None:
+    from afford_logs.data.scenes import SceneConfig, render_frames
+    from afford_logs.io.writers import write_recording
+
+    frames = list(render_frames(SceneConfig(frames=3, objects=2, seed=4, width=320, height=240)))
+    blank = np.zeros_like(frames[1].depth_m)
+    frames[1] = dataclasses.replace(frames[1], depth_m=blank)
+    bag = tmp_path / "holes.bag"
+    write_recording(bag, layout="realsense-ros1", frames=frames, progress=False)
+    summary = infer_recording(
+        src=bag, dst=tmp_path / "o.mcap", labels=LABELS, model=tiny_model, progress=False
+    )
+    assert summary.frames == 3
+    counts = summary.objects_per_frame
+    assert counts[1] == 0 and counts[0] > 0 and counts[2] > 0
+    got = _raw_by_topic(tmp_path / "o.mcap")
+    assert len(got["/afford/frame"]) == 3
+    frame1 = afford_msgs.decode_frame(got["/afford/frame"][1])
+    assert frame1.objects == () and frame1.frame_index == 1
+
+
+def test_output_rules(scene_bag: Path, tiny_model: Path, tmp_path: Path) -> None:
+    existing = tmp_path / "exists.mcap"
+    existing.write_bytes(b"keep me")
+    with pytest.raises(OutputError) as err:
+        infer_recording(
+            src=scene_bag, dst=existing, labels=LABELS, model=tiny_model, progress=False
+        )
+    assert "--force" in _one_line(err)
+    assert existing.read_bytes() == b"keep me"
+    with pytest.raises(OutputError):
+        infer_recording(src=scene_bag, dst=tmp_path / "out.bag", labels=LABELS, progress=False)
+
+
+# ---------------------------------------------------------------- CLI
+
+
+def test_cli_infer_then_eval_recording(scene_bag: Path, tiny_model: Path, tmp_path: Path) -> None:
+    from cli.main import main
+
+    out = tmp_path / "cli.mcap"
+    runner = CliRunner()
+    res = runner.invoke(
+        main,
+        ["infer", str(scene_bag), "-o", str(out), "--labels", "grasp, pour", "--model",
+         str(tiny_model), "--stride", "2", "--max-frames", "1", "--quiet"],
+    )  # fmt: skip
+    assert res.exit_code == 0, res.output
+    assert "frames            1" in res.output and "median ms" in res.output
+    assert "localize" in res.output and "dominant label" in res.output
+    res = runner.invoke(main, ["eval-recording", str(out), "--json"])
+    assert res.exit_code == 0, res.output
+    data = json.loads(res.output)
+    assert set(data) == {"precision", "recall", "miou", "acc", "macc", "frames"}
+    assert data["frames"] == 1
+    # bad input: one line on stderr, exit 1
+    res = runner.invoke(main, ["infer", str(scene_bag), "-o", str(out), "--labels", " , "])
+    assert res.exit_code == 1 and res.output.startswith("error: ") and res.output.count("\n") == 1
+    res = runner.invoke(main, ["eval-recording", str(scene_bag)])
+    assert res.exit_code == 1 and "error:" in res.output
