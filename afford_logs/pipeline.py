@@ -18,6 +18,7 @@ import numpy as np
 
 from afford_logs.errors import OutputError, RecordingError
 from afford_logs.geometry.deproject import colorize, deproject, voxel_downsample
+from afford_logs.infer import infer_recording as infer_recording  # re-export (infer pipeline)
 from afford_logs.types import DepthFrame, Intrinsics
 
 
