@@ -58,13 +58,8 @@ def normalize_sample(
     points: NDArray[np.float32],
 ) -> tuple[NDArray[np.float32], NDArray[np.float32], float]:
     """Normalise sampled points (S, 3) exactly as the training data; return (points, centroid, scale)."""
-    try:
-        from afford_logs.geometry.normalize import normalize_points
-    except ImportError:  # FIXME(E): [A]'s normalize.py not on main yet
-        pts = np.asarray(points, np.float32)
-        centroid = pts.mean(axis=0)
-        scale = float(np.linalg.norm(pts - centroid, axis=1).max()) or 1.0
-        return ((pts - centroid) / scale).astype(np.float32), centroid.astype(np.float32), scale
+    from afford_logs.geometry.normalize import normalize_points
+
     return normalize_points(points)
 
 
