@@ -5,7 +5,7 @@ extrinsics, ground truth; frames rendered by :mod:`afford_logs.data.scenes`, a f
 views cycled so that rendering does not dominate), then times, in this run and on this input:
 
 - ``afford-logs convert IN.bag -o OUT.mcap``: every message carried to ROS 2 plus one coloured
-  PointCloud2 per frame (deprojection, colour lookup, packing, zstd MCAP);
+  PointCloud2 per frame (deprojection, colour lookup, packing, lz4 MCAP);
 - ``rosbags-convert --src IN.bag --dst DIR``: the ROS 1 -> rosbag2 container conversion
   (byte-level re-serialisation, no point clouds).
 

@@ -53,7 +53,7 @@ class McapRos2Writer:
         *,
         profile: str = "ros2",
         library: str = "afford-logs",
-        compression: str = "zstd",
+        compression: str = "lz4",
     ) -> None:
         comp = {
             "zstd": CompressionType.ZSTD,
