@@ -210,3 +210,25 @@ def test_cli_convert(tmp_path, scene):
     result = CliRunner().invoke(main, [*args, "--start", "0.05", "--force"])
     assert result.exit_code == 0, result.output
     assert "1 clouds" in result.output
+
+
+def test_cli_info_synthetic(tmp_path, scene):
+    src = tmp_path / "rec.db3"
+    frames = scene.make_frames(4)
+    write_recording(src, layout="sdk-db3", frames=frames, progress=False)
+    result = CliRunner().invoke(main, ["info", "--json", str(src)])
+    assert result.exit_code == 0, result.output
+    data = json.loads(result.output)
+    assert data["layout"] == "sdk-db3" and data["resolution"] == [64, 48]
+    assert data["intrinsics"]["fx"] == pytest.approx(frames[0].intrinsics.fx)
+    assert data["depth_scale"] == pytest.approx(0.001) and data["ground_truth"]
+    assert (data["first_stamp_ns"], data["last_stamp_ns"]) == (
+        frames[0].stamp_ns,
+        frames[-1].stamp_ns,
+    )
+    streams = {s["topic"]: s for s in data["streams"]}
+    depth = streams["/device_0/sensor_0/Depth_0/image/data"]
+    assert depth["count"] == 4 and depth["rate_hz"] == pytest.approx(30.0, rel=1e-3)
+    assert streams["/device_0/sensor_0/Depth_0/info/camera_info"]["type"] == "std_msgs/msg/String"
+    text = CliRunner().invoke(main, ["info", str(src)]).output
+    assert "sdk-db3" in text and "/device_0/sensor_0/option/Depth_Units/value" in text
