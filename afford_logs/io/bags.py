@@ -17,6 +17,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from afford_logs.errors import LayoutError, RecordingError
+from afford_logs.io.camera import (
+    extrinsics_from_sdk_string,
+    image_cdr,
+    intrinsics_from_camera_info,
+    intrinsics_from_sdk_string,
+)
 from afford_logs.io.containers import Container
 from afford_logs.io.layouts import (
     LAYOUTS,
@@ -64,72 +70,6 @@ class _Static:
     depth_scale: float
     color_intrinsics: Intrinsics | None
     T_color_depth: NDArray[np.float64] | None
-
-
-def _parse_kv(text: str) -> dict[str, str]:
-    out = {}
-    for part in text.split(";"):
-        if "=" in part:
-            key, value = part.split("=", 1)
-            out[key.strip()] = value.strip()
-    return out
-
-
-def _intrinsics_from_camera_info(msg: Any) -> Intrinsics | None:
-    k = np.asarray(getattr(msg, "k", None) if hasattr(msg, "k") else msg.K, dtype=np.float64)
-    p_raw = getattr(msg, "p", None) if hasattr(msg, "p") else getattr(msg, "P", None)
-    p = np.asarray(p_raw if p_raw is not None else np.zeros(12), dtype=np.float64)
-    d = getattr(msg, "d", None) if hasattr(msg, "d") else getattr(msg, "D", ())
-    if k.size == 9 and k[0] > 0 and k[4] > 0:
-        fx, fy, cx, cy = k[0], k[4], k[2], k[5]
-    elif p.size == 12 and p[0] > 0 and p[5] > 0:
-        fx, fy, cx, cy = p[0], p[5], p[2], p[6]
-    else:
-        return None
-    return Intrinsics(
-        width=int(msg.width),
-        height=int(msg.height),
-        fx=float(fx),
-        fy=float(fy),
-        cx=float(cx),
-        cy=float(cy),
-        distortion_model=str(msg.distortion_model or "plumb_bob"),
-        distortion=tuple(float(x) for x in np.asarray(d, dtype=np.float64)),
-    )
-
-
-def _intrinsics_from_sdk_string(text: str) -> Intrinsics | None:
-    kv = _parse_kv(text)
-    try:
-        coeffs = tuple(float(x) for x in kv.get("coeffs", "").split(",") if x.strip())
-        intr = Intrinsics(
-            width=int(float(kv["width"])),
-            height=int(float(kv["height"])),
-            fx=float(kv["fx"]),
-            fy=float(kv["fy"]),
-            cx=float(kv["ppx"]),
-            cy=float(kv["ppy"]),
-            distortion_model=kv.get("model", "plumb_bob") or "plumb_bob",
-            distortion=coeffs,
-        )
-    except (KeyError, ValueError):
-        return None
-    return intr if intr.fx > 0 and intr.fy > 0 else None
-
-
-def _sdk_string_extrinsics(text: str) -> NDArray[np.float64] | None:
-    kv = _parse_kv(text)
-    try:
-        rot = np.array([float(x) for x in kv["rotation"].split(",")], dtype=np.float64)
-        trans = np.array([float(x) for x in kv["translation"].split(",")], dtype=np.float64)
-    except (KeyError, ValueError):
-        return None
-    if rot.size != 9 or trans.size != 3:
-        return None
-    T = np.eye(4)
-    T[:3, :3] = rot.reshape(3, 3).T  # rs2_extrinsics rotation is column-major
-    T[:3, 3] = trans
-    return T
 
 
 class Recording:
@@ -241,16 +181,16 @@ class Recording:
         info = self._first(spec.info_topic)
         if info is not None:
             if spec.info_format == "sdk-string":
-                intr = _intrinsics_from_sdk_string(info.data)
+                intr = intrinsics_from_sdk_string(info.data)
             else:
-                intr = _intrinsics_from_camera_info(info)
+                intr = intrinsics_from_camera_info(info)
         color_intr = None
         cinfo = self._first(spec.color_info_topic)
         if cinfo is not None:
             color_intr = (
-                _intrinsics_from_sdk_string(cinfo.data)
+                intrinsics_from_sdk_string(cinfo.data)
                 if spec.info_format == "sdk-string"
-                else _intrinsics_from_camera_info(cinfo)
+                else intrinsics_from_camera_info(cinfo)
             )
         scale = spec.depth_scale
         units = self._first(spec.depth_units_topic)
@@ -281,11 +221,11 @@ class Recording:
             return np.asarray(T_color_ref @ np.linalg.inv(T_depth), dtype=np.float64)
         if spec.extrinsics == "sdk-string":
             color = self._first(spec.color_tf_topic)
-            T_color_s = _sdk_string_extrinsics(color.data) if color is not None else None
+            T_color_s = extrinsics_from_sdk_string(color.data) if color is not None else None
             if T_color_s is None:
                 return None
             depth = self._first(spec.depth_tf_topic)
-            T_depth_s = _sdk_string_extrinsics(depth.data) if depth is not None else None
+            T_depth_s = extrinsics_from_sdk_string(depth.data) if depth is not None else None
             T_ref = T_depth_s if T_depth_s is not None else np.eye(4)
             return np.asarray(T_color_s @ np.linalg.inv(T_ref), dtype=np.float64)
         if spec.extrinsics == "ros":
@@ -539,7 +479,7 @@ class Recording:
         for topic, msgtype, t_ns, raw in self._c.messages():
             dst, msgdef = names[msgtype]
             if tolerant and msgtype == "sensor_msgs/msg/Image":
-                cdr = _image_cdr(conv, parse_ros1_image(raw, topic=topic))
+                cdr = image_cdr(conv, parse_ros1_image(raw, topic=topic))
             else:
                 try:
                     cdr = conv.to_cdr(msgtype, raw)
@@ -668,25 +608,6 @@ class Recording:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-def _image_cdr(conv: Ros1ToRos2, img: ImageMsg) -> bytes:
-    t = conv.dst.types
-    msg = t["sensor_msgs/msg/Image"](
-        header=t["std_msgs/msg/Header"](
-            stamp=t["builtin_interfaces/msg/Time"](
-                sec=img.stamp_ns // 1_000_000_000, nanosec=img.stamp_ns % 1_000_000_000
-            ),
-            frame_id=img.frame_id,
-        ),
-        height=img.height,
-        width=img.width,
-        encoding=img.encoding,
-        is_bigendian=int(img.is_bigendian),
-        step=img.step,
-        data=img.data,
-    )
-    return bytes(conv.dst.serialize_cdr(msg, "sensor_msgs/msg/Image"))
 
 
 def open_recording(
