@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import os
 import re
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -86,7 +87,9 @@ def _read_clip_state(path: Path) -> tuple[dict[str, torch.Tensor], bool]:
         openai = False
     except Exception as err:  # not a plain state dict: try OpenAI's TorchScript archive
         try:
-            obj = torch.jit.load(str(path), map_location="cpu").state_dict()
+            with warnings.catch_warnings():  # torch.jit.load is deprecated, still the way in
+                warnings.simplefilter("ignore", FutureWarning)
+                obj = torch.jit.load(str(path), map_location="cpu").state_dict()
             openai = True
         except Exception:
             raise CheckpointError(
