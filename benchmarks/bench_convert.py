@@ -10,7 +10,7 @@ views cycled so that rendering does not dominate), then times, in this run and o
   (byte-level re-serialisation, no point clouds).
 
 Both run as command-line processes, start-up included. Prints frames per second and the ratio
-of the two wall times.
+of the two times, wall clock and CPU (user + system; steadier on a shared machine).
 
     python benchmarks/bench_convert.py [--frames 300] [--distinct 10]
 """
@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import resource
 import shutil
 import subprocess
 import sys
@@ -49,10 +50,15 @@ def build_recording(path: Path, *, frames: int, distinct: int) -> float:
     return time.perf_counter() - t0
 
 
-def timed(cmd: list[str]) -> float:
+def timed(cmd: list[str]) -> tuple[float, float]:
+    """Run ``cmd``; return (wall seconds, CPU seconds user + system of the child)."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    return time.perf_counter() - t0
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, cpu
 
 
 def main() -> None:
@@ -70,8 +76,8 @@ def main() -> None:
         build_s = build_recording(src, frames=args.frames, distinct=args.distinct)
         size_mb = src.stat().st_size / 1e6
         ours_dst, theirs_dst = Path(tmp) / "out.mcap", Path(tmp) / "rosbag2_out"
-        ours = timed([str(afford), "convert", str(src), "-o", str(ours_dst), "--quiet"])
-        theirs = timed([str(rosbags), "--src", str(src), "--dst", str(theirs_dst)])
+        ours, ours_cpu = timed([str(afford), "convert", str(src), "-o", str(ours_dst), "--quiet"])
+        theirs, theirs_cpu = timed([str(rosbags), "--src", str(src), "--dst", str(theirs_dst)])
         from afford_logs.io.bags import open_recording
 
         with open_recording(ours_dst) as rec:
@@ -84,14 +90,16 @@ def main() -> None:
         f"input: {frames} frames 640x480 realsense-ros1 .bag, {size_mb:.0f} MB (built in {build_s:.1f} s)"
     )
     print(
-        f"afford-logs convert : {ours:7.2f} s  {frames / ours:6.1f} frames/s  "
+        f"afford-logs convert : {ours:7.2f} s wall {frames / ours:6.1f} frames/s, {ours_cpu:6.2f} s CPU "
         f"({clouds} coloured PointCloud2 + all messages, {out_mb:.0f} MB MCAP)"
     )
     print(
-        f"rosbags-convert     : {theirs:7.2f} s  {frames / theirs:6.1f} frames/s  "
+        f"rosbags-convert     : {theirs:7.2f} s wall {frames / theirs:6.1f} frames/s, {theirs_cpu:6.2f} s CPU "
         f"(container only, {theirs_mb:.0f} MB rosbag2)"
     )
-    print(f"ratio afford-logs / rosbags-convert wall time: {ours / theirs:.2f}")
+    print(
+        f"ratio afford-logs / rosbags-convert: wall {ours / theirs:.2f}, CPU {ours_cpu / theirs_cpu:.2f}"
+    )
 
 
 if __name__ == "__main__":
