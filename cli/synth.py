@@ -8,6 +8,7 @@ from typing import Any
 import click
 
 from cli.common import handle_errors
+from cli.synth_recording import recording
 
 
 def format_label_table(summary: dict[str, Any]) -> str:
@@ -154,3 +155,6 @@ def preview(out_png: Path, seed: int, points: int, categories: str | None, force
     )
     path = render_gallery(out_png, seed=seed, points=points, categories=cats, force=force)
     click.echo(f"wrote {path} ({len(cats)} shapes)")
+
+
+synth.add_command(recording)
