@@ -15,8 +15,8 @@ on several categories: ``pourable`` on the rims of mugs, bowls, vases, the mouth
 faucet spouts; ``listen`` on headphone cushions and ear buds (two earphone variants); ``stab``
 on the tips of knives and scissors.
 
-Samples: :func:`sample_full` draws points area-uniform over the whole surface (hidden faces
-included, as for the 3D AffordanceNet meshes); :func:`sample_partial` keeps only the points a
+Samples: :func:`sample_full` draws points area-uniform over the surface that can be seen from
+outside (covered faces, such as a laptop lid under its screen, are left out); :func:`sample_partial` keeps only the points a
 camera at a random viewpoint sees (hidden point removal on a dense surface sample: exact ray
 casting against the mesh by default, open3d's ``hidden_point_removal`` on request) and
 resamples them. Both normalise the points to the unit sphere the OpenAD way
@@ -293,25 +293,130 @@ def _sample_dict(
     return {"coordinate": coord, "label": label, "part": part}
 
 
-def sample_full(shape: ShapeMesh, *, n: int = 2048, rng: np.random.Generator) -> dict[str, NDArray]:
+def _directions() -> NDArray[np.float64]:
+    """The 26 unit directions of a 3x3x3 grid around the origin (axes, edges, corners)."""
+    g = np.stack(np.meshgrid([-1.0, 0.0, 1.0], [-1.0, 0.0, 1.0], [-1.0, 0.0, 1.0]), -1)
+    d = g.reshape(-1, 3)
+    d = d[np.abs(d).sum(axis=1) > 0]
+    return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+EXTERIOR_DIRECTIONS: NDArray[np.float64] = _directions()
+"""Directions from which :func:`exterior_mask` looks at a shape."""
+
+
+def _raycast_scene(shape: ShapeMesh) -> object:
+    import open3d as o3d
+
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(
+        o3d.core.Tensor(shape.vertices.astype(np.float32)),
+        o3d.core.Tensor(shape.triangles.astype(np.uint32)),
+    )
+    return scene
+
+
+def _tolerance(shape: ShapeMesh) -> float:
+    # far below the thinnest part (1 mm screens, 2 mm blades): 1/2000 of the object's size
+    return 5e-4 * float(shape.extent.max())
+
+
+def exterior_mask(
+    shape: ShapeMesh, points: NDArray[np.float32], triangle_index: NDArray[np.int64]
+) -> NDArray[np.bool_]:
+    """(n,) True for surface points seen from far away along some direction.
+
+    False marks covered surface: the face of a laptop lid under its screen, the base under the
+    keys, the inside of a closed cabinet. Those points carry the label of a part nobody can see
+    or touch there, right next to a visible part with another label, so full-shape samples
+    leave them out. A point escapes when a ray from it reaches infinity without a hit: first
+    both ways along its triangle's normal (most points), then, for the rest, along the 26
+    directions of :data:`EXTERIOR_DIRECTIONS`.
+    """
+    import open3d as o3d
+
+    scene = _raycast_scene(shape)
+    tol = _tolerance(shape)
+    p = points.astype(np.float64)
+
+    def escapes(origins: NDArray[np.float64], dirs: NDArray[np.float64]) -> NDArray[np.bool_]:
+        rays = np.concatenate([origins + tol * dirs, dirs], axis=-1).reshape(-1, 6)
+        hit = scene.cast_rays(o3d.core.Tensor(rays.astype(np.float32)))["t_hit"]  # type: ignore[attr-defined]
+        return np.isinf(hit.numpy()).reshape(origins.shape[:-1])
+
+    v = shape.vertices[shape.triangles[triangle_index]]  # (n, 3, 3)
+    normal = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
+    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
+    both = np.stack([normal, -normal], axis=1)  # (n, 2, 3)
+    out = escapes(np.repeat(p[:, None], 2, axis=1), both).any(axis=1)
+    rest = np.flatnonzero(~out)
+    if len(rest):
+        dirs = np.broadcast_to(EXTERIOR_DIRECTIONS, (len(rest), *EXTERIOR_DIRECTIONS.shape))
+        origins = np.repeat(p[rest][:, None], len(EXTERIOR_DIRECTIONS), axis=1)
+        out[rest] = escapes(origins, dirs).any(axis=1)
+    return out
+
+
+def sample_full(
+    shape: ShapeMesh, *, n: int = 2048, rng: np.random.Generator, exterior: bool = True
+) -> dict[str, NDArray]:
     """Full-shape sample: ``n`` area-uniform points, normalised, with labels and part ids.
 
-    Returns {"coordinate": (n, 3) float32 in the unit sphere, "label": (n,) int64 class ids,
-    "part": (n,) int64 index into ``shape.part_names``}.
+    With ``exterior`` (default) the points are area-uniform over the surface that can be seen
+    from outside (:func:`exterior_mask`): an oversampled draw is filtered, then ``n`` points
+    are kept. Returns {"coordinate": (n, 3) float32 in the unit sphere, "label": (n,) int64
+    class ids, "part": (n,) int64 index into ``shape.part_names``}.
     """
-    points, tri = sample_surface(shape, n=n, rng=rng)
-    return _sample_dict(shape, points, tri)
+    if not exterior:
+        points, tri = sample_surface(shape, n=n, rng=rng)
+        return _sample_dict(shape, points, tri)
+    kept_p: list[NDArray[np.float32]] = []
+    kept_t: list[NDArray[np.int64]] = []
+    have, draw = 0, 2 * n
+    for _ in range(4):
+        points, tri = sample_surface(shape, n=draw, rng=rng)
+        mask = exterior_mask(shape, points, tri)
+        kept_p.append(points[mask])
+        kept_t.append(tri[mask])
+        have += int(mask.sum())
+        if have >= n:
+            break
+        draw *= 2
+    if have == 0:
+        raise ValueError(f"no exterior surface found on the {shape.category}")
+    all_p, all_t = np.concatenate(kept_p), np.concatenate(kept_t)
+    pick = rng.choice(have, size=n, replace=have < n)
+    return _sample_dict(shape, all_p[pick], all_t[pick])
+
+
+FRONT_VIEW_CATEGORIES: tuple[str, ...] = (
+    "display",
+    "clock",
+    "laptop",
+    "refrigerator",
+    "microwave",
+    "dishwasher",
+    "storage_furniture",
+)
+"""Objects that face their user or stand against a wall: partial views see their front half.
+
+From behind, half of the views of a monitor or a clock showed nothing but ``none``.
+"""
 
 
 def random_viewpoint(shape: ShapeMesh, rng: np.random.Generator) -> NDArray[np.float64]:
-    """Return a camera position around the object: any azimuth, 10-60 degrees above it.
+    """Return a camera position around the object, 10-60 degrees above it.
 
-    The distance is 2.5-4 times the bounding radius, like a camera looking at an object on a
-    table or a robot looking at furniture.
+    Any azimuth, except for :data:`FRONT_VIEW_CATEGORIES`: within 75 degrees of their front
+    (-y). The distance is 2.5-4 times the bounding radius, like a camera looking at an object
+    on a table or a robot looking at furniture.
     """
     center = (shape.vertices.min(axis=0) + shape.vertices.max(axis=0)) / 2
     radius = float(np.linalg.norm(shape.extent)) / 2
-    azimuth = rng.uniform(0.0, 2 * np.pi)
+    if shape.category in FRONT_VIEW_CATEGORIES:
+        azimuth = -np.pi / 2 + np.deg2rad(rng.uniform(-75.0, 75.0))
+    else:
+        azimuth = rng.uniform(0.0, 2 * np.pi)
     elevation = np.deg2rad(rng.uniform(10.0, 60.0))
     direction = np.array(
         [
@@ -364,19 +469,13 @@ def visible_surface(
         distance = float(np.linalg.norm(points.mean(axis=0) - eye))
         _, visible = cloud.hidden_point_removal(eye, distance * HPR_RADIUS_FACTOR)
         return points, tri, np.sort(np.asarray(visible, dtype=np.int64))
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(
-        o3d.core.Tensor(shape.vertices.astype(np.float32)),
-        o3d.core.Tensor(shape.triangles.astype(np.uint32)),
-    )
+    scene = _raycast_scene(shape)
     ray = points.astype(np.float64) - eye  # (n, 3)
     dist = np.linalg.norm(ray, axis=1)
     rays = np.concatenate([np.broadcast_to(eye, ray.shape), ray / dist[:, None]], axis=1)
-    t_hit = scene.cast_rays(o3d.core.Tensor(rays.astype(np.float32)))["t_hit"].numpy()
-    # a point is visible when the first hit is the point itself (up to float32 and a
-    # tolerance far below the thinnest part, 1/2000 of the object's size)
-    tol = 5e-4 * float(shape.extent.max())
-    return points, tri, np.flatnonzero(t_hit >= dist - tol).astype(np.int64)
+    t_hit = scene.cast_rays(o3d.core.Tensor(rays.astype(np.float32)))["t_hit"].numpy()  # type: ignore[attr-defined]
+    # visible when the first hit is the point itself (up to float32 and the tolerance)
+    return points, tri, np.flatnonzero(t_hit >= dist - _tolerance(shape)).astype(np.int64)
 
 
 def sample_partial(

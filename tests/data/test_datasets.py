@@ -54,7 +54,7 @@ def test_no_category_is_all_none(dataset_500: tuple[Path, dict]) -> None:
         if task == "full":
             assert (labelled > 0).all()
         else:  # a view of a monitor's back shows no screen; most views see labels
-            assert (labelled > 0).mean() > 0.95
+            assert (labelled > 0).mean() > 0.98
         cats = np.asarray(arrays.categories)
         assert set(cats) == set(CATEGORIES)
         for cat in CATEGORIES:

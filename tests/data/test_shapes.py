@@ -16,8 +16,10 @@ from afford_logs.data.shapes import (
     SOURCE_PARTS,
     TABLETOP_CATEGORIES,
     category_affordances,
+    exterior_mask,
     make_shape,
     parts_table_markdown,
+    random_viewpoint,
     sample_full,
     sample_partial,
     sample_surface,
@@ -190,3 +192,40 @@ def test_visibility_methods_agree() -> None:
     assert len(both) > 0.5 * len(ray[2])
     with pytest.raises(ValueError, match="visibility method"):
         visible_surface(shape, n_dense=10, rng=np.random.default_rng(0), method="magic")
+
+
+def test_full_sample_leaves_out_covered_surface() -> None:
+    """The laptop lid under the screen and the base under the keys are never sampled."""
+    rng = np.random.default_rng(8)
+    shape = make_shape("laptop", rng)
+    pts, tri = sample_surface(shape, n=20000, rng=rng)
+    outside = exterior_mask(shape, pts, tri)
+    assert 0.3 < outside.mean() < 0.95
+    # the hidden points are covered: they lie under another part, within a few millimetres
+    from scipy.spatial import cKDTree
+
+    part = shape.triangle_part[tri]
+    hidden = ~outside
+    tree = cKDTree(pts[outside])
+    dist, idx = tree.query(pts[hidden], k=1)
+    assert np.median(dist) < 0.01
+    assert (part[outside][idx] != part[hidden]).mean() > 0.5  # covered by a different part
+    full = sample_full(shape, n=2048, rng=rng)
+    assert full["coordinate"].shape == (2048, 3)
+    every = sample_full(shape, n=2048, rng=rng, exterior=False)
+    share = {
+        k: np.mean(s["part"] == shape.part_names.index("lid"))
+        for k, s in (("exterior", full), ("all", every))
+    }
+    assert share["exterior"] < share["all"]  # the lid's front face is under the screen
+
+
+def test_front_facing_objects_are_viewed_from_the_front() -> None:
+    rng = np.random.default_rng(0)
+    shape = make_shape("display", rng)
+    eyes = np.array([random_viewpoint(shape, rng) for _ in range(200)])
+    assert (eyes[:, 1] < 0).all()  # the front faces -y
+    mug = make_shape("mug", rng)
+    eyes = np.array([random_viewpoint(mug, rng) for _ in range(200)])
+    assert (eyes[:, 1] > 0).any() and (eyes[:, 1] < 0).any()
+    assert (eyes[:, 2] > mug.extent[2] / 2).all()  # from above
