@@ -295,16 +295,17 @@ def test_synth_recording_refuses_bad_requests(tmp_path):
 
 
 def test_cli_synth_recording(tmp_path):
-    from cli.synth_recording import recording
+    from cli.main import main
 
     out = tmp_path / "cli.bag"
-    args = [str(out), "--layout", "sdk-bag-249", "--frames", "2", "--objects", "2", "--seed", "1"]
-    result = CliRunner().invoke(recording, [*args, "--no-noise", "--size", "160x120"])
+    args = ["synth", "recording", str(out), "--layout", "sdk-bag-249", "--frames", "2"]
+    args += ["--objects", "2", "--seed", "1"]
+    result = CliRunner().invoke(main, [*args, "--no-noise", "--size", "160x120"])
     assert result.exit_code == 0, result.output
     assert "cli.bag" in result.output and "2 frames" in result.output
     with open_recording(out) as rec:
         assert rec.layout == "sdk-bag-249" and len(list(rec.depth_frames())) == 2
-    again = CliRunner().invoke(recording, args)
+    again = CliRunner().invoke(main, args)
     assert again.exit_code == 1 and "exists" in again.output and "Traceback" not in again.output
 
 
@@ -324,3 +325,14 @@ def test_upsample2_is_bilinear_with_aligned_centres():
         + img[y1][:, x1] * fy * fx
     )
     np.testing.assert_allclose(scenes._upsample2(img), expected, atol=1e-6)
+
+
+def test_cli_synth_recording_bad_options(tmp_path):
+    from cli.main import main
+
+    out = str(tmp_path / "x.bag")
+    bad_size = CliRunner().invoke(main, ["synth", "recording", out, "--size", "640"])
+    assert bad_size.exit_code == 2 and "WIDTHxHEIGHT" in bad_size.output
+    bad_layout = CliRunner().invoke(main, ["synth", "recording", out, "--layout", "kinect"])
+    assert bad_layout.exit_code == 2 and "realsense-ros1" in bad_layout.output
+    assert not list(tmp_path.iterdir())
