@@ -8,10 +8,7 @@ see it: z-depth of the left imager in metres (D435-like intrinsics), the colour 
 camera through realistic depth-to-colour extrinsics, and per-pixel ground truth (object id 1..K,
 0 for table/floor/walls, and the affordance class id of the hit part).
 
-Noise (``SceneConfig.noise``) follows the stereo sensor: depth error with a standard deviation
-growing with the square of the depth, millimetre quantisation, the invalid band on the left of
-foreground objects where the right imager cannot see the background, holes at depth
-discontinuities and at grazing angles, a few random dropouts, and the 0.2-6 m range.
+Noise (``SceneConfig.noise``) is the stereo sensor's, see :mod:`afford_logs.data.sensor`.
 
 World frame: z up, the table top centred on x = y = 0. Camera frames are optical (x right,
 y down, z forward).
@@ -28,10 +25,38 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from afford_logs.data.sensor import (
+    COLOR_INTRINSICS_640,
+    DEPTH_INTRINSICS_640,
+    MAX_RANGE_M,
+    MIN_RANGE_M,
+    NOISE_K_PER_M,
+    STEREO_BASELINE_M,
+    apply_depth_noise,
+    color_depth_extrinsics,
+    scaled_intrinsics,
+)
 from afford_logs.data.shapes import CATEGORIES, TABLETOP_CATEGORIES, ShapeMesh, make_shape
 from afford_logs.errors import AffordLogsError, OutputError
 from afford_logs.labels import NONE_ID
 from afford_logs.types import DepthFrame, GroundTruth, Intrinsics
+
+__all__ = [
+    "COLOR_INTRINSICS_640",
+    "DEPTH_INTRINSICS_640",
+    "LAYOUTS",
+    "MAX_RANGE_M",
+    "MIN_RANGE_M",
+    "NOISE_K_PER_M",
+    "STEREO_BASELINE_M",
+    "PlacedObject",
+    "RenderedFrame",
+    "Scene",
+    "SceneConfig",
+    "build_scene",
+    "render_frames",
+    "synth_recording",
+]
 
 LAYOUTS: tuple[str, ...] = ("realsense-ros1", "realsense-ros2", "sdk-bag", "sdk-bag-249", "sdk-db3")
 """The layout names :func:`synth_recording` writes (see :mod:`afford_logs.io.writers`)."""
@@ -41,22 +66,6 @@ DEPTH_FRAME_ID = "camera_depth_optical_frame"
 COLOR_FRAME_ID = "camera_color_optical_frame"
 DEPTH_TOPIC = "/camera/depth/image_rect_raw"
 
-# A D435 at 640x480 (values of the kind a unit reports). The depth stream is the left imager.
-DEPTH_INTRINSICS_640 = Intrinsics(
-    width=640, height=480, fx=388.2, fy=388.2, cx=321.4, cy=238.6, distortion=(0.0,) * 5
-)
-COLOR_INTRINSICS_640 = Intrinsics(
-    width=640, height=480, fx=613.4, fy=613.6, cx=322.3, cy=241.5, distortion=(0.0,) * 5
-)
-STEREO_BASELINE_M = 0.050  # left to right imager, along +x of the depth optical frame
-# rs2 depth-to-colour extrinsics: p_color = R p_depth + t; the RGB camera sits ~15 mm to the
-# left (-x) of the left imager, rotated by a fraction of a degree.
-T_COLOR_DEPTH_ROTVEC = (0.0011, -0.0023, 0.0007)
-T_COLOR_DEPTH_T = (0.01475, 0.00012, 0.00031)
-
-MIN_RANGE_M = 0.2
-MAX_RANGE_M = 6.0
-NOISE_K_PER_M = 0.0015  # sigma_z = k z^2: 1.5 mm at 1 m, 6 mm at 2 m
 FLOOR_SIZE_M = 12.0
 WALL_HEIGHT_M = 2.6
 PLACEMENT_MARGIN_M = 0.06  # free space between object footprints (keeps clusters apart)
@@ -103,44 +112,6 @@ class RenderedFrame:
     frame: DepthFrame
     depth_clean_m: NDArray[np.float32]
     T_world_depth: NDArray[np.float64]
-
-
-def scaled_intrinsics(
-    base: Intrinsics, *, width: int, height: int, scale: float | None = None
-) -> Intrinsics:
-    """Return ``base`` rescaled to a ``width`` x ``height`` image.
-
-    The scale is width / base.width and height / base.height unless ``scale`` is given (a
-    grid of 2x2 blocks is ``scale=0.5``, its last block may hang over an odd edge).
-    """
-    sx, sy = (scale, scale) if scale else (width / base.width, height / base.height)
-    return Intrinsics(
-        width=width,
-        height=height,
-        fx=base.fx * sx,
-        fy=base.fy * sy,
-        cx=(base.cx + 0.5) * sx - 0.5,
-        cy=(base.cy + 0.5) * sy - 0.5,
-        distortion_model=base.distortion_model,
-        distortion=base.distortion,
-    )
-
-
-def color_depth_extrinsics() -> NDArray[np.float64]:
-    """Return ``T_color_depth`` (4, 4): depth optical frame -> colour optical frame."""
-    T = np.eye(4)
-    T[:3, :3] = _rotvec_to_matrix(np.asarray(T_COLOR_DEPTH_ROTVEC))
-    T[:3, 3] = T_COLOR_DEPTH_T
-    return T
-
-
-def _rotvec_to_matrix(rv: NDArray[np.float64]) -> NDArray[np.float64]:
-    angle = float(np.linalg.norm(rv))
-    if angle < 1e-12:
-        return np.eye(3)
-    kx, ky, kz = rv / angle
-    Kx = np.array([[0.0, -kz, ky], [kz, 0.0, -kx], [-ky, kx, 0.0]])
-    return np.eye(3) + np.sin(angle) * Kx + (1.0 - np.cos(angle)) * (Kx @ Kx)
 
 
 def _rot_z(yaw: float) -> NDArray[np.float64]:
@@ -297,7 +268,6 @@ class Scene:
             ci, width=(ci.width + 1) // 2, height=(ci.height + 1) // 2, scale=0.5
         )
         self._color_inv_norm = 1.0 / np.linalg.norm(_pixel_rays(self._color_half), axis=1)
-        self._columns = np.arange(cfg.width, dtype=np.float32)[None, :]
         self.poses = self._make_trajectory(rng)  # (F, 4, 4) T_world_depth
         self._stamps_ns = self._make_stamps(rng)
 
@@ -505,7 +475,9 @@ class Scene:
         if cfg.noise:
             rng = np.random.default_rng([cfg.seed, 0xF7A3E, index])
             cos_incidence = np.abs(np.einsum("ij,ij->i", normals, dirs)) * self._depth_inv_norm
-            depth = self._noisy_depth(clean, cos_incidence.reshape(clean.shape), rng)
+            depth = apply_depth_noise(
+                clean, cos_incidence=cos_incidence.reshape(clean.shape), fx=intr.fx, rng=rng
+            )
         else:
             depth = clean.copy()
         valid = depth.ravel() > 0
@@ -533,45 +505,6 @@ class Scene:
             ),
         )
         return RenderedFrame(frame=frame, depth_clean_m=clean, T_world_depth=T_world_depth.copy())
-
-    def _noisy_depth(
-        self,
-        clean: NDArray[np.float32],
-        cos_incidence: NDArray[np.float32],
-        rng: np.random.Generator,
-    ) -> NDArray[np.float32]:
-        """Apply the stereo sensor's errors to a clean z-depth image (H, W).
-
-        ``cos_incidence`` (H, W): |cos| of the angle between each pixel's ray and the surface.
-        """
-        h, w = clean.shape
-        valid = clean > 0
-        z = np.where(valid, clean, np.float32(np.inf))
-        # Right-imager occlusion: pixel u is hidden when a pixel to its right lands at or left
-        # of it in the right image (u' - d' <= u - d, d = fx B / z): the band left of objects.
-        fb = np.float32(self.depth_intrinsics.fx * STEREO_BASELINE_M)
-        right_u = np.where(valid, self._columns - fb / z, np.float32(np.inf))
-        suffix_min = np.minimum.accumulate(right_u[:, ::-1], axis=1)[:, ::-1]
-        holes = np.zeros((h, w), bool)
-        holes[:, :-1] = suffix_min[:, 1:] < right_u[:, :-1] - 0.5
-        # Depth discontinuities: the matcher fails next to a jump of more than 3 %.
-        u = rng.random((h, w), dtype=np.float32)
-        dz_x = np.abs(np.diff(clean, axis=1)) > 0.03 * np.minimum(z[:, 1:], z[:, :-1]) + 0.005
-        dz_y = np.abs(np.diff(clean, axis=0)) > 0.03 * np.minimum(z[1:], z[:-1]) + 0.005
-        jump = np.zeros((h, w), bool)
-        jump[:, 1:] |= dz_x
-        jump[:, :-1] |= dz_x
-        jump[1:] |= dz_y
-        jump[:-1] |= dz_y
-        holes |= jump & (u < 0.6)
-        # Grazing angles: little projector texture survives below ~6 degrees of incidence.
-        holes |= (cos_incidence < 0.1) & (u < 0.8)
-        holes |= u > 0.997  # random dropouts
-        sigma = np.float32(NOISE_K_PER_M) * clean * clean
-        noisy = clean + sigma * rng.standard_normal((h, w), dtype=np.float32)
-        noisy = np.round(noisy * np.float32(1000.0)) * np.float32(0.001)  # the 1 mm depth unit
-        keep = valid & ~holes & (noisy >= MIN_RANGE_M) & (noisy <= MAX_RANGE_M)
-        return np.where(keep, noisy, np.float32(0))
 
     def _render_color(self, T_world_color: NDArray[np.float64], index: int) -> NDArray[np.uint8]:
         """Shade the colour camera's view: Lambert + ambient over per-part / material colours.

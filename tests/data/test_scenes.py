@@ -336,3 +336,20 @@ def test_cli_synth_recording_bad_options(tmp_path):
     bad_layout = CliRunner().invoke(main, ["synth", "recording", out, "--layout", "kinect"])
     assert bad_layout.exit_code == 2 and "realsense-ros1" in bad_layout.output
     assert not list(tmp_path.iterdir())
+
+
+def test_stereo_shadow_width_matches_disparity_step():
+    from afford_logs.data.sensor import STEREO_BASELINE_M, apply_depth_noise
+
+    h, w, fx = 40, 200, 390.0
+    clean = np.full((h, w), 2.0, np.float32)  # a wall at 2 m
+    clean[:, 100:140] = 0.8  # a board at 0.8 m, columns 100-139
+    noisy = apply_depth_noise(
+        clean, cos_incidence=np.ones((h, w), np.float32), fx=fx, rng=np.random.default_rng(1)
+    )
+    band = fx * STEREO_BASELINE_M * (1 / 0.8 - 1 / 2.0)  # 14.6 px
+    shadow = (noisy[:, :100] == 0).mean(axis=0)  # per column, left of the board
+    assert np.all(shadow[100 - int(band) : 99] == 1.0)  # the whole band, every row
+    assert shadow[: 100 - int(band) - 2].mean() < 0.01  # beyond it: random dropouts only
+    assert (noisy[:, 141:] == 0).mean() < 0.01  # right of the board: no shadow
+    assert (noisy[:, 140] == 0).mean() > 0.3  # the pixel next to the jump often drops
