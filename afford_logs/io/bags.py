@@ -241,18 +241,35 @@ class Recording:
         return None
 
     def _tf_static_extrinsics(self, spec: StreamSpec) -> NDArray[np.float64] | None:
+        """Compose ``/tf_static`` edges from the colour to the depth optical frame.
+
+        realsense-ros publishes a tree (camera_link -> camera_depth_frame ->
+        camera_depth_optical_frame, and the same for colour), not a direct edge.
+        """
         depth_frame = self._frame_id_of(spec.depth_topic)
         color_frame = self._frame_id_of(spec.color_topic)
-        tf = self._first("/tf_static")
-        if tf is None or not depth_frame or not color_frame:
+        if not depth_frame or not color_frame:
             return None
-        for ts in tf.transforms:
-            T = transform_matrix(ts.transform.translation, ts.transform.rotation)
-            if ts.header.frame_id == color_frame and ts.child_frame_id == depth_frame:
-                return T
-            if ts.header.frame_id == depth_frame and ts.child_frame_id == color_frame:
-                return np.asarray(np.linalg.inv(T), dtype=np.float64)
-        return None
+        # pose[a][b]: T_a_b (maps frame-b points into frame a), both directions
+        pose: dict[str, dict[str, NDArray[np.float64]]] = {}
+        for _, msgtype, _, raw in self._c.messages(["/tf_static"]):
+            for ts in self._c.decode(msgtype, raw, topic="/tf_static").transforms:
+                T = transform_matrix(ts.transform.translation, ts.transform.rotation)
+                parent, child = ts.header.frame_id.lstrip("/"), ts.child_frame_id.lstrip("/")
+                pose.setdefault(parent, {})[child] = T
+                pose.setdefault(child, {})[parent] = np.linalg.inv(T)
+        start, goal = color_frame.lstrip("/"), depth_frame.lstrip("/")
+        # breadth-first from the colour frame: T_color_x for every reachable frame x
+        reached = {start: np.eye(4)}
+        queue = [start]
+        while queue and goal not in reached:
+            a = queue.pop(0)
+            for b, T_ab in pose.get(a, {}).items():
+                if b not in reached:
+                    reached[b] = reached[a] @ T_ab
+                    queue.append(b)
+        T = reached.get(goal)
+        return None if T is None else np.asarray(T, dtype=np.float64)
 
     def _frame_id_of(self, topic: str | None) -> str:
         if not topic:

@@ -124,3 +124,119 @@ def test_two_depth_streams_32fc1_and_aligned(tmp_path):
     assert frame_id == "c" and len(arr) == W * H
     rgb = arr["rgb"].view(np.uint32)
     assert ((rgb & 0xFF) == 200).all() and not (rgb >> 8 & 0xFFFF).any()
+
+
+def _pose(rot_z_deg: float, t: tuple[float, float, float]) -> np.ndarray:
+    a = np.deg2rad(rot_z_deg)
+    T = np.eye(4)
+    T[:2, :2] = [[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]]
+    T[:3, 3] = t
+    return T
+
+
+def test_extrinsics_from_a_tf_static_tree(tmp_path):
+    """realsense-ros1 without extrinsics/depth_to_color: compose /tf_static like tf2 does."""
+    from rosbags.rosbag1 import Writer as Writer1
+    from rosbags.typesys import get_types_from_msg
+
+    from afford_logs.io.ros import matrix_to_quat
+
+    store = get_typestore(Stores.ROS1_NOETIC)
+    store.register(
+        get_types_from_msg("geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage")
+    )
+    t = store.types
+    optical = np.array(
+        [[0, 0, 1, 0], [-1, 0, 0, 0], [0, -1, 0, 0], [0, 0, 0, 1.0]]
+    )  # x fwd -> z fwd
+    edges = {
+        ("camera_link", "camera_depth_frame"): _pose(0, (0, 0, 0)),
+        ("camera_depth_frame", "camera_depth_optical_frame"): optical,
+        ("camera_link", "camera_color_frame"): _pose(1.5, (0.0, 0.015, 0.0003)),
+        ("camera_color_frame", "camera_color_optical_frame"): optical,
+    }
+
+    def header(k, frame):
+        return t["std_msgs/msg/Header"](
+            seq=k, stamp=t["builtin_interfaces/msg/Time"](sec=1, nanosec=k), frame_id=frame
+        )
+
+    def tstamped(parent, child, T):
+        x, y, z, w = matrix_to_quat(T[:3, :3])
+        return t["geometry_msgs/msg/TransformStamped"](
+            header=header(0, parent),
+            child_frame_id=child,
+            transform=t["geometry_msgs/msg/Transform"](
+                translation=t["geometry_msgs/msg/Vector3"](x=T[0, 3], y=T[1, 3], z=T[2, 3]),
+                rotation=t["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w),
+            ),
+        )
+
+    def image(frame, arr, enc):
+        return t["sensor_msgs/msg/Image"](
+            header=header(0, frame),
+            height=H,
+            width=W,
+            encoding=enc,
+            is_bigendian=0,
+            step=arr.nbytes // H,
+            data=np.frombuffer(arr.tobytes(), np.uint8),
+        )
+
+    def info(frame):
+        roi = t["sensor_msgs/msg/RegionOfInterest"](
+            x_offset=0, y_offset=0, height=0, width=0, do_rectify=False
+        )
+        return t["sensor_msgs/msg/CameraInfo"](
+            header=header(0, frame),
+            height=H,
+            width=W,
+            distortion_model="plumb_bob",
+            D=np.zeros(5),
+            K=np.array([9.0, 0, 6, 0, 9, 5, 0, 0, 1]),
+            R=np.eye(3).ravel(),
+            P=np.zeros(12),
+            binning_x=0,
+            binning_y=0,
+            roi=roi,
+        )
+
+    path = tmp_path / "rs1.bag"
+    with Writer1(path) as w:
+
+        def put(topic, msgtype, msg):
+            conn = w.add_connection(topic, msgtype, typestore=store)
+            w.write(conn, 5, store.serialize_ros1(msg, msgtype))
+
+        tf = t["tf2_msgs/msg/TFMessage"](
+            transforms=[tstamped(p, c, T) for (p, c), T in edges.items()]
+        )
+        put("/tf_static", "tf2_msgs/msg/TFMessage", tf)
+        put(
+            "/camera/depth/image_rect_raw",
+            "sensor_msgs/msg/Image",
+            image("camera_depth_optical_frame", np.full((H, W), 900, np.uint16), "16UC1"),
+        )
+        put(
+            "/camera/depth/camera_info",
+            "sensor_msgs/msg/CameraInfo",
+            info("camera_depth_optical_frame"),
+        )
+        put(
+            "/camera/color/image_raw",
+            "sensor_msgs/msg/Image",
+            image("camera_color_optical_frame", np.zeros((H, W, 3), np.uint8), "rgb8"),
+        )
+        put(
+            "/camera/color/camera_info",
+            "sensor_msgs/msg/CameraInfo",
+            info("camera_color_optical_frame"),
+        )
+    T_link_depth = edges[("camera_link", "camera_depth_frame")] @ optical
+    T_link_color = edges[("camera_link", "camera_color_frame")] @ optical
+    expected = np.linalg.inv(T_link_color) @ T_link_depth
+    with open_recording(path) as rec:
+        assert rec.layout == "realsense-ros1"
+        frame = next(rec.depth_frames())
+    np.testing.assert_allclose(frame.T_color_depth, expected, atol=1e-9)
+    assert frame.T_color_depth[0, 3] == pytest.approx(0.015, abs=1e-3)  # colour 15 mm to the left
