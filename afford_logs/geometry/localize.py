@@ -65,8 +65,10 @@ def voxelize(
     flat = (keys[:, 0] * dims[1] + keys[:, 1]) * dims[2] + keys[:, 2]
     _, inverse, counts = np.unique(flat, return_inverse=True, return_counts=True)
     inverse = inverse.reshape(-1).astype(np.int64)
-    sums = np.zeros((counts.size, 3), np.float64)
-    np.add.at(sums, inverse, points)
+    sums = np.stack(
+        [np.bincount(inverse, weights=points[:, k], minlength=counts.size) for k in range(3)],
+        axis=1,
+    )
     return (sums / counts[:, None]).astype(np.float32), inverse
 
 
@@ -84,15 +86,9 @@ def _fit_plane(
     merely cuts through several objects. The RANSAC model is refined by least squares on its
     inliers.
     """
-    import open3d as o3d
-
     if len(voxels) < 3:
         return None
-    o3d.utility.random.seed(config.seed)
-    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(voxels.astype(np.float64)))
-    _, inliers = pcd.segment_plane(
-        distance_threshold=config.plane_dist_m, ransac_n=3, num_iterations=config.plane_iterations
-    )
+    inliers = _ransac_plane(voxels, config)
     if len(inliers) < config.min_plane_fraction * len(voxels):
         return None
     on_plane = voxels[np.asarray(inliers, np.int64)].astype(np.float64)
@@ -111,6 +107,37 @@ def _fit_plane(
     if removed and _largest_patch_extent(on_plane, config) <= config.min_structure_extent_m:
         return None
     return plane  # type: ignore[no-any-return]
+
+
+def _ransac_plane(voxels: NDArray[np.float32], config: LocalizeConfig) -> NDArray[np.int64]:
+    """Return the inlier rows of the best RANSAC plane (vectorised numpy, seeded: repeatable).
+
+    open3d's segment_plane runs its iterations on several threads and, seeded or not, does not
+    give the same plane twice on near-ties; here all candidate planes are scored at once
+    against a fixed subsample of the voxels.
+    """
+    rng = np.random.default_rng(config.seed)
+    pts = voxels.astype(np.float64)
+    n = len(pts)
+    probe = pts if n <= 20_000 else pts[rng.choice(n, 20_000, replace=False)]
+    tri = pts[rng.integers(0, n, size=(config.plane_iterations, 3))]  # (I, 3, 3)
+    normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # (I, 3)
+    length = np.linalg.norm(normals, axis=1)
+    ok = length > 1e-12
+    normals = normals[ok] / length[ok, None]
+    offsets = -(normals * tri[ok, 0]).sum(axis=1)  # (I,)
+    if len(normals) == 0:
+        return np.zeros(0, np.int64)
+    counts = np.concatenate(
+        [
+            (np.abs(probe @ normals[i : i + 64].T + offsets[i : i + 64]) < config.plane_dist_m).sum(
+                0
+            )
+            for i in range(0, len(normals), 64)
+        ]
+    )
+    best = int(np.argmax(counts))
+    return np.flatnonzero(np.abs(pts @ normals[best] + offsets[best]) < config.plane_dist_m)
 
 
 def _largest_patch_extent(on_plane: NDArray[np.float64], config: LocalizeConfig) -> float:
@@ -134,7 +161,7 @@ def _noise_band(
     the plane, and the band is ``plane_band_sigmas`` sigma, at least ``plane_min_band_m``.
     """
     z2 = points[:, 2].astype(np.float64) ** 2
-    near = np.abs(dist) < config.plane_dist_m
+    near = np.abs(dist) < 3 * config.plane_dist_m
     if near.sum() < 100:
         k = config.plane_noise_per_m2
     else:

@@ -1,0 +1,90 @@
+"""export: object crops of a recording (or of its MCAP) as OpenAD partial-view records."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from afford_logs.errors import OutputError
+from afford_logs.export import export_recording
+from afford_logs.labels import NONE_ID
+
+
+@pytest.fixture(scope="module")
+def small_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    from afford_logs.data.scenes import synth_recording
+
+    path = tmp_path_factory.mktemp("export") / "small.bag"
+    synth_recording(
+        path, layout="realsense-ros1", frames=2, objects=2, seed=4, width=320, height=240,
+        progress=False,
+    )  # fmt: skip
+    return path
+
+
+def test_export_writes_openad_partial_records(small_bag: Path, tmp_path: Path) -> None:
+    from afford_logs.data.datasets import load_split, read_records
+    from afford_logs.io.bags import open_recording
+
+    res = export_recording(src=small_bag, out_dir=tmp_path / "ds", progress=False)
+    assert res["frames"] == 2 and res["objects"] >= 1
+    records = read_records(tmp_path / "ds" / "partial_view_train_data.pkl")
+    assert len(records) == res["objects"]
+    views = sum(len(r["partial"]) for r in records)
+    assert views == res["views"]
+    for rec in records:
+        assert rec["shape_id"].startswith("small/obj") and rec["semantic class"] == "unknown"
+        for view in rec["partial"].values():
+            coord, label = view["coordinate"], view["label"]
+            assert coord.shape == (2048, 3) and label.shape == (2048,)
+            assert (label == NONE_ID).all()
+            assert np.allclose(coord.mean(axis=0), 0, atol=1e-4)
+            assert np.isclose(np.linalg.norm(coord, axis=1).max(), 1.0, atol=1e-4)
+    arrays = load_split(tmp_path / "ds", split="train", task="partial")
+    assert arrays.points.shape == (views, 2048, 3)
+
+    # the index maps every view back to its frame and to pixels of one ground-truth object
+    index = json.loads((tmp_path / "ds" / "export_index.json").read_text())
+    assert len(index["views"]) == views
+    with open_recording(small_bag) as rec:
+        gt = {f.index: f.ground_truth.object_ids.reshape(-1) for f in rec.depth_frames()}
+    found: dict[int, set[int]] = {k: set() for k in gt}
+    for v in index["views"]:
+        ids = gt[v["frame_index"]][np.asarray(v["pixel_index"])]
+        major = int(np.bincount(ids).argmax())
+        if major > 0 and (ids == major).mean() > 0.9:  # a clean crop of one object
+            found[v["frame_index"]].add(major)
+        assert v["scale"] > 0 and len(v["centroid"]) == 3
+    assert all(ids == {1, 2} for ids in found.values()), found  # both objects, both frames
+
+
+def test_export_from_a_converted_mcap_and_output_rules(small_bag: Path, tmp_path: Path) -> None:
+    from afford_logs.pipeline import convert_recording
+
+    mcap = tmp_path / "small.mcap"
+    convert_recording(src=small_bag, dst=mcap, progress=False)
+    first = export_recording(src=small_bag, out_dir=tmp_path / "a", progress=False)
+    again = export_recording(src=mcap, out_dir=tmp_path / "b", progress=False)
+    assert (first["objects"], first["views"]) == (again["objects"], again["views"])
+    with pytest.raises(OutputError) as err:
+        export_recording(src=small_bag, out_dir=tmp_path / "a", progress=False)
+    assert "--force" in str(err.value)
+    export_recording(src=small_bag, out_dir=tmp_path / "a", force=True, progress=False)
+
+
+def test_cli_export(small_bag: Path, tmp_path: Path) -> None:
+    from cli.main import main
+
+    runner = CliRunner()
+    res = runner.invoke(
+        main, ["export", str(small_bag), str(tmp_path / "out"), "--split", "val", "--quiet"]
+    )
+    assert res.exit_code == 0, res.output
+    assert (tmp_path / "out" / "partial_view_val_data.pkl").is_file()
+    assert "views" in res.output
+    res = runner.invoke(main, ["export", str(tmp_path / "missing.bag"), str(tmp_path / "o")])
+    assert res.exit_code == 1 and res.output.startswith("error: ")
