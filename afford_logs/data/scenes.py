@@ -127,14 +127,13 @@ def _upsample2(img: NDArray[np.float32]) -> NDArray[np.float32]:
         shape[axis] *= 2
         out = np.empty(shape, a.dtype)
         src, dst = np.moveaxis(a, axis, 0), np.moveaxis(out, axis, 0)
-        quarter = 0.25 * src
-        even, odd = dst[0::2], dst[1::2]  # full-res pixel 2j sits at j - 1/4, 2j + 1 at j + 1/4
-        np.multiply(src, 0.75, out=even)
-        odd[...] = even
-        even[1:] += quarter[:-1]
-        even[0] += quarter[0]
-        odd[:-1] += quarter[1:]
-        odd[-1] += quarter[-1]
+        step = np.diff(src, axis=0)
+        step *= 0.25
+        # full-res pixel 2j sits at j - 1/4, pixel 2j + 1 at j + 1/4 (edges clamp)
+        np.subtract(src[1:], step, out=dst[2::2])
+        np.add(src[:-1], step, out=dst[1:-1:2])
+        dst[0] = src[0]
+        dst[-1] = src[-1]
         return out
 
     return along(along(img, 0), 1)
