@@ -1,0 +1,105 @@
+"""Benchmark ``infer`` end to end on a 100-frame 640x480 synthetic recording with 3 objects.
+
+Renders the recording (realsense-ros ROS 1 bag, ground truth included), runs
+``infer_recording`` on it and prints, from this one run: frames per second end to end (wall
+clock and CPU), the median milliseconds of each stage per frame and its share of the frame
+time, objects per frame, and the object precision / recall of ``eval-recording`` on the
+output. The model is the shipped default checkpoint when there is one, else an untrained
+student built with the model package's API (speed is the same, predictions are not).
+
+    python benchmarks/bench_infer.py [--frames 100] [--seed 1] [--device cpu]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import resource
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+
+def _cpu_s() -> float:
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+def _model(tmp: Path) -> tuple[Path | None, str]:
+    from afford_logs.model.predictor import default_checkpoint_path
+
+    if default_checkpoint_path().is_file():
+        return None, f"shipped default ({default_checkpoint_path().name})"
+    import torch
+
+    from afford_logs.labels import AFFORDANCES
+    from afford_logs.model.network import AffordanceNet, ModelConfig, save_checkpoint
+
+    torch.manual_seed(0)
+    cfg = ModelConfig.default()
+    path = tmp / "untrained.pt"
+    save_checkpoint(
+        path,
+        model=AffordanceNet(cfg),
+        kind="affordance",
+        config=dataclasses.asdict(cfg),
+        labels=AFFORDANCES,
+        text_encoder="minilm",
+    )
+    return path, "untrained student (no shipped checkpoint yet)"
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=100)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--device", default="cpu")
+    args = ap.parse_args()
+
+    from afford_logs.data.scenes import synth_recording
+    from afford_logs.evaluate_recording import evaluate_recording
+    from afford_logs.infer import infer_recording
+
+    with tempfile.TemporaryDirectory() as tmpdir:
+        tmp = Path(tmpdir)
+        t0 = time.perf_counter()
+        src = tmp / "scene.bag"
+        synth_recording(
+            src, layout="realsense-ros1", frames=args.frames, objects=3, seed=args.seed,
+            progress=False,
+        )  # fmt: skip
+        render_s = time.perf_counter() - t0
+        model, model_name = _model(tmp)
+
+        cpu0, wall0 = _cpu_s(), time.perf_counter()
+        summary = infer_recording(
+            src=src,
+            dst=tmp / "scene-afford.mcap",
+            labels="grasp, contain, cut",
+            model=model,
+            device=args.device,
+            progress=False,
+        )
+        wall = time.perf_counter() - wall0
+        cpu = _cpu_s() - cpu0
+        ev = evaluate_recording(src=tmp / "scene-afford.mcap")
+
+    counts = summary.objects_per_frame
+    total_ms = sum(summary.median_ms.values())
+    print(f"recording: {summary.frames} frames 640x480, 3 objects, seed {args.seed} "
+          f"(rendered in {render_s:.1f} s); model: {model_name}; device {args.device}")  # fmt: skip
+    print(f"infer end to end: {summary.frames / wall:.2f} frames/s wall ({wall:.1f} s), "
+          f"{summary.frames / cpu:.2f} frames/s per CPU second ({cpu:.1f} s CPU), "
+          "model load and text encoding included")  # fmt: skip
+    print(f"objects per frame: min {min(counts)} median {sorted(counts)[len(counts) // 2]} "
+          f"max {max(counts)}; object precision {ev['precision']:.3f} recall {ev['recall']:.3f}")  # fmt: skip
+    print(f"{'stage':<12}{'median ms':>10}{'share':>8}")
+    for stage, ms in summary.median_ms.items():
+        print(f"{stage:<12}{ms:>10.1f}{100 * ms / total_ms:>7.1f}%")
+    print(f"{'sum':<12}{total_ms:>10.1f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
