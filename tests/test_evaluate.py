@@ -1,0 +1,79 @@
+"""OpenAD metrics against a hand-computed confusion matrix; label sets; checkpoint evaluation."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from afford_logs.data.datasets import generate_dataset
+from afford_logs.errors import LabelError
+from afford_logs.evaluate import (
+    confusion_matrix,
+    evaluate_checkpoint,
+    format_report,
+    metrics_from_confusion,
+    resolve_label_set,
+)
+from afford_logs.labels import AFFORDANCES, HELD_OUT, SYNONYMS
+from afford_logs.train import train
+
+
+def test_metrics_match_hand_computed_confusion() -> None:
+    gt = np.array([0, 0, 1, 1, 2, 2])
+    pred = np.array([0, 1, 1, 1, 0, 2])
+    conf = confusion_matrix(pred, gt, num_classes=4)
+    assert conf.tolist() == [[1, 1, 0, 0], [0, 2, 0, 0], [1, 0, 1, 0], [0, 0, 0, 0]]
+    m = metrics_from_confusion(conf)
+    # IoU: class 0 = 1/(1+1+1), class 1 = 2/(2+1+0), class 2 = 1/(1+0+1), class 3 absent = 0
+    np.testing.assert_allclose(m["iou"], [1 / 3, 2 / 3, 1 / 2, 0.0], atol=1e-6)
+    assert m["mIoU"] == pytest.approx((1 / 3 + 2 / 3 + 1 / 2) / 4, abs=1e-6)
+    assert m["Acc"] == pytest.approx(4 / 6)
+    assert m["mAcc"] == pytest.approx((1 / 2 + 1 + 1 / 2 + 0) / 4, abs=1e-6)
+    assert m["points"] == 6
+
+
+def test_confusion_accumulates_and_skips_ignored() -> None:
+    gt = np.array([[0, 1, -100], [1, 1, 0]])
+    pred = np.array([[0, 0, 1], [1, 1, 0]])
+    conf = confusion_matrix(pred, gt, num_classes=2)
+    assert conf.tolist() == [[2, 0], [1, 2]]
+
+
+def test_label_sets(tmp_path: Path) -> None:
+    assert resolve_label_set("seen") == ("seen", list(AFFORDANCES))
+    assert resolve_label_set("synonyms") == ("synonyms", list(SYNONYMS))
+    f = tmp_path / "mine.txt"
+    f.write_text("\n".join(f"word {i}" for i in range(19)))
+    assert resolve_label_set(str(f))[1][3] == "word 3"
+    f.write_text("a, b, c")
+    with pytest.raises(LabelError, match="needs 19"):
+        resolve_label_set(str(f))
+    with pytest.raises(LabelError):
+        resolve_label_set("nonsense")
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    data = tmp_path_factory.mktemp("evdata")
+    generate_dataset(data, shapes=30, seed=1, points=512, views=1, progress=False)
+    ck = data / "s.pt"
+    train(mode="student", data=data, out=ck, epochs=1, max_steps=1, progress=False)
+    return data, ck
+
+
+def test_evaluate_checkpoint_label_sets(trained: tuple[Path, Path]) -> None:
+    data, ck = trained
+    seen = evaluate_checkpoint(checkpoint=ck, data=data, split="test", progress=False)
+    syn = evaluate_checkpoint(checkpoint=ck, data=data, split="test", labels="synonyms", progress=False)
+    held = evaluate_checkpoint(checkpoint=ck, data=data, split="test", labels="held-out", progress=False)
+    assert seen["points"] == syn["points"] == held["points"] > 0
+    assert syn["labels"] == list(SYNONYMS) and seen["labels"] == list(AFFORDANCES)
+    assert np.array(seen["confusion"]).sum() == seen["points"]
+    assert held["held_out"]["classes"] == list(HELD_OUT) and len(held["held_out"]["iou"]) == 3
+    for r in (seen, syn, held):
+        assert 0.0 <= r["mIoU"] <= 1.0 and len(r["iou"]) == 19
+    assert "held-out classes" in format_report(held)
+    partial = evaluate_checkpoint(checkpoint=ck, data=data, split="val", task="partial", progress=False)
+    assert partial["task"] == "partial" and partial["points"] > 0
