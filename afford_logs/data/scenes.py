@@ -276,8 +276,8 @@ class Scene:
         import open3d as o3d
 
         self._raycaster.add_triangles(
-            o3d.core.Tensor(np.ascontiguousarray(vertices, np.float32)),
-            o3d.core.Tensor(np.ascontiguousarray(triangles, np.uint32)),
+            o3d.core.Tensor.from_numpy(np.ascontiguousarray(vertices, np.float32)),
+            o3d.core.Tensor.from_numpy(np.ascontiguousarray(triangles, np.uint32)),
         )
 
     def _make_table(
@@ -405,7 +405,10 @@ class Scene:
         import open3d as o3d
 
         eyes = poses[:, :3, 3].astype(np.float32)
-        if float(self._raycaster.compute_distance(o3d.core.Tensor(eyes)).numpy().min()) < 0.25:
+        if (
+            float(self._raycaster.compute_distance(o3d.core.Tensor.from_numpy(eyes)).numpy().min())
+            < 0.25
+        ):
             return -1.0
         small = scaled_intrinsics(
             self.depth_intrinsics, width=self.cfg.width // 4, height=self.cfg.height // 4
@@ -450,7 +453,10 @@ class Scene:
         K[0, 2] += 0.5
         K[1, 2] += 0.5
         rays = o3d.t.geometry.RaycastingScene.create_rays_pinhole(
-            o3d.core.Tensor(K), o3d.core.Tensor(np.linalg.inv(T_world_cam)), intr.width, intr.height
+            o3d.core.Tensor.from_numpy(K),
+            o3d.core.Tensor.from_numpy(np.linalg.inv(T_world_cam)),
+            intr.width,
+            intr.height,
         )
         hit = self._raycaster.cast_rays(rays)
         gid = hit["geometry_ids"].numpy().reshape(-1)  # uint32
@@ -564,7 +570,7 @@ class Scene:
         """Return the distance (N,) of world points to the nearest surface of the scene."""
         import open3d as o3d
 
-        pts = o3d.core.Tensor(np.ascontiguousarray(points_world, np.float32))
+        pts = o3d.core.Tensor.from_numpy(np.ascontiguousarray(points_world, np.float32))
         return self._raycaster.compute_distance(pts).numpy()  # type: ignore[no-any-return]
 
     def summary(self) -> dict[str, Any]:
