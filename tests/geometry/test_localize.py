@@ -121,3 +121,26 @@ def test_tracker_forgets_old_tracks() -> None:
     tracker.assign(np.zeros((0, 3), np.float32))
     tracker.assign(np.zeros((0, 3), np.float32))
     assert tracker.assign(p) == [2]
+
+
+def test_localizes_the_objects_of_a_rendered_tabletop_scene() -> None:
+    """On a synthetic frame (ray-cast D435-like depth with noise): each object, nothing else."""
+    from afford_logs.data.scenes import SceneConfig, render_frames
+    from afford_logs.geometry.deproject import deproject
+
+    frame = next(iter(render_frames(SceneConfig(frames=1, objects=3, seed=6))))
+    pts, pix = deproject(frame.depth_m, frame.intrinsics)
+    truth = frame.ground_truth.object_ids.reshape(-1)[pix].astype(np.int64)
+    objects = localize_objects(pts, config=LocalizeConfig())
+    sizes = np.bincount(truth)
+    matched = set()
+    for rows in objects:
+        inter = np.bincount(truth[rows], minlength=len(sizes))
+        k = int(inter[1:].argmax()) + 1
+        iou = inter[k] / (len(rows) + sizes[k] - inter[k])
+        assert iou >= 0.5, (k, iou)
+        matched.add(k)
+    assert matched == {1, 2, 3} and len(objects) == 3
+    # repeatable: the same frame gives the same clusters
+    again = localize_objects(pts, config=LocalizeConfig())
+    assert all((a == b).all() for a, b in zip(objects, again, strict=True))
