@@ -32,7 +32,7 @@ import os
 import pickle
 import re
 import time
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -475,6 +475,7 @@ def generate_dataset(
     chunks = [list(range(a, min(a + chunk, shapes))) for a in range(0, shapes, chunk)]
     bar = tqdm(total=shapes, desc=f"synth {task}", unit="shape", disable=not progress)
     with bar:
+        results: Iterable[list[tuple[dict[str, Any], dict[str, Any] | None]]]
         if workers == 1:
             results = (_make_chunk(c, seed, task, points, views) for c in chunks)
             executor = None

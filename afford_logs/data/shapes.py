@@ -26,6 +26,7 @@ resamples them. Both normalise the points to the unit sphere the OpenAD way
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -305,15 +306,25 @@ EXTERIOR_DIRECTIONS: NDArray[np.float64] = _directions()
 """Directions from which :func:`exterior_mask` looks at a shape."""
 
 
-def _raycast_scene(shape: ShapeMesh) -> object:
+def _raycast_scene(shape: ShapeMesh) -> Any:
     import open3d as o3d
 
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(
-        o3d.core.Tensor(shape.vertices.astype(np.float32)),
-        o3d.core.Tensor(shape.triangles.astype(np.uint32)),
+        _tensor(shape.vertices.astype(np.float32)), _tensor(shape.triangles.astype(np.uint32))
     )
     return scene
+
+
+def _tensor(array: NDArray) -> Any:
+    import open3d as o3d
+
+    return o3d.core.Tensor(array)  # type: ignore[call-overload]
+
+
+def _first_hits(scene: Any, rays: NDArray[np.float64]) -> NDArray[np.float32]:
+    """(R,) distance to the first hit of every ray (R, 6) = origin, unit direction; inf: none."""
+    return np.asarray(scene.cast_rays(_tensor(rays.astype(np.float32)))["t_hit"].numpy())
 
 
 def _tolerance(shape: ShapeMesh) -> float:
@@ -333,22 +344,19 @@ def exterior_mask(
     both ways along its triangle's normal (most points), then, for the rest, along the 26
     directions of :data:`EXTERIOR_DIRECTIONS`.
     """
-    import open3d as o3d
-
     scene = _raycast_scene(shape)
     tol = _tolerance(shape)
     p = points.astype(np.float64)
 
     def escapes(origins: NDArray[np.float64], dirs: NDArray[np.float64]) -> NDArray[np.bool_]:
         rays = np.concatenate([origins + tol * dirs, dirs], axis=-1).reshape(-1, 6)
-        hit = scene.cast_rays(o3d.core.Tensor(rays.astype(np.float32)))["t_hit"]  # type: ignore[attr-defined]
-        return np.isinf(hit.numpy()).reshape(origins.shape[:-1])
+        return np.isinf(_first_hits(scene, rays)).reshape(origins.shape[:-1])
 
     v = shape.vertices[shape.triangles[triangle_index]]  # (n, 3, 3)
     normal = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
     normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
     both = np.stack([normal, -normal], axis=1)  # (n, 2, 3)
-    out = escapes(np.repeat(p[:, None], 2, axis=1), both).any(axis=1)
+    out = np.asarray(escapes(np.repeat(p[:, None], 2, axis=1), both).any(axis=1))
     rest = np.flatnonzero(~out)
     if len(rest):
         dirs = np.broadcast_to(EXTERIOR_DIRECTIONS, (len(rest), *EXTERIOR_DIRECTIONS.shape))
@@ -473,7 +481,7 @@ def visible_surface(
     ray = points.astype(np.float64) - eye  # (n, 3)
     dist = np.linalg.norm(ray, axis=1)
     rays = np.concatenate([np.broadcast_to(eye, ray.shape), ray / dist[:, None]], axis=1)
-    t_hit = scene.cast_rays(o3d.core.Tensor(rays.astype(np.float32)))["t_hit"].numpy()  # type: ignore[attr-defined]
+    t_hit = _first_hits(scene, rays)
     # visible when the first hit is the point itself (up to float32 and the tolerance)
     return points, tri, np.flatnonzero(t_hit >= dist - _tolerance(shape)).astype(np.int64)
 
@@ -499,7 +507,7 @@ def sample_partial(
         shape, n_dense=dense or 4 * n, rng=rng, viewpoint=viewpoint, method=method
     )
     if len(visible) == 0:
-        raise ValueError(f"nothing of the {shape.category} is visible from {viewpoint}")
+        raise ValueError(f"nothing of the {shape.category} is visible from {viewpoint!r}")
     pick = rng.choice(len(visible), size=n, replace=len(visible) < n)
     keep = visible[pick]
     return _sample_dict(shape, points[keep], tri[keep])
