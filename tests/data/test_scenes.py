@@ -217,6 +217,7 @@ LAYOUTS = [
     ("realsense-ros1", "rec.bag", SMALL),
     ("realsense-ros2", "rec.db3", SMALL),
     ("realsense-ros2", "rec.mcap", {"width": 640, "height": 480}),
+    ("realsense-ros2", "rec", SMALL),  # a rosbag2 folder
     ("sdk-bag", "rec.bag", SMALL),
     ("sdk-bag-249", "rec.bag", SMALL),
     ("sdk-db3", "rec.db3", SMALL),
