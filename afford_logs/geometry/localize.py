@@ -119,7 +119,8 @@ def _ransac_plane(voxels: NDArray[np.float32], config: LocalizeConfig) -> NDArra
     rng = np.random.default_rng(config.seed)
     pts = voxels.astype(np.float64)
     n = len(pts)
-    probe = pts if n <= 20_000 else pts[rng.choice(n, 20_000, replace=False)]
+    # Scoring on a few thousand voxels ranks the candidates as well as scoring on all of them.
+    probe = pts if n <= 4096 else pts[rng.choice(n, 4096, replace=False)]
     tri = pts[rng.integers(0, n, size=(config.plane_iterations, 3))]  # (I, 3, 3)
     normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # (I, 3)
     length = np.linalg.norm(normals, axis=1)
