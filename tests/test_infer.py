@@ -351,3 +351,18 @@ def test_cli_infer_then_eval_recording(scene_bag: Path, tiny_model: Path, tmp_pa
     assert res.exit_code == 1 and res.output.startswith("error: ") and res.output.count("\n") == 1
     res = runner.invoke(main, ["eval-recording", str(scene_bag)])
     assert res.exit_code == 1 and "error:" in res.output
+
+
+def test_infer_reads_a_convert_output(scene_bag: Path, scene_out: Any, tiny_model: Path) -> None:
+    from afford_logs.pipeline import convert_recording
+
+    mcap = scene_bag.with_name("scene-converted.mcap")
+    convert_recording(src=scene_bag, dst=mcap, progress=False, force=True)
+    out = scene_bag.with_name("scene-converted-afford.mcap")
+    summary = infer_recording(
+        src=mcap, dst=out, labels=LABELS, model=tiny_model, progress=False, force=True
+    )
+    assert summary.objects_per_frame == scene_out[1].objects_per_frame
+    got = _raw_by_topic(out)
+    assert got.keys() >= _raw_by_topic(mcap).keys()
+    assert all(got[t] == v for t, v in _raw_by_topic(mcap).items())
