@@ -90,10 +90,16 @@ def render_gallery(
     fig.legend(
         handles=handles, loc="lower center", ncol=min(10, len(handles)), fontsize=9, frameon=False
     )
+    height = rows * 2.6 + 1.2  # inches: panels plus title and legend bands
     fig.suptitle(
-        "afford-logs procedural shapes: one per category, coloured by affordance", fontsize=12
+        "afford-logs procedural shapes: one per category, coloured by affordance",
+        fontsize=12,
+        y=1 - 0.2 / height,
+        va="top",
     )
-    fig.subplots_adjust(left=0.01, right=0.99, top=0.93, bottom=0.08, wspace=0.02, hspace=0.12)
+    fig.subplots_adjust(
+        left=0.01, right=0.99, top=1 - 0.8 / height, bottom=0.75 / height, wspace=0.02, hspace=0.12
+    )
     tmp = out.with_name(f".{out.name}.tmp.png")
     try:
         fig.savefig(tmp, dpi=dpi)

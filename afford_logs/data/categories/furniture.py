@@ -134,16 +134,32 @@ def build_door(rng: np.random.Generator, m: PartMesh) -> None:
                     pivot=pivot,
                 )
     zh, xh = rng.uniform(0.95, 1.05), W / 2 - rng.uniform(0.06, 0.08)
-    lever = rng.random() < 0.6
+    style = rng.choice(["lever", "knob", "bar"], p=[0.5, 0.25, 0.25])
+    lever_len, bar_len = rng.uniform(0.12, 0.16), rng.uniform(0.3, 0.8)
     for sy in (-1, 1):
         y = sy * T / 2
+        if style == "bar":  # a vertical pull bar on two standoffs
+            m.add(
+                "handle",
+                pr.cylinder(0.014, bar_len, (xh, y + sy * 0.05, zh), resolution=14),
+                R=R,
+                pivot=pivot,
+            )
+            for dz in (-bar_len / 2 + 0.04, bar_len / 2 - 0.04):
+                m.add(
+                    "handle",
+                    pr.cylinder(0.01, 0.05, (xh, y + sy * 0.025, zh + dz), axis="y"),
+                    R=R,
+                    pivot=pivot,
+                )
+            continue
         m.add(
             "handle",
             pr.cylinder(0.027, 0.012, (xh, y + sy * 0.006, zh), axis="y"),
             R=R,
             pivot=pivot,
         )
-        if lever:
+        if style == "lever":
             m.add(
                 "handle",
                 pr.cylinder(0.009, 0.05, (xh, y + sy * 0.035, zh), axis="y"),
@@ -152,7 +168,7 @@ def build_door(rng: np.random.Generator, m: PartMesh) -> None:
             )
             m.add(
                 "handle",
-                pr.box((0.12, 0.02, 0.018), (xh - 0.05, y + sy * 0.06, zh)),
+                pr.box((lever_len, 0.02, 0.018), (xh + 0.01 - lever_len / 2, y + sy * 0.06, zh)),
                 R=R,
                 pivot=pivot,
             )
@@ -235,10 +251,10 @@ def build_refrigerator(rng: np.random.Generator, m: PartMesh) -> None:
             "door",
         )
         hx = -hinge * 0.85
-        hlen = min(h * 0.6, rng.uniform(0.2, 0.5))
+        hlen = min(h * 0.8, rng.uniform(0.25, 0.7))
         y = -D / 2 - td - 0.03
         zc = z0 + h * (0.75 if z1 < H else 0.3) if len(splits) > 2 else z0 + h * 0.55
-        m.add("handle", pr.box((0.025, 0.025, hlen), (hx, y, zc)), R=R, pivot=pivot)
+        m.add("handle", pr.box((0.03, 0.03, hlen), (hx, y, zc)), R=R, pivot=pivot)
         for dz in (-hlen / 2 + 0.02, hlen / 2 - 0.02):
             m.add(
                 "handle", pr.box((0.015, 0.03, 0.015), (hx, y + 0.025, zc + dz)), R=R, pivot=pivot
@@ -342,10 +358,8 @@ def build_storage_furniture(rng: np.random.Generator, m: PartMesh) -> None:
                         R=pr.rot_x(-np.pi / 2),
                         t=(cx, yf + 0.01, cz),
                     )
-                m.add(
-                    "handle",
-                    pr.box((min(0.12, cw * 0.4), 0.02, 0.015), (cx, yf - 0.02, cz + rh * 0.2)),
-                )
+                bar = min(rng.uniform(0.1, 0.3), cw * 0.6)
+                m.add("handle", pr.box((bar, 0.025, 0.02), (cx, yf - 0.0225, cz + rh * 0.2)))
         return
     for z in np.sort(rng.uniform(0.25, 0.8, int(rng.integers(1, 4)))) * H:
         m.add("inside", pr.box((W - 2 * wall, D - 2 * wall, 0.018), (0, 0, z)))
@@ -365,7 +379,10 @@ def build_storage_furniture(rng: np.random.Generator, m: PartMesh) -> None:
         hx = cx + (dw / 2 - 0.05) * (1 if i == 0 else -1)
         m.add(
             "handle",
-            pr.box((0.015, 0.02, min(0.15, H * 0.15)), (hx, y_front - 0.03, H * 0.55)),
+            pr.box(
+                (0.02, 0.025, min(rng.uniform(0.12, 0.35), H * 0.3)),
+                (hx, y_front - 0.0325, H * 0.55),
+            ),
             R=R,
             pivot=pivot,
         )
