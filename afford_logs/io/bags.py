@@ -26,6 +26,7 @@ from afford_logs.io.camera import (
 from afford_logs.io.containers import Container
 from afford_logs.io.layouts import (
     LAYOUTS,
+    METADATA_NAME,
     ROS1_LAYOUTS,
     SDK_LAYOUTS,
     StreamSpec,
@@ -49,7 +50,6 @@ from afford_logs.types import DepthFrame, GroundTruth, Intrinsics
 
 #: colour frames further than this from a depth frame (log time) are not paired with it
 COLOR_PAIR_MAX_NS = 200_000_000
-METADATA_NAME = "afford-logs"
 
 
 @dataclass(frozen=True)
@@ -138,7 +138,6 @@ class Recording:
             specs = stream_specs(topics, layout=layout, depth_topic=depth_topic)
             self.source_layout = layout
         self.specs: list[StreamSpec] = specs
-        self._topic_types = {t.topic: t.msgtype for t in topics}
         if isinstance(intrinsics, Intrinsics) or intrinsics is None:
             self._intrinsics_override = intrinsics
         else:
@@ -257,10 +256,10 @@ class Recording:
                 T = transform_matrix(ts.transform.translation, ts.transform.rotation)
                 parent, child = ts.header.frame_id.lstrip("/"), ts.child_frame_id.lstrip("/")
                 pose.setdefault(parent, {})[child] = T
-                pose.setdefault(child, {})[parent] = np.linalg.inv(T)
+                pose.setdefault(child, {})[parent] = np.asarray(np.linalg.inv(T), np.float64)
         start, goal = color_frame.lstrip("/"), depth_frame.lstrip("/")
         # breadth-first from the colour frame: T_color_x for every reachable frame x
-        reached = {start: np.eye(4)}
+        reached: dict[str, NDArray[np.float64]] = {start: np.eye(4)}
         queue = [start]
         while queue and goal not in reached:
             a = queue.pop(0)
@@ -268,8 +267,8 @@ class Recording:
                 if b not in reached:
                     reached[b] = reached[a] @ T_ab
                     queue.append(b)
-        T = reached.get(goal)
-        return None if T is None else np.asarray(T, dtype=np.float64)
+        found = reached.get(goal)
+        return None if found is None else np.asarray(found, dtype=np.float64)
 
     def _frame_id_of(self, topic: str | None) -> str:
         if not topic:

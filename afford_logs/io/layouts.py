@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from afford_logs.errors import LayoutError
@@ -26,6 +26,8 @@ LAYOUTS: tuple[str, ...] = (
 ROS1_LAYOUTS = ("realsense-ros1", "sdk-bag", "sdk-bag-249")
 SDK_LAYOUTS = ("sdk-bag", "sdk-bag-249", "sdk-db3")
 
+#: name of the MCAP metadata record afford-logs writes (layout afford-mcap, docs/recordings.md)
+METADATA_NAME = "afford-logs"
 GT_OBJECT_SUFFIX = "/afford_gt/object_ids"
 GT_AFFORDANCE_SUFFIX = "/afford_gt/affordance_ids"
 
@@ -250,8 +252,3 @@ def stream_specs(
     if layout in SDK_LAYOUTS:
         return _sdk_specs(topics, layout, chosen)
     return _ros_specs(topics, chosen)
-
-
-def with_depth_scale(spec: StreamSpec, scale: float) -> StreamSpec:
-    """Return ``spec`` with its depth scale set."""
-    return replace(spec, depth_scale=float(scale))

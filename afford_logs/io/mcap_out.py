@@ -17,14 +17,30 @@ from mcap.writer import CompressionType, Writer
 from numpy.typing import NDArray
 
 from afford_logs.errors import OutputError
+from afford_logs.io.layouts import METADATA_NAME
 from afford_logs.io.ros import matrix_to_quat, ros2_msgdef, shared_ros2_store
 from afford_logs.types import Intrinsics
 
 if TYPE_CHECKING:
     from afford_logs.io.bags import RosMessage
 
-#: name of the MCAP metadata record afford-logs writes (see docs/recordings.md)
-METADATA_NAME = "afford-logs"
+
+__all__ = [
+    "CAMERA_INFO_MSGDEF",
+    "IMAGE_MSGDEF",
+    "METADATA_NAME",
+    "POINTCLOUD2_MSGDEF",
+    "TF_MESSAGE_MSGDEF",
+    "McapRos2Writer",
+    "decode_pointcloud2",
+    "deserialize_ros2",
+    "encode_camera_info",
+    "encode_image",
+    "encode_pointcloud2",
+    "encode_tf_message",
+    "pointcloud2_array",
+    "serialize_ros2",
+]
 
 _POINTFIELD = {"i1": 1, "u1": 2, "i2": 3, "u2": 4, "i4": 5, "u4": 6, "f4": 7, "f8": 8}
 

@@ -242,11 +242,6 @@ def color_to_rgb(img: ImageMsg, *, topic: str) -> NDArray[np.uint8] | None:
     return np.ascontiguousarray(arr[:, :, ::-1] if bgr else arr)
 
 
-def stamp_ns(stamp: Any) -> int:
-    """Return a ROS time (``sec``, ``nanosec``) as int nanoseconds."""
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-
-
 def quat_to_matrix(x: float, y: float, z: float, w: float) -> NDArray[np.float64]:
     """Return the 3x3 rotation of a unit quaternion."""
     q = np.array([x, y, z, w], dtype=np.float64)
