@@ -414,10 +414,7 @@ class Scene:
             self.depth_intrinsics, width=self.cfg.width // 4, height=self.cfg.height // 4
         )
         _, gid, _, _, _ = self._cast(poses[0], small)
-        counts = np.bincount(
-            self._gid_object[np.minimum(gid, len(self._gid_object) - 1)],
-            minlength=len(self.objects) + 1,
-        )
+        counts = np.bincount(self._gid_object[gid], minlength=len(self.objects) + 1)
         frac = counts[1:] / (small.width * small.height)
         return float(min(1.0, frac.min() / 0.001))
 
@@ -514,8 +511,8 @@ class Scene:
     def _render_color(self, T_world_color: NDArray[np.float64], index: int) -> NDArray[np.uint8]:
         """Shade the colour camera's view: Lambert + ambient over per-part / material colours.
 
-        Cast at half resolution and upsampled bilinearly (a real colour stream is no sharper
-        after demosaicing and compression); this halves the cost of a frame.
+        Cast at half resolution and upsampled bilinearly: a quarter of the rays, and edges as
+        soft as a real colour stream's after demosaicing and compression.
         """
         ci = self.color_intrinsics
         half = self._color_half
