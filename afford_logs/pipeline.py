@@ -7,12 +7,16 @@ turns any RealSense-style recording into an MCAP that Foxglove and Rerun open di
 from __future__ import annotations
 
 import heapq
+import os
 import sys
 import time
-from collections.abc import Iterator, Sequence
+from collections import deque
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -20,6 +24,13 @@ from afford_logs.errors import OutputError, RecordingError
 from afford_logs.geometry.deproject import colorize, deproject, voxel_downsample
 from afford_logs.infer import infer_recording as infer_recording  # re-export (infer pipeline)
 from afford_logs.types import DepthFrame, Intrinsics
+
+_T = TypeVar("_T")
+
+
+def default_workers() -> int:
+    """Threads that build clouds next to the main thread: cores - 1, at most 4 (>= 1)."""
+    return max(1, min(4, (os.cpu_count() or 2) - 1))
 
 
 @dataclass(frozen=True)
@@ -61,6 +72,62 @@ def _fix_camera_info(cdr: bytes) -> bytes:
     return serialize_ros2(msg, "sensor_msgs/msg/CameraInfo")
 
 
+def frame_cloud(
+    frame: DepthFrame, *, voxel_m: float | None = None
+) -> tuple[bytes, int, float, float]:
+    """Return (PointCloud2 CDR, point count, min z, max z) of one depth frame.
+
+    Points in the depth optical frame, coloured through the extrinsics when the frame has
+    colour, thinned to one point per voxel when ``voxel_m`` is given.
+    """
+    from afford_logs.io.mcap_out import encode_pointcloud2
+
+    points, _ = deproject(frame.depth_m, frame.intrinsics)
+    rgb = None
+    if frame.color is not None and frame.color_intrinsics is not None:
+        rgb = colorize(
+            points,
+            color=frame.color,
+            color_intrinsics=frame.color_intrinsics,
+            T_color_depth=frame.T_color_depth,
+        )
+    if voxel_m:
+        if rgb is not None:
+            points, rgb = voxel_downsample(points, voxel_m, rgb)
+        else:
+            (points,) = voxel_downsample(points, voxel_m)
+    cdr = encode_pointcloud2(
+        points=points, fields=None, frame_id=frame.frame_id, stamp_ns=frame.stamp_ns, rgb=rgb
+    )
+    if not len(points):
+        return cdr, 0, np.inf, -np.inf
+    return cdr, len(points), float(points[:, 2].min()), float(points[:, 2].max())
+
+
+def _ordered_map(
+    fn: Callable[[DepthFrame], _T], items: Iterator[DepthFrame], *, workers: int
+) -> Iterator[tuple[DepthFrame, _T]]:
+    """Yield ``(item, fn(item))`` in input order, ``fn`` running on a few threads.
+
+    numpy releases the GIL on whole-frame array work, so cloud building overlaps with reading
+    and writing on the main thread. At most ``2 * workers`` frames are in flight.
+    """
+    if workers <= 0:
+        for item in items:
+            yield item, fn(item)
+        return
+    pending: deque[tuple[DepthFrame, Future[_T]]] = deque()
+    with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="afford-cloud") as pool:
+        for item in items:
+            pending.append((item, pool.submit(fn, item)))
+            if len(pending) >= 2 * workers:
+                done, fut = pending.popleft()
+                yield done, fut.result()
+        while pending:
+            done, fut = pending.popleft()
+            yield done, fut.result()
+
+
 def _cloud_messages(
     frames: Iterator[DepthFrame],
     *,
@@ -69,39 +136,18 @@ def _cloud_messages(
     write_depth_info: bool,
     color_info_written: set[str],
     stats: dict[str, Any],
+    workers: int,
 ) -> Iterator[_Out]:
-    from afford_logs.io.mcap_out import (
-        CAMERA_INFO_MSGDEF,
-        POINTCLOUD2_MSGDEF,
-        encode_camera_info,
-        encode_pointcloud2,
-    )
+    from afford_logs.io.mcap_out import CAMERA_INFO_MSGDEF, POINTCLOUD2_MSGDEF, encode_camera_info
 
-    for frame in frames:
+    build = partial(frame_cloud, voxel_m=voxel_m)
+    for frame, (cdr, n, z_min, z_max) in _ordered_map(build, frames, workers=workers):
         spec = specs[frame.topic]
-        points, _ = deproject(frame.depth_m, frame.intrinsics)
-        rgb = None
-        if frame.color is not None and frame.color_intrinsics is not None:
-            rgb = colorize(
-                points,
-                color=frame.color,
-                color_intrinsics=frame.color_intrinsics,
-                T_color_depth=frame.T_color_depth,
-            )
-        if voxel_m:
-            if rgb is not None:
-                points, rgb = voxel_downsample(points, voxel_m, rgb)
-            else:
-                (points,) = voxel_downsample(points, voxel_m)
         t = frame.log_time_ns
-        cdr = encode_pointcloud2(
-            points=points, fields=None, frame_id=frame.frame_id, stamp_ns=frame.stamp_ns, rgb=rgb
-        )
         stats["frames"] += 1
-        stats["points"] += len(points)
-        if len(points):
-            stats["z_min"] = min(stats["z_min"], float(points[:, 2].min()))
-            stats["z_max"] = max(stats["z_max"], float(points[:, 2].max()))
+        stats["points"] += n
+        stats["z_min"] = min(stats["z_min"], z_min)
+        stats["z_max"] = max(stats["z_max"], z_max)
         if write_depth_info:
             info = encode_camera_info(
                 frame.intrinsics, frame_id=frame.frame_id, stamp_ns=frame.stamp_ns
@@ -144,6 +190,7 @@ def convert_recording(
     depth_topic: str | None = None,
     intrinsics: Sequence[float] | Intrinsics | None = None,
     progress: bool = True,
+    workers: int | None = None,
 ) -> dict[str, Any]:
     """Convert a recording into an MCAP (ROS 2 profile, CDR, ros2msg schemas).
 
@@ -152,7 +199,8 @@ def convert_recording(
     extrinsics; unless ``points_only`` every input message carried over as its ROS 2 type
     (CameraInfo with P filled from K where the SDK left it zero). ``start_ns`` / ``end_ns``:
     offsets from the recording start; ``stride``: every n-th frame. Log times and header
-    stamps are preserved. Returns a summary dict.
+    stamps are preserved. ``workers``: threads building clouds (default
+    :func:`default_workers`; 0 builds them on the calling thread). Returns a summary dict.
 
     Raises:
         RecordingError / LayoutError: bad input. OutputError: output exists, is the input,
@@ -216,6 +264,7 @@ def convert_recording(
             write_depth_info=write_depth_info,
             color_info_written=color_info_written if sdk else set(),
             stats=stats,
+            workers=default_workers() if workers is None else workers,
         )
         with tmp.open("wb") as stream, McapRos2Writer(stream) as writer:
             meta = rec.afford_metadata(camera_info_written=True)

@@ -232,3 +232,15 @@ def test_cli_info_synthetic(tmp_path, scene):
     assert streams["/device_0/sensor_0/Depth_0/info/camera_info"]["type"] == "std_msgs/msg/String"
     text = CliRunner().invoke(main, ["info", str(src)]).output
     assert "sdk-db3" in text and "/device_0/sensor_0/option/Depth_Units/value" in text
+
+
+def test_threaded_clouds_match_serial(tmp_path, scene):
+    src = tmp_path / "rec.bag"
+    write_recording(src, layout="sdk-bag-249", frames=scene.make_frames(5), progress=False)
+    outs = []
+    for workers in (0, 2):
+        dst = tmp_path / f"out{workers}.mcap"
+        convert_recording(src=src, dst=dst, progress=False, workers=workers)
+        outs.append([(m[0], m[3], m[4]) for m in read_mcap(dst)])
+    assert outs[0] == outs[1]
+    assert [m[1] for m in outs[0]] == sorted(m[1] for m in outs[0])  # log-time order
