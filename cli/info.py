@@ -10,7 +10,10 @@ from cli.common import handle_errors
 
 
 def _format(info: dict) -> str:
-    lines = [f"recording   {info['path']}", f"layout      {info['layout']}"]
+    layout = info["layout"]
+    if info.get("source_layout") and info["source_layout"] != layout:
+        layout += f" (converted from {info['source_layout']})"
+    lines = [f"recording   {info['path']}", f"layout      {layout}"]
     res = info.get("resolution")
     if res:
         lines.append(f"resolution  {res[0]}x{res[1]}")

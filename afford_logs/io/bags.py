@@ -576,6 +576,7 @@ class Recording:
         out: dict[str, Any] = {
             "path": str(self.path),
             "layout": self.layout,
+            "source_layout": self.source_layout,
             "streams": streams,
             "depth_topics": self.depth_topics,
             "duration_s": (self._c.end_ns - self._c.start_ns) / 1e9,
