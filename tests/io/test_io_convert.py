@@ -158,6 +158,12 @@ def test_rerun_reads_points3d(tmp_path, scene):
     lines = [ln for ln in printed.splitlines() if "/device_0/sensor_0/Depth_0/points" in ln]
     assert any("Points3D:positions" in ln for ln in lines)
     assert any("Points3D:rgb" in ln for ln in lines)
+    # Rerun's own structural / timeline check: every channel "ok"
+    check = subprocess.run(
+        [rerun, "mcap", "check", dst], capture_output=True, text=True, timeout=120
+    ).stdout
+    rows = [ln for ln in check.splitlines() if "/device_0/" in ln or "/tf_static" in ln]
+    assert rows and all(ln.split()[0] == "ok" for ln in rows), check
 
 
 def test_real_recording_converts(tmp_path, real_bag):
