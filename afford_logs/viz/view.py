@@ -15,7 +15,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Generator, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -71,7 +71,7 @@ class _Scene:
 
 def _group_frames(
     messages: Iterator[mcap_in.McapMessage], *, primary: str, scene: _Scene
-) -> Iterator[_Group]:
+) -> Generator[_Group, None, None]:
     """Group a log-time ordered stream into frames around the ``primary`` topic's messages."""
     current: _Group | None = None
     pending: list[mcap_in.McapMessage] = []
@@ -122,7 +122,7 @@ def _lookup(
     edges: dict[str, list[tuple[str, NDArray[np.float64]]]] = {}
     for (parent, child), T in tf.items():
         edges.setdefault(parent, []).append((child, T))
-        edges.setdefault(child, []).append((parent, np.linalg.inv(T)))
+        edges.setdefault(child, []).append((parent, np.asarray(np.linalg.inv(T), np.float64)))
     seen = {src}
     frontier: list[tuple[str, NDArray[np.float64]]] = [(src, np.eye(4))]
     while frontier:
@@ -434,13 +434,16 @@ def _log_images(logger: Any, group: _Group, *, scene: _Scene, world: str) -> Non
         if kind == "depth":
             if info is None:
                 continue
-            intr = info[1]
-            if (intr.width, intr.height) != (arr.shape[1], arr.shape[0]):
+            depth_intr = info[1]
+            if (depth_intr.width, depth_intr.height) != (arr.shape[1], arr.shape[0]):
                 continue
-            logger.log_depth(arr, intrinsics=intr, T_world_depth=T_world_cam)
+            logger.log_depth(arr, intrinsics=depth_intr, T_world_depth=T_world_cam)
         else:
-            intr = info[1] if info is not None else None
-            if intr is not None and (intr.width, intr.height) != (arr.shape[1], arr.shape[0]):
-                intr = None
+            color_intr = info[1] if info is not None else None
+            if color_intr is not None and (color_intr.width, color_intr.height) != (
+                arr.shape[1],
+                arr.shape[0],
+            ):
+                color_intr = None
             T_color_world = np.linalg.inv(T_world_cam) if T_world_cam is not None else None
-            logger.log_color(arr, intrinsics=intr, T_color_depth=T_color_world)
+            logger.log_color(arr, intrinsics=color_intr, T_color_depth=T_color_world)
