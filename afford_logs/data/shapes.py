@@ -441,11 +441,12 @@ VISIBILITY_METHODS: tuple[str, ...] = ("raycast", "hpr")
 HPR_RADIUS_FACTOR = 30.0
 """Spherical-flip radius of hidden point removal (``method="hpr"``), times the camera distance.
 
-Measured against exact ray casting on one shape per category (8192 points, random views):
-factor 30 gives 98 % precision (points it calls visible are visible) at 76 % recall; open3d's
-customary 100 lets 5 % hidden points through (17 % on thin-walled bins: inside labels on the
-outside of a view), while 10 or less also drops concave regions that are in plain view (the
-inside of a bowl seen from above).
+Measured against exact ray casting (``benchmarks/bench_synth.py``: two shapes per category,
+8192 points, random views), precision / recall of the points HPR calls visible: factor 10
+0.976 / 0.671 (concave regions in plain view drop out, such as the inside of a bowl), 30
+0.939 / 0.787, 100 (open3d's customary value) 0.873 / 0.886. HPR cannot tell a 1 mm layer
+from what it covers: at 100 half the "visible" points of a monitor are the frame under its
+screen. Ray casting is the default.
 """
 
 
