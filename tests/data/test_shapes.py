@@ -202,12 +202,12 @@ def test_full_sample_leaves_out_covered_surface() -> None:
     outside = exterior_mask(shape, pts, tri)
     assert 0.3 < outside.mean() < 0.95
     # the hidden points are covered: they lie under another part, within a few millimetres
-    from scipy.spatial import cKDTree
+    from afford_logs.geometry.sample import nearest_index
 
     part = shape.triangle_part[tri]
     hidden = ~outside
-    tree = cKDTree(pts[outside])
-    dist, idx = tree.query(pts[hidden], k=1)
+    idx = nearest_index(pts[hidden], pts[outside])
+    dist = np.linalg.norm(pts[hidden] - pts[outside][idx], axis=1)
     assert np.median(dist) < 0.01
     assert (part[outside][idx] != part[hidden]).mean() > 0.5  # covered by a different part
     full = sample_full(shape, n=2048, rng=rng)
