@@ -1,4 +1,4 @@
-"""``afford-logs synth``: synthetic affordance shapes, datasets and (later) recordings."""
+"""``afford-logs synth``: synthetic affordance shapes, datasets, galleries and recordings."""
 
 from __future__ import annotations
 
