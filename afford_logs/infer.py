@@ -273,7 +273,7 @@ def infer_recording(
     from afford_logs.model.predictor import load_predictor
 
     src, dst = Path(src), Path(dst)
-    query = tuple(parse_labels(labels))
+    query = tuple(parse_labels(labels if isinstance(labels, str) else list(labels)))
     if stride < 1:
         raise RecordingError(f"--stride must be >= 1, got {stride}")
     if max_frames is not None and max_frames < 1:

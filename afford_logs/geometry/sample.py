@@ -84,9 +84,9 @@ def nearest_index(
         raise ValueError("nearest_index needs at least one sampled point")
     if len(query) == 0:
         return np.zeros(0, np.int64)
-    nns = o3d.core.nns.NearestNeighborSearch(o3d.core.Tensor(ref))
+    nns = o3d.core.nns.NearestNeighborSearch(o3d.core.Tensor.from_numpy(ref))
     nns.knn_index()
-    idx, _ = nns.knn_search(o3d.core.Tensor(query), 1)
+    idx, _ = nns.knn_search(o3d.core.Tensor.from_numpy(query), 1)
     return idx.numpy().reshape(-1).astype(np.int64)
 
 
