@@ -278,12 +278,15 @@ def make_blueprint(
     depth_in_3d: bool = False,
     scores: bool = True,
     timings: bool = True,
+    color: bool = True,
+    depth: bool = True,
 ) -> rrb.Blueprint:
     """Return the default layout: 3D views (affordances, one tab per label's score), images, plots.
 
     ``depth_in_3d``: no raw cloud was logged, so the 3D views show the depth image back-projected
     (Rerun does that for a DepthImage under a Pinhole, here in grey) as the raw cloud instead.
-    ``scores`` / ``timings``: whether score colourings and stage timings were logged.
+    ``scores`` / ``timings`` / ``color`` / ``depth``: whether score colourings, stage timings,
+    colour and depth images were logged (views of missing data are left out).
     """
     hide_depth = [] if depth_in_3d else ["- world/camera/depth/image"]
     affordance_view = rrb.Spatial3DView(
@@ -308,18 +311,25 @@ def make_blueprint(
         for label in (labels if scores else ())
     ]
     color_origin = "world/camera/color" if calibrated_color else "images/color"
-    side: list[Any] = [
-        rrb.Spatial2DView(origin=color_origin, name="colour"),
-        rrb.Spatial2DView(origin="world/camera/depth", name="depth"),
-    ]
+    side: list[Any] = []
+    shares: list[float] = []
+    if color:
+        side.append(rrb.Spatial2DView(origin=color_origin, name="colour"))
+        shares.append(2)
+    if depth:
+        side.append(rrb.Spatial2DView(origin="world/camera/depth", name="depth"))
+        shares.append(2)
     if timings:
         side.append(rrb.TimeSeriesView(origin="timings", name="milliseconds per stage"))
+        shares.append(1)
+    tabs = rrb.Tabs(affordance_view, *score_views, active_tab=0)
+    root: Any = (
+        rrb.Horizontal(tabs, rrb.Vertical(*side, row_shares=shares), column_shares=[3, 2])
+        if side
+        else tabs
+    )
     return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Tabs(affordance_view, *score_views, active_tab=0),
-            rrb.Vertical(*side, row_shares=[2, 2, 1][: len(side)]),
-            column_shares=[3, 2],
-        ),
+        root,
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
         rrb.TimePanel(timeline=TIMELINE_FRAME, state="collapsed"),

@@ -70,6 +70,7 @@ class RerunLogger:
         self._cloud_logged = False
         self._scores_logged = False
         self._timings_logged = False
+        self._images_logged: set[str] = set()
         if self.path is not None:
             if self.path.suffix.lower() != ".rrd":
                 raise OutputError(f"Rerun output {self.path} must end in .rrd")
@@ -171,6 +172,7 @@ class RerunLogger:
         T_color_depth: NDArray[np.float64] | None,
     ) -> None:
         """Log the colour image: under its calibrated camera when known, else as a plain image."""
+        self._images_logged.add("color")
         if intrinsics is not None and T_color_depth is not None:
             T_depth_color = np.linalg.inv(np.asarray(T_color_depth, dtype=np.float64))
             self.log_camera(
@@ -189,6 +191,7 @@ class RerunLogger:
         T_world_depth: NDArray[np.float64] | None = None,
     ) -> None:
         """Log the depth image (H, W) metres under the depth camera (at the current time)."""
+        self._images_logged.add("depth")
         self.log_camera("world/camera/depth", intrinsics=intrinsics, T_depth_camera=T_world_depth)
         self._log.log_depth_image(self.rec, entity="world/camera/depth/image", depth_m=depth_m)
 
@@ -203,6 +206,8 @@ class RerunLogger:
                 depth_in_3d=not self._cloud_logged,
                 scores=self._scores_logged,
                 timings=self._timings_logged,
+                color="color" in self._images_logged,
+                depth="depth" in self._images_logged,
             )
         )
 

@@ -392,10 +392,14 @@ def test_serve_binds_localhost_only(infer_mcap: Path) -> None:
     assert seen["other_interface"] in ("refused", "no other interface")
 
 
-@pytest.mark.parametrize("layout", ["realsense-ros1", "sdk-bag"])
-def test_view_output_of_the_real_convert_pipeline(tmp_path: Path, layout: str) -> None:
+@pytest.mark.parametrize(
+    ("layout", "points_only"), [("realsense-ros1", False), ("sdk-bag", False), ("sdk-bag", True)]
+)
+def test_view_output_of_the_real_convert_pipeline(
+    tmp_path: Path, layout: str, points_only: bool
+) -> None:
     """A recording written by io.writers, converted by pipeline.convert_recording, then viewed."""
-    from viz_rrd_helpers import read_rrd
+    from viz_rrd_helpers import blueprint_views, read_rrd
 
     from afford_logs.io.writers import write_recording
     from afford_logs.pipeline import convert_recording
@@ -420,12 +424,16 @@ def test_view_output_of_the_real_convert_pipeline(tmp_path: Path, layout: str) -
     rec = tmp_path / "rec.bag"
     write_recording(rec, layout=layout, frames=frames, progress=False)
     mcap = tmp_path / "rec.mcap"
-    convert_recording(src=rec, dst=mcap, progress=False)
+    convert_recording(src=rec, dst=mcap, points_only=points_only, progress=False)
     out = tmp_path / "rec.rrd"
     summary = view_recording(src=mcap, save=out, progress=False)
     assert summary["frames"] == 3 and summary["kind"] == "convert"
     rrd = read_rrd(out)
     assert rrd["/world/cloud"]["frames"] == [0, 1, 2]
+    if points_only:  # clouds only: no images, and no empty image views in the layout
+        assert not [e for e in rrd if e.startswith("/world/camera")]
+        assert blueprint_views(out) == {"affordances": "3D"}
+        return
     assert rrd["/world/camera/depth/image"]["frames"] == [0, 1, 2]
     assert rrd["/world/camera/color/image"]["frames"] == [0, 1, 2]
     # depth read back in metres: the box at 0.8 m and the floor at 1.2 m
