@@ -12,8 +12,8 @@ Parts were chosen so a model can learn them from geometry alone: the label sits 
 with its own shape and place (a torus handle, a lip band at the top of a wall, the last
 centimetres of a blade). The held-out labels (:data:`afford_logs.labels.HELD_OUT`) each occur
 on several categories: ``pourable`` on the rims of mugs, bowls, vases, the mouth of bottles and
-faucet spouts; ``listen`` on headphone cushions and ear buds (two earphone variants); ``stab``
-on the tips of knives and scissors.
+faucet spouts; ``listen`` on headphone cushions, ear buds and the speaker grilles of laptops
+and monitors; ``stab`` on the tips of knives and scissors.
 
 Samples: :func:`sample_full` draws points area-uniform over the surface that can be seen from
 outside (covered faces, such as a laptop lid under its screen, are left out); :func:`sample_partial` keeps only the points a
@@ -87,8 +87,15 @@ PARTS: dict[str, tuple[tuple[str, str], ...]] = {
         ("keyboard", "press"),
         ("touchpad", "press"),
         ("base", "none"),
+        ("speaker", "listen"),
     ),
-    "display": (("screen", "display"), ("frame", "none"), ("stand", "none"), ("foot", "none")),
+    "display": (
+        ("screen", "display"),
+        ("frame", "none"),
+        ("stand", "none"),
+        ("foot", "none"),
+        ("speaker", "listen"),
+    ),
     "earphone": (
         ("headband", "wear"),
         ("shell", "grasp"),

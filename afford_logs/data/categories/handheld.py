@@ -167,16 +167,25 @@ def build_laptop(rng: np.random.Generator, m: PartMesh) -> None:
     W, D, tb = rng.uniform(0.3, 0.38), rng.uniform(0.2, 0.26), rng.uniform(0.014, 0.022)
     m.add("base", pr.box((W, D, tb), (0, 0, tb / 2)))
     rows = int(rng.integers(5, 7))
+    speakers = rng.choice(["none", "sides", "top"], p=[0.3, 0.35, 0.35])
+    margin_x = 0.05 if speakers == "sides" else 0.02
+    y0, y1 = -D / 2 + D * 0.45, D / 2 - (0.04 if speakers == "top" else 0.015)
     common.key_grid(
-        m,
-        "keyboard",
-        (-W / 2 + 0.02, W / 2 - 0.02),
-        (-D / 2 + D * 0.45, D / 2 - 0.015),
-        tb,
-        rows,
-        0.0015,
-        rng,
+        m, "keyboard", (-W / 2 + margin_x, W / 2 - margin_x), (y0, y1), tb, rows, 0.0015, rng
     )
+    if speakers == "sides":  # grilles left and right of the keys
+        for sx in (-1, 1):
+            m.add(
+                "speaker",
+                pr.box(
+                    (0.028, y1 - y0, 0.0008), (sx * (W / 2 - 0.024), (y0 + y1) / 2, tb + 0.0004)
+                ),
+            )
+    elif speakers == "top":  # one grille between the keys and the hinge
+        m.add(
+            "speaker",
+            pr.box((W * rng.uniform(0.6, 0.85), 0.012, 0.0008), (0, D / 2 - 0.022, tb + 0.0004)),
+        )
     m.add(
         "touchpad",
         pr.box(
@@ -213,6 +222,13 @@ def build_display(rng: np.random.Generator, m: PartMesh) -> None:
     m.add("frame", pr.box((W, T, H), (0, 0, z0 + H / 2)), R=R, pivot=pivot)
     if rng.random() < 0.5:
         m.add("frame", pr.box((W * 0.5, T, H * 0.5), (0, T, z0 + H * 0.45)), R=R, pivot=pivot)
+    if rng.random() < 0.4:  # a speaker bar hanging under the housing, flush with its front
+        m.add(
+            "speaker",
+            pr.box((W * rng.uniform(0.5, 0.9), T * 0.8, 0.03), (0, -T * 0.1, z0 - 0.015)),
+            R=R,
+            pivot=pivot,
+        )
     bezel = rng.uniform(0.008, 0.025)
     m.add(
         "screen",
