@@ -46,9 +46,7 @@ def test_categories_cover_anet_and_all_affordances() -> None:
 def test_held_out_labels_occur_on_several_categories() -> None:
     for label in HELD_OUT:
         cats = {c for c, parts in PARTS.items() for _, lab in parts if lab == label}
-        parts = {(c, p) for c, ps in PARTS.items() for p, lab in ps if lab == label}
-        # listen exists only on earphones in 3D AffordanceNet: two variants (cushion, bud).
-        assert len(cats) >= 2 or len(parts) >= 2, label
+        assert len(cats) >= 2, (label, cats)
 
 
 def test_global_part_names_are_consistent() -> None:
