@@ -26,6 +26,9 @@ class LocalizeConfig:
     DBSCAN core-point neighbour count on the voxel grid. ``min_extent_m`` / ``max_extent_m``
     bound the largest side of a cluster's axis-aligned box: specks and walls are dropped.
     ``crop_box`` is ``((xmin, ymin, zmin), (xmax, ymax, zmax))`` in the camera frame.
+    A cluster of fewer than ``merge_max_points`` points within ``merge_gap_m`` of a cluster at
+    least 1 / ``merge_ratio`` times its size is a piece of that object (cut off by the stereo
+    shadow or a self-occlusion) and joins it.
     A plane is removed only when it holds at least ``min_plane_fraction`` of the voxels, and up
     to ``max_planes`` planes are removed (a room corner has a floor and two walls); everything
     within the plane's noise band (``plane_band_sigmas`` times the depth noise measured on the
@@ -52,6 +55,9 @@ class LocalizeConfig:
     depth_range_m: tuple[float, float] = (0.2, 3.0)
     crop_box: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
     max_objects: int = 32
+    merge_gap_m: float = 0.05
+    merge_max_points: int = 800
+    merge_ratio: float = 0.2
     seed: int = 0
 
 
@@ -230,6 +236,7 @@ def localize_objects(
     )
     point_label = voxel_label[inverse]
     point_label[~point_keep] = -1
+    point_label = _merge_fragments(voxels, voxel_label, point_label, cfg)
 
     labelled = np.flatnonzero(point_label >= 0)
     if labelled.size == 0:
@@ -245,6 +252,43 @@ def localize_objects(
     groups = np.split(rows[order], starts[1:])
     chosen = [i for i in np.argsort(-counts, kind="stable") if good[i]][: cfg.max_objects]
     return [np.sort(groups[i]).astype(np.int64) for i in chosen]
+
+
+def _merge_fragments(
+    voxels: NDArray[np.float32],
+    voxel_label: NDArray[np.int64],
+    point_label: NDArray[np.int64],
+    config: LocalizeConfig,
+) -> NDArray[np.int64]:
+    """Relabel small clusters that lie next to a much larger one (see LocalizeConfig)."""
+    import open3d as o3d
+
+    if point_label.max(initial=-1) < 1:
+        return point_label
+    size = np.bincount(point_label[point_label >= 0])  # points per cluster
+    small = np.flatnonzero((size > 0) & (size < config.merge_max_points))
+    big = np.flatnonzero(size >= config.merge_max_points)
+    if small.size == 0 or big.size == 0:
+        return point_label
+    in_big = np.isin(voxel_label, big)
+    in_small = np.isin(voxel_label, small)
+    nns = o3d.core.nns.NearestNeighborSearch(o3d.core.Tensor.from_numpy(voxels[in_big]))
+    nns.knn_index()
+    idx, dist2 = nns.knn_search(o3d.core.Tensor.from_numpy(voxels[in_small]), 1)
+    near_label = voxel_label[in_big][idx.numpy().reshape(-1)]
+    dist = np.sqrt(dist2.numpy().reshape(-1))
+    own = voxel_label[in_small]
+    mapping = np.arange(len(size))
+    for c in small:
+        rows = own == c
+        best = int(np.argmin(dist[rows]))
+        target = int(near_label[rows][best])
+        if dist[rows][best] < config.merge_gap_m and size[c] < config.merge_ratio * size[target]:
+            mapping[c] = target
+    out = point_label.copy()
+    labelled = out >= 0
+    out[labelled] = mapping[out[labelled]]
+    return out
 
 
 class CentroidTracker:

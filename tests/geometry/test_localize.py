@@ -144,3 +144,19 @@ def test_localizes_the_objects_of_a_rendered_tabletop_scene() -> None:
     # repeatable: the same frame gives the same clusters
     again = localize_objects(pts, config=LocalizeConfig())
     assert all((a == b).all() for a, b in zip(objects, again, strict=True))
+
+
+def test_small_fragment_next_to_a_big_object_joins_it() -> None:
+    rng = np.random.default_rng(5)
+    pts, truth = _table_scene(rng, [(0.0, 1.0)], floor=False)
+    # a 300-point piece of object 1 floating 4 cm above it (cut off by a stereo shadow)
+    piece = rng.uniform(-0.5, 0.5, (300, 3)) * [0.04, 0.02, 0.04] + [0.0, 0.3 - 0.12 - 0.05, 1.0]
+    far = rng.uniform(-0.5, 0.5, (300, 3)) * [0.04, 0.04, 0.04] + [0.4, 0.3 - 0.03, 1.0]
+    pts = np.vstack([pts, piece, far]).astype(np.float32)
+    truth = np.r_[truth, np.ones(300, int), np.full(300, 2)]
+    objects = localize_objects(pts, config=LocalizeConfig())
+    labels = sorted((int(np.bincount(truth[o]).argmax()), len(o)) for o in objects)
+    assert [k for k, _ in labels] == [1, 2]  # the piece merged, the separate small object kept
+    assert labels[0][1] > 0.9 * (truth == 1).sum()
+    no_merge = localize_objects(pts, config=LocalizeConfig(merge_gap_m=0.0))
+    assert len(no_merge) == 3
