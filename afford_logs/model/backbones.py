@@ -33,7 +33,6 @@ from afford_logs.model.pointnet2 import (
     index_points,
     knn,
     sample_prefix,
-    square_distance,
 )
 
 # ---------------------------------------------------------------------------------------------
@@ -186,15 +185,33 @@ class _RowMLP(nn.Module):
         shape = x.shape[:-1]
         h = x.reshape(-1, x.shape[-1])
         for lin, bn in zip(self.linears, self.norms, strict=True):
-            h = torch.relu(bn(lin(h)))
+            if self.training:
+                h = torch.relu(bn(lin(h)))
+            else:  # BN folded into the linear layer: one matmul + bias per layer
+                scale, shift = _bn_affine(bn)
+                h = torch.addmm(shift, h, (lin.weight * scale[:, None]).T).relu_()
         return h.reshape(*shape, h.shape[-1])
 
 
-class EdgeAggregation(nn.Module):
-    """``max_k MLP([p_j - p_i, f_j, f_i])`` over the kNN of each centre.
+def _bn_affine(bn: nn.BatchNorm1d) -> tuple[Tensor, Tensor]:
+    """Return (scale, shift) of an eval-mode BatchNorm: ``bn(x) = x * scale + shift``."""
+    assert bn.running_var is not None and bn.running_mean is not None
+    scale = torch.rsqrt(bn.running_var + bn.eps)
+    if bn.weight is not None:
+        scale = scale * bn.weight
+    shift = -bn.running_mean * scale
+    if bn.bias is not None:
+        shift = shift + bn.bias
+    return scale, shift
 
-    The first layer ``W [dp, f_j, f_i] = W_p dp + (W_n f)_j + (W_c f)_i`` is computed per point
-    and gathered, so the per-edge work starts at the first hidden width.
+
+class EdgeAggregation(nn.Module):
+    """``MLP(max_k relu(BN(W [p_j - p_i, f_j, f_i])))`` over the kNN of each centre.
+
+    The edge layer ``W [dp, f_j, f_i] = W_p dp + (W_n f)_j + (W_c f)_i`` is computed per point
+    and gathered, so no matmul runs per edge except the 3-wide ``W_p dp``; the deeper layers
+    (``widths[1:]``) run per centre after the max (as in PointNeXt's reduction), 16-32x fewer
+    rows than a PointNet++ MLP before the pooling.
     """
 
     def __init__(self, in_ch: int, widths: tuple[int, ...]) -> None:
@@ -211,13 +228,25 @@ class EdgeAggregation(nn.Module):
         """``xyz`` (B, N, 3), ``feats`` (B, N, C), ``idx`` (B, S, K) into N -> (B, S, C')."""
         ctr_xyz = xyz[:, :n_centres]  # (B, S, 3), centres are a prefix (FPS order)
         dp = index_points(xyz, idx) - ctr_xyz.unsqueeze(2)  # (B, S, K, 3)
-        h = index_points(self.w_nbr(feats), idx)  # (B, S, K, H)
-        h = h + self.w_ctr(feats[:, :n_centres]).unsqueeze(2) + self.w_pos(dp)
-        b, s, k, c = h.shape
-        h = torch.relu(self.bn0(h.reshape(-1, c))).reshape(b, s, k, c)
+        if self.training:
+            h = index_points(self.w_nbr(feats), idx)  # (B, S, K, H)
+            h = h + self.w_ctr(feats[:, :n_centres]).unsqueeze(2) + self.w_pos(dp)
+            b, s, k, c = h.shape
+            h = torch.relu(self.bn0(h.reshape(-1, c))).reshape(b, s, k, c).amax(dim=2)
+        else:  # BN folded into the three first-layer weights; the shift rides on the centre term
+            scale, shift = _bn_affine(self.bn0)
+            h = index_points(feats @ (self.w_nbr.weight * scale[:, None]).T, idx)
+            ctr = torch.addmm(
+                shift,
+                feats[:, :n_centres].reshape(-1, feats.shape[-1]),
+                (self.w_ctr.weight * scale[:, None]).T,
+            )
+            h = h + ctr.reshape(*ctr_xyz.shape[:2], 1, -1)
+            # relu and max commute, and the BN scale is already inside the weights
+            h = h.add_(dp @ (self.w_pos.weight * scale[:, None]).T).amax(dim=2).relu_()
         if self.rest is not None:
-            h = self.rest(h)
-        return h.amax(dim=2)  # (B, S, C')
+            h = self.rest(h)  # (B, S, C') per centre
+        return h
 
 
 @dataclass
@@ -228,8 +257,8 @@ class StudentConfig:
     out_dim: int = 384
     stem: tuple[int, ...] = (32,)
     levels: tuple[tuple[int, int, tuple[int, ...]], ...] = (
-        (512, 16, (64, 128)),
-        (128, 32, (128, 256)),
+        (512, 16, (128, 128)),
+        (128, 32, (256, 256)),
     )
     fp: tuple[tuple[int, ...], ...] = ((128,), (128,))
     use_global: bool = True
@@ -281,32 +310,39 @@ class StudentNet(nn.Module):
         b, n, _ = xyz.shape
         level_xyz = [xyz]
         level_feats = [self.stem(xyz)]  # (B, N, C0)
-        dists = []
         for (npoint, k, _), agg in zip(self.cfg.levels, self.levels, strict=True):
             src_xyz = level_xyz[-1]
             s = min(npoint, src_xyz.shape[1])
-            d = square_distance(src_xyz[:, :s], src_xyz)  # (B, S, N_l)
+            d = torch.cdist(src_xyz[:, :s], src_xyz)  # (B, S, N_l) Euclidean
             idx = knn(d, k)  # (B, S, K)
             level_feats.append(agg(src_xyz, level_feats[-1], s, idx))
             level_xyz.append(src_xyz[:, :s])
-            dists.append(d)
         up = level_feats[-1]
         if self.cfg.use_global:
             glob = up.amax(dim=1, keepdim=True)  # (B, 1, C)
         for i, mlp in enumerate(self.fps):
             lvl = len(self.cfg.levels) - i  # up lives on level_xyz[lvl]
-            d = dists[lvl - 1].transpose(1, 2)  # (B, N_{l-1}, S_l)
+            # targets x centres, contiguous: top-k along the last dim is ~2x faster than on
+            # the transposed grouping matrix
+            d = torch.cdist(level_xyz[lvl - 1], level_xyz[lvl])  # (B, N_{l-1}, S_l)
             kk = min(3, d.shape[-1])
             dd, idx = torch.topk(d, kk, dim=-1, largest=False)  # (B, N, 3)
-            w = 1.0 / (dd + 1e-8)
+            w = 1.0 / (dd * dd + 1e-8)  # inverse squared distance, as PointNet++
             w = w / w.sum(-1, keepdim=True)
             interp = (index_points(up, idx) * w.unsqueeze(-1)).sum(2)  # (B, N_{l-1}, C)
             parts = [interp, level_feats[lvl - 1]]
             if self.cfg.use_global and i == 0:
                 parts.append(glob.expand(-1, interp.shape[1], -1))
             up = mlp(torch.cat(parts, dim=-1))
-        out = self.out_bn(self.out(up.reshape(b * n, -1))).reshape(b, n, -1)
-        return out  # (B, N, D)
+        flat = up.reshape(b * n, -1)
+        if self.training:
+            out = self.out_bn(self.out(flat))
+        else:
+            scale, shift = _bn_affine(self.out_bn)
+            out = torch.addmm(
+                self.out.bias * scale + shift, flat, (self.out.weight * scale[:, None]).T
+            )
+        return out.reshape(b, n, -1)  # (B, N, D)
 
 
 # ---------------------------------------------------------------------------------------------
