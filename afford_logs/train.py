@@ -175,8 +175,10 @@ def train(
         raise DatasetError(f"unknown training mode {mode!r}: use one of {', '.join(MODES)}")
     if mode == "baseline":
         backbone = backbone or "openad_pn2"
-        if kd:
-            raise CheckpointError("the baseline is OpenAD: no KD (drop --kd, or train a student)")
+        if kd or head != "cosine":
+            raise CheckpointError(
+                "the baseline is OpenAD: cosine head, no KD (drop --kd/--tpc, or train a student)"
+            )
         kd = False
     kd = bool(teacher) if kd is None else kd
     if kd and mode != "student":

@@ -19,8 +19,23 @@ def trained(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     generate_dataset(data, shapes=30, seed=2, points=512, views=1, progress=False)
     ck = data / "student.pt"
     log = data / "log.jsonl"
-    res = CliRunner().invoke(main, ["train", "student", "--data", str(data), "--out", str(ck),
-                                    "--epochs", "1", "--max-steps", "1", "--log", str(log)])
+    res = CliRunner().invoke(
+        main,
+        [
+            "train",
+            "student",
+            "--data",
+            str(data),
+            "--out",
+            str(ck),
+            "--epochs",
+            "1",
+            "--max-steps",
+            "1",
+            "--log",
+            str(log),
+        ],
+    )
     assert res.exit_code == 0, res.output
     assert "best val mIoU" in res.output and ck.is_file() and log.read_text().strip()
     return data, ck
@@ -28,10 +43,12 @@ def trained(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
 
 def test_cli_eval_json_and_table(trained: tuple[Path, Path]) -> None:
     data, ck = trained
-    res = CliRunner().invoke(main, ["eval", str(ck), "--data", str(data), "--split", "test",
-                                    "--labels", "synonyms", "--json"])
+    res = CliRunner().invoke(
+        main,
+        ["eval", str(ck), "--data", str(data), "--split", "test", "--labels", "synonyms", "--json"],
+    )
     assert res.exit_code == 0, res.output
-    report = json.loads(res.output[res.output.index("{"):])
+    report = json.loads(res.output[res.output.index("{") :])
     assert report["label_set"] == "synonyms" and 0.0 <= report["mIoU"] <= 1.0
     res = CliRunner().invoke(main, ["eval", str(ck), "--data", str(data), "--labels", "held-out"])
     assert res.exit_code == 0 and "mIoU" in res.output and "held-out classes" in res.output
@@ -55,8 +72,10 @@ def test_cli_predict_ply_labels_every_point(trained: tuple[Path, Path], tmp_path
     src = tmp_path / "object.ply"
     _sphere_ply(src, 20_000)
     out = tmp_path / "pred.npz"
-    res = CliRunner().invoke(main, ["predict", str(src), "-o", str(out), "--model", str(ck),
-                                    "--labels", "grasp, pour into"])
+    res = CliRunner().invoke(
+        main,
+        ["predict", str(src), "-o", str(out), "--model", str(ck), "--labels", "grasp, pour into"],
+    )
     assert res.exit_code == 0, res.output
     assert "grasp" in res.output and "%" in res.output
     z = np.load(out)
@@ -83,11 +102,17 @@ def test_cli_predict_npy_any_scale(trained: tuple[Path, Path], tmp_path: Path) -
     assert np.load(out)["label_ids"].shape == (700,)
 
 
-@pytest.mark.parametrize("name, content", [("notes.ply", b"this is not a point cloud\n"),
-                                           ("notes.npy", b"\x00\x01garbage"),
-                                           ("notes.txt", b"1 2 3\n")])
-def test_cli_predict_not_a_cloud_is_one_line_error(trained: tuple[Path, Path], tmp_path: Path,
-                                                   name: str, content: bytes) -> None:
+@pytest.mark.parametrize(
+    "name, content",
+    [
+        ("notes.ply", b"this is not a point cloud\n"),
+        ("notes.npy", b"\x00\x01garbage"),
+        ("notes.txt", b"1 2 3\n"),
+    ],
+)
+def test_cli_predict_not_a_cloud_is_one_line_error(
+    trained: tuple[Path, Path], tmp_path: Path, name: str, content: bytes
+) -> None:
     _, ck = trained
     src = tmp_path / name
     src.write_bytes(content)

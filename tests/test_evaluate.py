@@ -66,8 +66,12 @@ def trained(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
 def test_evaluate_checkpoint_label_sets(trained: tuple[Path, Path]) -> None:
     data, ck = trained
     seen = evaluate_checkpoint(checkpoint=ck, data=data, split="test", progress=False)
-    syn = evaluate_checkpoint(checkpoint=ck, data=data, split="test", labels="synonyms", progress=False)
-    held = evaluate_checkpoint(checkpoint=ck, data=data, split="test", labels="held-out", progress=False)
+    syn = evaluate_checkpoint(
+        checkpoint=ck, data=data, split="test", labels="synonyms", progress=False
+    )
+    held = evaluate_checkpoint(
+        checkpoint=ck, data=data, split="test", labels="held-out", progress=False
+    )
     assert seen["points"] == syn["points"] == held["points"] > 0
     assert syn["labels"] == list(SYNONYMS) and seen["labels"] == list(AFFORDANCES)
     assert np.array(seen["confusion"]).sum() == seen["points"]
@@ -75,5 +79,7 @@ def test_evaluate_checkpoint_label_sets(trained: tuple[Path, Path]) -> None:
     for r in (seen, syn, held):
         assert 0.0 <= r["mIoU"] <= 1.0 and len(r["iou"]) == 19
     assert "held-out classes" in format_report(held)
-    partial = evaluate_checkpoint(checkpoint=ck, data=data, split="val", task="partial", progress=False)
+    partial = evaluate_checkpoint(
+        checkpoint=ck, data=data, split="val", task="partial", progress=False
+    )
     assert partial["task"] == "partial" and partial["points"] > 0

@@ -73,8 +73,9 @@ def test_loss_decreases_over_a_few_steps(tiny_data: Path) -> None:
 
 def test_train_student_writes_checkpoint_and_log(tiny_data: Path, tmp_path: Path) -> None:
     out, log = tmp_path / "s.pt", tmp_path / "log.jsonl"
-    summary = train(mode="student", data=tiny_data, out=out, epochs=2, max_steps=2, log=log,
-                    progress=False)
+    summary = train(
+        mode="student", data=tiny_data, out=out, epochs=2, max_steps=2, log=log, progress=False
+    )
     assert summary["steps"] == 2 and out.is_file()
     ck = read_checkpoint(out)
     assert ck["kind"] == "affordance" and ck["labels"] == list(SEEN)
@@ -109,8 +110,17 @@ def test_teacher_gets_no_gradient_in_distillation(tiny_data: Path, teacher_ckpt:
 
 def test_train_student_with_kd_and_tpc(tiny_data: Path, teacher_ckpt: Path, tmp_path: Path) -> None:
     log = tmp_path / "kd.jsonl"
-    train(mode="student", data=tiny_data, out=tmp_path / "kd.pt", epochs=1, max_steps=1,
-          teacher=teacher_ckpt, head="tpc", log=log, progress=False)
+    train(
+        mode="student",
+        data=tiny_data,
+        out=tmp_path / "kd.pt",
+        epochs=1,
+        max_steps=1,
+        teacher=teacher_ckpt,
+        head="tpc",
+        log=log,
+        progress=False,
+    )
     row = json.loads(log.read_text().splitlines()[0])
     assert row["train_att"] > 0 and row["train_geo"] > 0
     assert read_checkpoint(tmp_path / "kd.pt")["config"]["head"] == "tpc"

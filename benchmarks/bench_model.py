@@ -1,0 +1,141 @@
+"""CPU cost of the backbones side by side: ms per 2048-point cloud and s per training step.
+
+One run measures, on this machine's CPU with torch's default threads, for ``openad_pn2``,
+``openkd_student`` and ``student`` (all at the MiniLM width D = 384, cosine head over 16
+labels): inference at batch 1 and batch 8 (ms per cloud, clouds already in FPS order as the
+data pipeline delivers them), and one training step at batch 16 (forward, weighted NLL,
+backward, Adam). The C++ FPS ordering that the pipeline does per cloud, a distillation step of
+the student (teacher forward + geo/att losses) and a teacher step are timed too. Ratios are
+to ``openad_pn2``. Each number is the fastest of repeated runs (the least disturbed by other
+processes on a shared machine; the load average is printed); the faithful nets get fewer
+repeats (slow). ``--threads N`` sets torch's CPU threads (default: torch's choice).
+
+    python benchmarks/bench_model.py [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+import torch
+
+from afford_logs.model.backbones import TeacherConfig, TeacherNet, count_parameters
+from afford_logs.model.distill import Distiller, point_loss
+from afford_logs.model.network import AffordanceNet, ModelConfig
+from afford_logs.model.sampling import fps_order_batch
+
+N = 2048
+D = 384
+L = 16
+
+
+def clouds(b: int, seed: int = 0) -> torch.Tensor:
+    rng = np.random.default_rng(seed)
+    pts = rng.normal(size=(b, N, 3)).astype(np.float32)
+    pts /= np.linalg.norm(pts, axis=-1).max(axis=1)[:, None, None]
+    order = fps_order_batch(pts)
+    return torch.from_numpy(np.take_along_axis(pts, order[..., None], axis=1).copy())
+
+
+def timed(fn, repeats: int) -> float:
+    fn()  # warm-up
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return min(times)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer repeats")
+    ap.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+    args = ap.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    torch.manual_seed(0)
+    text = torch.nn.functional.normalize(torch.randn(L, D), dim=-1)
+    x1, x8, x16 = clouds(1), clouds(8, 1), clouds(16, 2)
+    target = torch.randint(0, L, (16, N))
+    weight = torch.ones(L)
+    print(
+        f"torch {torch.__version__}, {torch.get_num_threads()} threads, N = {N}, D = {D}, L = {L}"
+    )
+    pts = x16.numpy()
+    t_fps = timed(lambda: fps_order_batch(pts), 3) / 16
+    print(f"FPS ordering (fpsample, C++), per cloud: {1e3 * t_fps:.2f} ms")
+    rows = []
+    for name in ("openad_pn2", "openkd_student", "student"):
+        fast = name == "student"
+        rep_inf = (5 if args.quick else 20) if fast else (2 if args.quick else 3)
+        rep_train = (3 if args.quick else 5) if fast else 1
+        net = AffordanceNet(ModelConfig.default(backbone=name, dim=D))
+        net.eval()
+        with torch.inference_mode():
+            b1 = timed(lambda net=net: net(x1, text, fps_sorted=True), rep_inf)
+            b8 = timed(lambda net=net: net(x8, text, fps_sorted=True), max(1, rep_inf // 2)) / 8
+        net.train()
+        opt = torch.optim.Adam(net.parameters(), lr=1e-3, weight_decay=1e-4)
+
+        def step(net=net, opt=opt) -> None:
+            log_probs, _ = net(x16, text, fps_sorted=True)
+            loss = point_loss(log_probs, target, weight)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+
+        tr = timed(step, rep_train)
+        rows.append((name, count_parameters(net), b1, b8, tr))
+    base = rows[0]
+    print()
+    print(
+        f"{'backbone':<16}{'params':>11}{'ms/cloud b1':>13}{'x':>7}{'ms/cloud b8':>13}{'x':>7}"
+        f"{'s/step b16':>12}{'x':>7}"
+    )
+    for name, params, b1, b8, tr in rows:
+        print(
+            f"{name:<16}{params:>11,}{1e3 * b1:>13.1f}{b1 / base[2]:>7.3f}{1e3 * b8:>13.1f}"
+            f"{b8 / base[3]:>7.3f}{tr:>12.2f}{tr / base[4]:>7.3f}"
+        )
+
+    # distillation step of the student and a teacher step
+    teacher = TeacherNet(TeacherConfig(num_classes=32))
+    net = AffordanceNet(ModelConfig.default(backbone="student", dim=D)).train()
+    distiller = Distiller(teacher.feat_dim, D)
+    opt = torch.optim.Adam(list(net.parameters()) + list(distiller.parameters()), lr=1e-3)
+    teacher.eval()
+
+    def kd_step() -> None:
+        log_probs, feats = net(x16, text, fps_sorted=True)
+        with torch.no_grad():
+            f_t = teacher.features(x16, fps_sorted=True)
+        loss = point_loss(log_probs, target, weight) + distiller(x16, f_t, feats)["kd"]
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+
+    teacher_t = TeacherNet(TeacherConfig(num_classes=32)).train()
+    opt_t = torch.optim.Adam(teacher_t.parameters(), lr=1e-3)
+    parts = torch.randint(0, 32, (16, N))
+
+    def teacher_step() -> None:
+        log_probs, _ = teacher_t(x16, fps_sorted=True)
+        loss = point_loss(log_probs, parts)
+        opt_t.zero_grad()
+        loss.backward()
+        opt_t.step()
+
+    kd = timed(kd_step, 2 if args.quick else 3)
+    ts = timed(teacher_step, 1 if args.quick else 2)
+    print()
+    print(f"student + KD (teacher forward, geo + att transfer), s/step b16: {kd:.2f}")
+    print(f"teacher ({count_parameters(teacher_t):,} weights), s/step b16: {ts:.2f}")
+    print(f"load average at the end: {os.getloadavg()[0]:.1f}")
+
+
+if __name__ == "__main__":
+    main()
