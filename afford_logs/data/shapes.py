@@ -450,8 +450,8 @@ HPR_RADIUS_FACTOR = 30.0
 
 Measured against exact ray casting (``benchmarks/bench_synth.py``: two shapes per category,
 8192 points, random views), precision / recall of the points HPR calls visible: factor 10
-0.976 / 0.671 (concave regions in plain view drop out, such as the inside of a bowl), 30
-0.939 / 0.787, 100 (open3d's customary value) 0.873 / 0.886. HPR cannot tell a 1 mm layer
+about 0.98 / 0.67 (concave regions in plain view drop out, such as the inside of a bowl), 30
+0.93 / 0.79, 100 (open3d's customary value) 0.87 / 0.89. HPR cannot tell a 1 mm layer
 from what it covers: at 100 half the "visible" points of a monitor are the frame under its
 screen. Ray casting is the default.
 """
