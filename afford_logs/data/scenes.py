@@ -316,6 +316,10 @@ class Scene:
                 dist = float(np.linalg.norm(xy - anchor))
                 if best is None or dist < best[0]:
                     best = (dist, yaw, xy, rect)
+                if not rects:
+                    # The first (largest) object goes anywhere it fits: pulled to the centre it
+                    # can leave no side wide enough for the next one.
+                    break
             if best is None:
                 raise AffordLogsError(
                     f"cannot place {len(shapes)} objects on the table without overlap "

@@ -200,7 +200,16 @@ def test_noise_model(scene, noisy_scene):
     assert sel.sum() > 20 and holes[v[sel], u[sel] - 1].mean() > 0.9
     v, u = np.nonzero(obj[:, :-1] & ~obj[:, 1:])  # object at u, background at u + 1
     band = fb * (1 / clean[v, u] - 1 / clean[v, u + 1])
-    sel = (band >= 3) & (u + 2 < obj.shape[1]) & ~obj[v, np.minimum(u + 2, obj.shape[1] - 1)]
+    u2 = np.minimum(u + 2, obj.shape[1] - 1)
+    # u + 2 must lie inside a smooth background patch: no jump to its right, above or below
+    # (a slanted object edge one row away is a discontinuity of its own)
+    vu, vd = np.maximum(v - 1, 0), np.minimum(v + 1, obj.shape[0] - 1)
+    u3 = np.minimum(u + 3, obj.shape[1] - 1)
+    ref = clean[v, u2]
+    smooth = np.ones_like(ref, dtype=bool)
+    for nb in (clean[v, u + 1], clean[v, u3], clean[vu, u2], clean[vd, u2]):
+        smooth &= np.abs(nb - ref) < 0.02 * ref
+    sel = (band >= 3) & (u + 2 < obj.shape[1]) & ~obj[v, u2] & smooth
     assert sel.sum() > 20 and holes[v[sel], u[sel] + 2].mean() < 0.1
     # the ground truth describes the valid pixels only
     assert np.all(r.frame.ground_truth.object_ids[noisy == 0] == 0)
