@@ -3,8 +3,8 @@
 Renders the recording (realsense-ros ROS 1 bag, ground truth included), runs
 ``infer_recording`` on it and prints, from this one run: frames per second end to end (wall
 clock and CPU), the median milliseconds of each stage per frame and its share of the frame
-time, objects per frame, and the object precision / recall of ``eval-recording`` on the
-output. The model is the shipped default checkpoint when there is one, else an untrained
+time, objects per frame, and the object precision / recall and point mIoU / Acc / mAcc of
+``eval-recording`` on the output. The model is the shipped default checkpoint when there is one, else an untrained
 student built with the model package's API (speed is the same, predictions are not).
 
     python benchmarks/bench_infer.py [--frames 100] [--seed 1] [--device cpu]
@@ -94,6 +94,8 @@ def main() -> int:
           "model load and text encoding included")  # fmt: skip
     print(f"objects per frame: min {min(counts)} median {sorted(counts)[len(counts) // 2]} "
           f"max {max(counts)}; object precision {ev['precision']:.3f} recall {ev['recall']:.3f}")  # fmt: skip
+    print(f"points of matched objects: mIoU {100 * ev['miou']:.2f} Acc {100 * ev['acc']:.2f} "
+          f"mAcc {100 * ev['macc']:.2f} (eval-recording; meaningful with a trained model only)")  # fmt: skip
     print(f"{'stage':<12}{'median ms':>10}{'share':>8}")
     for stage, ms in summary.median_ms.items():
         print(f"{stage:<12}{ms:>10.1f}{100 * ms / total_ms:>7.1f}%")
