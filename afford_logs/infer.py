@@ -229,6 +229,16 @@ def _progress(enabled: bool, total: int | None) -> Any:
     return tqdm(total=total, unit="frame", desc="infer", disable=not enabled, leave=False)
 
 
+def _frame_total(rec: Any, stride: int, max_frames: int | None) -> int | None:
+    """Number of frames the run will process, from the recording's message counts."""
+    primary = rec.depth_topics[0] if rec.depth_topics else None
+    count = next((t.count for t in rec.topics if t.topic == primary), None)
+    if count is None:
+        return max_frames
+    total = -(-int(count) // stride)
+    return min(total, max_frames) if max_frames is not None else total
+
+
 def _frames(rec: Any, *, stride: int, max_frames: int | None) -> Iterator[DepthFrame]:
     for k, frame in enumerate(rec.depth_frames(stride=stride)):
         if max_frames is not None and k >= max_frames:
@@ -306,7 +316,7 @@ def infer_recording(
                 writer.add_schema_text(POINTS_MSGTYPE, POINTCLOUD2_MSGDEF)
                 frames = _frames(rec_frames, stride=stride, max_frames=max_frames)
                 pending = next(frames, None)
-                bar = _progress(progress, max_frames)
+                bar = _progress(progress, _frame_total(rec_frames, stride, max_frames))
 
                 def process(frame: DepthFrame) -> None:
                     nonlocal messages_out
