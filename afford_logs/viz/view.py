@@ -185,7 +185,19 @@ def _first_frame(src: Path, channels: Sequence[mcap_in.ChannelInfo]) -> FrameSum
 
 
 def _rerun_cli() -> list[str]:
-    return [sys.executable, "-m", "rerun_cli"]
+    """The rerun executable of this environment (the binary, not the ``python -m`` wrapper,
+    so that stopping it stops the server)."""
+    import shutil
+
+    import rerun_cli
+
+    binary = Path(rerun_cli.__file__).parent / ("rerun.exe" if os.name == "nt" else "rerun")
+    if binary.is_file():
+        return [str(binary)]
+    found = shutil.which("rerun")
+    if found is None:
+        raise OutputError("the rerun executable was not found; reinstall rerun-sdk")
+    return [found]
 
 
 def view_recording(
@@ -319,13 +331,18 @@ def _serve(
     ]
     proxy = f"rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc_port}%2Fproxy"
     url = f"http://127.0.0.1:{web_port}/?url={proxy}"
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    # stderr to a file: a pipe nobody reads would fill up and stall the server
+    log_path = rrd.with_suffix(".log")
+    with log_path.open("wb") as log_file:
+        proc = subprocess.Popen(
+            cmd, stdout=subprocess.DEVNULL, stderr=log_file, start_new_session=True
+        )
     try:
         deadline = time.monotonic() + 20.0
         while proc.poll() is None and time.monotonic() < deadline and not _listening(web_port):
             time.sleep(0.1)
         if proc.poll() is not None or not _listening(web_port):
-            err = (proc.stderr.read().decode(errors="replace") if proc.stderr else "").strip()
+            err = log_path.read_text(errors="replace").strip()
             last = err.splitlines()[-1] if err else f"exit code {proc.returncode}"
             raise OutputError(
                 f"rerun web viewer did not start on ports {web_port}/{grpc_port}: {last}"
@@ -338,7 +355,10 @@ def _serve(
     finally:
         if proc.poll() is None:
             proc.terminate()
-            with contextlib.suppress(subprocess.TimeoutExpired):
+            try:
+                proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                proc.kill()
                 proc.wait(timeout=5)
 
 

@@ -390,6 +390,9 @@ def test_serve_binds_localhost_only(infer_mcap: Path) -> None:
     assert seen["status"] == "200"
     assert seen["url"].startswith(f"http://127.0.0.1:{web}/")
     assert seen["other_interface"] in ("refused", "no other interface")
+    # the server stopped with view (no orphaned rerun process keeps the port)
+    with socket.socket() as s:
+        assert s.connect_ex(("127.0.0.1", web)) != 0
 
 
 @pytest.mark.parametrize(
