@@ -63,7 +63,8 @@ def main() -> None:
     target = torch.randint(0, L, (16, N))
     weight = torch.ones(L)
     print(
-        f"torch {torch.__version__}, {torch.get_num_threads()} threads, N = {N}, D = {D}, L = {L}"
+        f"torch {torch.__version__}, {torch.get_num_threads()} threads, {os.cpu_count()} CPUs, "
+        f"N = {N}, D = {D}, L = {L}; load average {os.getloadavg()[0]:.1f}"
     )
     pts = x16.numpy()
     t_fps = timed(lambda: fps_order_batch(pts), 3) / 16

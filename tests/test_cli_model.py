@@ -92,6 +92,16 @@ def test_cli_predict_ply_labels_every_point(trained: tuple[Path, Path], tmp_path
     assert res.exit_code == 1 and "--force" in res.output  # never overwrites silently
 
 
+def test_cli_predict_pcd(trained: tuple[Path, Path], tmp_path: Path) -> None:
+    _, ck = trained
+    src = tmp_path / "object.pcd"
+    _sphere_ply(src, 3000, scale=50.0)  # open3d picks the format from the suffix
+    out = tmp_path / "pcd.npz"
+    res = CliRunner().invoke(main, ["predict", str(src), "-o", str(out), "--model", str(ck)])
+    assert res.exit_code == 0, res.output
+    assert np.load(out)["label_ids"].shape == (3000,)
+
+
 def test_cli_predict_npy_any_scale(trained: tuple[Path, Path], tmp_path: Path) -> None:
     _, ck = trained
     src = tmp_path / "small.npy"
