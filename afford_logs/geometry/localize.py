@@ -47,7 +47,7 @@ class LocalizeConfig:
     min_plane_fraction: float = 0.15
     max_planes: int = 5
     min_structure_extent_m: float = 0.8
-    cluster_eps_m: float = 0.03
+    cluster_eps_m: float = 0.045
     cluster_min_voxels: int = 12
     min_points: int = 200
     min_extent_m: float = 0.03
@@ -55,7 +55,7 @@ class LocalizeConfig:
     depth_range_m: tuple[float, float] = (0.2, 3.0)
     crop_box: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
     max_objects: int = 32
-    merge_gap_m: float = 0.05
+    merge_gap_m: float = 0.06
     merge_max_points: int = 800
     merge_ratio: float = 0.2
     seed: int = 0

@@ -149,8 +149,9 @@ def test_localizes_the_objects_of_a_rendered_tabletop_scene() -> None:
 def test_small_fragment_next_to_a_big_object_joins_it() -> None:
     rng = np.random.default_rng(5)
     pts, truth = _table_scene(rng, [(0.0, 1.0)], floor=False)
-    # a 300-point piece of object 1 floating 4 cm above it (cut off by a stereo shadow)
-    piece = rng.uniform(-0.5, 0.5, (300, 3)) * [0.04, 0.02, 0.04] + [0.0, 0.3 - 0.12 - 0.05, 1.0]
+    # a 300-point piece of object 1 floating 5 cm above it (cut off by a stereo shadow): beyond
+    # the clustering distance (4.5 cm), within the merge gap (6 cm)
+    piece = rng.uniform(-0.5, 0.5, (300, 3)) * [0.04, 0.02, 0.04] + [0.0, 0.116, 1.0]
     far = rng.uniform(-0.5, 0.5, (300, 3)) * [0.04, 0.04, 0.04] + [0.4, 0.3 - 0.03, 1.0]
     pts = np.vstack([pts, piece, far]).astype(np.float32)
     truth = np.r_[truth, np.ones(300, int), np.full(300, 2)]
