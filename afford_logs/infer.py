@@ -299,7 +299,7 @@ def infer_recording(
         predictor=predictor, labels=query, localize=localize, num_points=predictor.num_points
     )
 
-    per_frame: list[FrameResult] = []
+    objects_per_frame: list[int] = []  # only counts: a long recording must not pile up frames
     stage_ms: dict[str, list[float]] = {s: [] for s in STAGES}
     dominant: dict[int, list[tuple[str, float]]] = {}
     messages_in = messages_out = 0
@@ -343,7 +343,7 @@ def infer_recording(
                         dominant.setdefault(o.id, []).append(
                             (o.dominant_label, o.dominant_fraction)
                         )
-                    per_frame.append(_light(result))
+                    objects_per_frame.append(len(result.objects))
                     if on_frame is not None:
                         on_frame(result)
                     bar.update(1)
@@ -362,7 +362,7 @@ def infer_recording(
                     process(pending)
                     pending = next(frames, None)
                 bar.close()
-            if not per_frame:
+            if not objects_per_frame:
                 raise RecordingError(
                     f"{src} has no depth frames to run on (depth topic "
                     f"{rec_frames.depth_topics[0] if rec_frames.depth_topics else '?'})"
@@ -379,30 +379,13 @@ def infer_recording(
         dst=dst,
         rrd=Path(rrd) if rrd is not None else None,
         labels=query,
-        frames=len(per_frame),
-        objects_per_frame=[len(r.objects) for r in per_frame],
+        frames=len(objects_per_frame),
+        objects_per_frame=objects_per_frame,
         median_ms={s: float(np.median(v)) if v else 0.0 for s, v in stage_ms.items()},
         dominant=_dominant(dominant),
         messages_in=messages_in,
         messages_out=messages_out,
         wall_s=time.perf_counter() - started,
-    )
-
-
-def _light(result: FrameResult) -> FrameResult:
-    """Keep only what the summary needs of a frame (drop the big arrays)."""
-    empty = np.zeros(0, np.float32)
-    return FrameResult(
-        frame=result.frame,
-        labels=result.labels,
-        points_cam=empty.reshape(0, 3),
-        object_points=empty.reshape(0, 3),
-        object_ids=np.zeros(0, np.uint16),
-        affordance_ids=np.zeros(0, np.uint8),
-        scores=empty.reshape(0, len(result.labels)),
-        pixel_index=np.zeros(0, np.int64),
-        objects=result.objects,
-        timings_ms=result.timings_ms,
     )
 
 
