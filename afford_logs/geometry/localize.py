@@ -104,7 +104,7 @@ def _fit_plane(
         centre = on_plane.mean(axis=0)
         normal = np.linalg.svd(on_plane - centre, full_matrices=False)[2][2]
         plane = np.r_[normal, -normal @ centre]
-        near = np.abs(voxels @ normal + plane[3]) < config.plane_dist_m / 2
+        near = np.abs(_signed_distance(voxels, plane)) < config.plane_dist_m / 2
         if near.sum() < 3:
             break
         on_plane = voxels[near].astype(np.float64)
@@ -135,27 +135,30 @@ def _ransac_plane(voxels: NDArray[np.float32], config: LocalizeConfig) -> NDArra
     offsets = -(normals * tri[ok, 0]).sum(axis=1)  # (I,)
     if len(normals) == 0:
         return np.zeros(0, np.int64)
-    counts = np.concatenate(
-        [
-            (np.abs(probe @ normals[i : i + 64].T + offsets[i : i + 64]) < config.plane_dist_m).sum(
-                0
-            )
-            for i in range(0, len(normals), 64)
-        ]
-    )
+    # Elementwise rather than a matrix product: tiny (K, 3) @ (3, M) products pay BLAS thread
+    # start-up many times over.
+    pf, nf, of = probe.astype(np.float32), normals.astype(np.float32).T, offsets.astype(np.float32)
+    dist = pf[:, 0:1] * nf[0] + pf[:, 1:2] * nf[1] + pf[:, 2:3] * nf[2] + of  # (P, I)
+    counts = (np.abs(dist) < config.plane_dist_m).sum(axis=0)
     best = int(np.argmax(counts))
-    return np.flatnonzero(np.abs(pts @ normals[best] + offsets[best]) < config.plane_dist_m)
+    plane = np.r_[normals[best], offsets[best]]
+    return np.flatnonzero(np.abs(_signed_distance(voxels, plane)) < config.plane_dist_m)
 
 
 def _largest_patch_extent(on_plane: NDArray[np.float64], config: LocalizeConfig) -> float:
-    """Return the largest side of the box of the biggest connected patch of plane voxels."""
+    """Return the largest side of the box of the biggest connected patch of plane voxels.
+
+    Computed on a grid three voxels wide (gaps under ~8 cm join): a structure measure, cheap.
+    """
     import open3d as o3d
 
-    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(on_plane))
-    labels = np.asarray(pcd.cluster_dbscan(eps=2.5 * config.voxel_m, min_points=4), np.int64)
+    cell = 3 * config.voxel_m
+    coarse, _ = voxelize(on_plane.astype(np.float32), cell)
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(coarse.astype(np.float64)))
+    labels = np.asarray(pcd.cluster_dbscan(eps=2.5 * cell, min_points=4), np.int64)
     if labels.size == 0 or labels.max() < 0:
         return 0.0
-    patch = on_plane[labels == np.bincount(labels[labels >= 0]).argmax()]
+    patch = coarse[labels == np.bincount(labels[labels >= 0]).argmax()]
     return float((patch.max(axis=0) - patch.min(axis=0)).max())
 
 
@@ -179,7 +182,8 @@ def _noise_band(
 def _signed_distance(
     points: NDArray[np.float32], plane: NDArray[np.float64]
 ) -> NDArray[np.float64]:
-    return points @ plane[:3] + plane[3]  # type: ignore[no-any-return]
+    p = np.asarray(points, np.float64)
+    return p[:, 0] * plane[0] + p[:, 1] * plane[1] + p[:, 2] * plane[2] + plane[3]  # type: ignore[no-any-return]
 
 
 def localize_objects(
