@@ -40,14 +40,21 @@ def clouds(b: int, seed: int = 0) -> torch.Tensor:
     return torch.from_numpy(np.take_along_axis(pts, order[..., None], axis=1).copy())
 
 
-def timed(fn, repeats: int) -> float:
+CPU: list[tuple[str, float]] = []
+
+
+def timed(fn, repeats: int, name: str = "") -> float:
+    """Return the fastest wall time of ``repeats`` runs; record that run's process CPU time."""
     fn()  # warm-up
-    times = []
+    runs = []
     for _ in range(repeats):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         fn()
-        times.append(time.perf_counter() - t)
-    return min(times)
+        runs.append((time.perf_counter() - t, time.process_time() - c))
+    wall, cpu = min(runs)
+    if name:
+        CPU.append((name, cpu))
+    return wall
 
 
 def main() -> None:
@@ -77,7 +84,7 @@ def main() -> None:
         net = AffordanceNet(ModelConfig.default(backbone=name, dim=D))
         net.eval()
         with torch.inference_mode():
-            b1 = timed(lambda net=net: net(x1, text, fps_sorted=True), rep_inf)
+            b1 = timed(lambda net=net: net(x1, text, fps_sorted=True), rep_inf, f"{name} b1 ms")
             b8 = timed(lambda net=net: net(x8, text, fps_sorted=True), max(1, rep_inf // 2)) / 8
         net.train()
         opt = torch.optim.Adam(net.parameters(), lr=1e-3, weight_decay=1e-4)
@@ -89,7 +96,7 @@ def main() -> None:
             loss.backward()
             opt.step()
 
-        tr = timed(step, rep_train)
+        tr = timed(step, rep_train, f"{name} step s")
         rows.append((name, count_parameters(net), b1, b8, tr))
     base = rows[0]
     print()
@@ -136,6 +143,8 @@ def main() -> None:
     print(f"student + KD (teacher forward, geo + att transfer), s/step b16: {kd:.2f}")
     print(f"teacher ({count_parameters(teacher_t):,} weights), s/step b16: {ts:.2f}")
     print(f"load average at the end: {os.getloadavg()[0]:.1f}")
+    print("process CPU time of the fastest run (all threads; less disturbed by other load):")
+    print("  " + ", ".join(f"{n} {v * (1e3 if 'ms' in n else 1):.1f}" for n, v in CPU))
 
 
 if __name__ == "__main__":
