@@ -111,7 +111,7 @@ def test_heads() -> None:
     feats = torch.randn(2, 50, 8)
     text = torch.randn(4, 8)
     cos_head, tpc_head = CosineHead(), TPCHead()
-    assert math.isclose(float(cos_head.logit_scale), math.log(1 / 0.07), rel_tol=1e-6)
+    assert math.isclose(cos_head.logit_scale.item(), math.log(1 / 0.07), rel_tol=1e-6)
     out = cos_head(feats, text)
     cos = torch.nn.functional.cosine_similarity(feats[:, :, None], text[None, None], dim=-1)
     assert torch.allclose(out, torch.log_softmax(math.log(1 / 0.07) * cos, dim=-1), atol=1e-5)
