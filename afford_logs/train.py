@@ -212,6 +212,11 @@ def train(
     va = load_split(data, split="val", task=split_task)
     if len(tr.points) < 2:
         raise DatasetError(f"{data}: the train split has {len(tr.points)} shapes; need at least 2")
+    if mode != "teacher" and tuple(tr.class_names) != AFFORDANCES:
+        raise DatasetError(
+            f"{data}: the {task} split's classes are not the 19 OpenAD affordances "
+            f"({', '.join(tr.class_names[:3])}, ...); use an affordance dataset"
+        )
 
     text: torch.Tensor | None = None
     label_embeddings: tuple[list[str], torch.Tensor] | None = None
