@@ -18,17 +18,45 @@ from pathlib import Path
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
 
+def _model(path: str | None, tmp: Path) -> tuple[Path | None, str]:
+    """The checkpoint to time: given, shipped, or (timing only) an untrained default network."""
+    from afford_logs.model.predictor import default_checkpoint_path
+
+    if path is not None:
+        return Path(path), path
+    if default_checkpoint_path().is_file():
+        return None, "shipped default"
+    import dataclasses
+
+    from afford_logs.labels import AFFORDANCES
+    from afford_logs.model.network import AffordanceNet, ModelConfig, save_checkpoint
+
+    cfg = ModelConfig.default()
+    out = tmp / "untrained.pt"
+    save_checkpoint(
+        out,
+        model=AffordanceNet(cfg),
+        kind="affordance",
+        config=dataclasses.asdict(cfg),
+        labels=AFFORDANCES,
+        text_encoder="minilm",
+    )
+    return out, "untrained default architecture (no shipped checkpoint yet; same compute)"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=100)
     parser.add_argument("--objects", type=int, default=3)
     parser.add_argument("--labels", default="grasp, contain, pour")
     parser.add_argument("--layout", default="realsense-ros1")
+    parser.add_argument("--model", default=None, help="checkpoint (default: the shipped one)")
     args = parser.parse_args()
 
     from afford_logs.data.scenes import synth_recording
     from afford_logs.infer import infer_recording
-    from afford_logs.viz import view_recording
+    from afford_logs.viz.logger import RerunLogger  # noqa: F401 - import everything up front
+    from afford_logs.viz.view import view_recording
 
     with tempfile.TemporaryDirectory(prefix="bench-view-") as tmp:
         d = Path(tmp)
@@ -40,10 +68,12 @@ def main() -> None:
         )  # fmt: skip
         t_synth = time.perf_counter() - t0
 
+        model, model_note = _model(args.model, d)
         out = d / "synthetic-afford.mcap"
         t0 = time.perf_counter()
-        infer_recording(src=rec, dst=out, labels=args.labels, progress=False)
+        infer_recording(src=rec, dst=out, labels=args.labels, model=model, progress=False)
         t_infer = time.perf_counter() - t0
+        print(f"infer: {t_infer:.2f} s", flush=True)
 
         rrd = d / "synthetic-afford.rrd"
         t0 = time.perf_counter()
@@ -55,7 +85,7 @@ def main() -> None:
         rrd_mb = rrd.stat().st_size / 1e6
     print(
         f"recording: {args.frames} frames 640x480, {args.objects} objects, layout "
-        f"{args.layout} (rendered in {t_synth:.1f} s); labels: {args.labels}"
+        f"{args.layout} (rendered in {t_synth:.1f} s); labels: {args.labels}; model: {model_note}"
     )
     print(f"{'step':<24}{'seconds':>10}{'frames/s':>12}{'output MB':>12}")
     print(f"{'infer':<24}{t_infer:>10.2f}{args.frames / t_infer:>12.2f}{mcap_mb:>12.1f}")
