@@ -22,7 +22,7 @@ from afford_logs.model.sampling import FPS_PREFIX, fps_order_batch
 from afford_logs.model.text import get_text_encoder
 
 DEFAULT_CHECKPOINT = "student_minilm.pt"
-MAX_BATCH = 32
+MAX_BATCH = 4  # clouds per forward: larger batches fall out of the CPU caches (slower per cloud)
 
 
 def default_checkpoint_path() -> Path:
