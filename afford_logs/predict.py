@@ -50,7 +50,8 @@ def predict_cloud_file(
     idx = farthest_point_sample(points, NUM_POINTS)  # (2048,), repeats rows when N < 2048
     sampled = points[idx]
     normalised, _, _ = normalize_points(sampled)
-    probs = predictor.predict(normalised[None], query)[0]  # (2048, L)
+    # geometry.sample returns the sample in FPS order (first 512 rows), as the nets want it
+    probs = predictor.predict(normalised[None], query, fps_sorted=True)[0]  # (2048, L)
     scores = propagate_to_points(points, sampled, probs).astype(np.float32)  # (N, L)
     label_ids = scores.argmax(axis=1).astype(np.int64)
     with atomic_output(out, force=force, inputs=[src]) as tmp:
