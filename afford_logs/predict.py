@@ -44,7 +44,7 @@ def predict_cloud_file(
     src, out = Path(src), Path(out)
     if out.suffix.lower() not in OUTPUT_SUFFIXES:
         raise OutputError(f"output {out.name}: use a .npz or .ply file name")
-    query = parse_labels(labels)
+    query = parse_labels(labels if isinstance(labels, str) else list(labels))
     points = read_cloud(src)  # (N, 3)
     predictor = load_predictor(model, device=device, clip_checkpoint=clip_checkpoint)
     idx = farthest_point_sample(points, NUM_POINTS)  # (2048,), repeats rows when N < 2048

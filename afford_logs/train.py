@@ -227,8 +227,9 @@ def train(
         num_classes = len(names)
         tr_t, va_t = tr.labels, va.labels
         weight = torch.from_numpy(class_weights(tr.labels, num_classes=num_classes)).float()
-        net: torch.nn.Module = TeacherNet(TeacherConfig(num_classes=num_classes))
-        model_config: dict[str, Any] = asdict(net.cfg)
+        teacher_cfg = TeacherConfig(num_classes=num_classes)
+        net: torch.nn.Module = TeacherNet(teacher_cfg)
+        model_config: dict[str, Any] = asdict(teacher_cfg)
         trained_labels: tuple[str, ...] = names
     else:
         encoder = get_text_encoder(text_encoder, checkpoint=clip_checkpoint, device="cpu")

@@ -50,7 +50,7 @@ def read_cloud(path: str | Path) -> NDArray[np.float32]:
         import open3d as o3d
 
         with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
-            cloud = o3d.io.read_point_cloud(str(path))
+            cloud = o3d.io.read_point_cloud(str(path))  # type: ignore[arg-type]
         points = np.asarray(cloud.points, dtype=np.float32)
     if len(points) == 0:
         raise CloudError(f"{path.name} is not a point cloud (no points could be read)")
