@@ -107,7 +107,7 @@ def log_camera(
             image_from_camera=intrinsics.K(),
             resolution=[intrinsics.width, intrinsics.height],
             camera_xyz=rr.ViewCoordinates.RDF,
-            image_plane_distance=0.3,
+            image_plane_distance=0.15,
         ),
         static=static,
     )
@@ -117,7 +117,13 @@ def log_depth_image(rec: rr.RecordingStream, *, entity: str, depth_m: NDArray[np
     """Log a depth image in metres (H, W) float32; 0 = invalid."""
     rec.log(
         entity,
-        rr.DepthImage(np.asarray(depth_m, dtype=np.float32), meter=1.0, colormap="Grayscale"),
+        # small fill ratio: shown in 3D as the raw cloud, it must not hide the object points
+        rr.DepthImage(
+            np.asarray(depth_m, dtype=np.float32),
+            meter=1.0,
+            colormap="Grayscale",
+            point_fill_ratio=0.3,
+        ),
     )
 
 
@@ -154,7 +160,7 @@ def log_object_points(
         rr.Points3D(
             np.asarray(points_cam, dtype=np.float32),
             class_ids=np.asarray(affordance_ids, dtype=np.uint16),
-            radii=-2.0,
+            radii=-3.0,
         ),
     )
 
@@ -204,7 +210,7 @@ def log_scores(
     for j, label in enumerate(labels):
         rec.log(
             f"{root}/{entity_name(label)}",
-            rr.Points3D(pts, colors=score_colors(sc[:, j]), radii=-2.0),
+            rr.Points3D(pts, colors=score_colors(sc[:, j]), radii=-3.0),
         )
 
 
@@ -265,9 +271,10 @@ def object_boxes(
 
 
 def _eye() -> rrb.EyeControls3D:
-    # Just behind and above the depth camera, looking along its optical axis (y is down).
+    # Above and behind the depth camera, looking down its optical axis at what lies 1-2 m
+    # ahead (y is down), over the camera's own frustum.
     return rrb.EyeControls3D(
-        position=[0.0, -0.35, -0.7], look_target=[0.0, 0.0, 1.2], eye_up=[0.0, -1.0, 0.0]
+        position=[0.0, -1.2, -0.5], look_target=[0.0, 0.0, 1.4], eye_up=[0.0, -1.0, 0.0]
     )
 
 
