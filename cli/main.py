@@ -11,13 +11,41 @@ import click
 COMMANDS: dict[str, tuple[str, str, str]] = {
     "synth": ("cli.synth", "synth", "Synthetic affordance shapes, datasets and recordings."),
     "info": ("cli.info", "info", "Show a recording's layout, streams, intrinsics and times."),
-    "convert": ("cli.convert", "convert", "Convert a recording to MCAP point clouds (Foxglove, Rerun)."),
-    "view": ("cli.view", "view", "Show an infer or convert output MCAP in Rerun (.rrd, viewer, web)."),
-    "train": ("cli.train", "train", "Train the part teacher, the student (KD, TPC) or the OpenAD baseline."),
-    "eval": ("cli.eval", "eval_cmd", "OpenAD metrics (mIoU, Acc, mAcc) of a checkpoint on a split."),
-    "predict": ("cli.predict", "predict", "Label every point of one object cloud (.ply/.pcd/.npy)."),
-    "infer": ("cli.infer", "infer", "Find objects per frame, predict affordances, write them into MCAP."),
-    "eval-recording": ("cli.eval_recording", "eval_recording", "Object precision/recall and point mIoU of an infer output."),
+    "convert": (
+        "cli.convert",
+        "convert",
+        "Convert a recording to MCAP point clouds (Foxglove, Rerun).",
+    ),
+    "view": (
+        "cli.view",
+        "view",
+        "Show an infer or convert output MCAP in Rerun (.rrd, viewer, web).",
+    ),
+    "train": (
+        "cli.train",
+        "train",
+        "Train the part teacher, the student (KD, TPC) or the OpenAD baseline.",
+    ),
+    "eval": (
+        "cli.eval",
+        "eval_cmd",
+        "OpenAD metrics (mIoU, Acc, mAcc) of a checkpoint on a split.",
+    ),
+    "predict": (
+        "cli.predict",
+        "predict",
+        "Label every point of one object cloud (.ply/.pcd/.npy).",
+    ),
+    "infer": (
+        "cli.infer",
+        "infer",
+        "Find objects per frame, predict affordances, write them into MCAP.",
+    ),
+    "eval-recording": (
+        "cli.eval_recording",
+        "eval_recording",
+        "Object precision/recall and point mIoU of an infer output.",
+    ),
     "export": ("cli.export", "export", "Write a recording's object crops as OpenAD pkl records."),
 }
 
