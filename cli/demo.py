@@ -3,8 +3,8 @@
 1. render a small synthetic RealSense recording with ground truth (3 objects on a table),
 2. ``infer`` on it with the shipped model (and a Rerun recording beside the MCAP),
 3. ``eval-recording``: object precision / recall and point metrics against the ground truth,
-4. when the real RealSense recording of the project's shared data is present, ``info`` and
-   ``infer`` on it too,
+4. when the real RealSense recording of the project's shared data is present, ``infer`` on it
+   too,
 then say where the outputs are and how to open them.
 """
 
@@ -51,7 +51,6 @@ def main() -> None:
     outputs = [out, OUT / "synthetic-afford.rrd"]
     if REAL_BAG.is_file():
         real_out = OUT / "real-afford.mcap"
-        run(["info", str(REAL_BAG)])
         run(
             ["infer", str(REAL_BAG), "-o", str(real_out), "--labels", "grasp, lift, support, sittable",
              "--rrd", str(OUT / "real-afford.rrd"), "--force"]
