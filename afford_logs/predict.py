@@ -9,11 +9,12 @@ points coloured by label, with ``label_id`` and ``score`` per vertex).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from afford_logs.errors import OutputError
 from afford_logs.labels import color_of, parse_labels
@@ -75,3 +76,28 @@ def predict_cloud_file(
         "labels": query,
         "shares": {lab: float(c) / len(points) for lab, c in zip(query, counts, strict=True)},
     }
+
+
+def class_id_predictor(
+    *,
+    model: str | Path | None = None,
+    labels: str = "seen",
+    device: str = "cpu",
+) -> Callable[[NDArray[np.float32]], NDArray[np.int64]]:
+    """Load a checkpoint once; return a function from clouds to class ids, as ``eval`` scores.
+
+    ``model``: a checkpoint, or None for the shipped default. ``labels``: ``seen``,
+    ``synonyms``, ``held-out`` or a label file (:func:`afford_logs.evaluate.resolve_label_set`):
+    the 19 query words in class order, so the arg-max is an index into ``AFFORDANCES``. The
+    function maps normalised clouds (B, N, 3) to (B, N) int64 class ids.
+    """
+    from afford_logs.evaluate import resolve_label_set
+    from afford_logs.model.predictor import load_predictor
+
+    _, query = resolve_label_set(labels)
+    predictor = load_predictor(model, device=device)
+
+    def predict_ids(points: NDArray[np.float32]) -> NDArray[np.int64]:
+        return predictor.predict(points, query).argmax(axis=-1).astype(np.int64)  # (B, N)
+
+    return predict_ids

@@ -141,11 +141,38 @@ def dataset(
     default=None,
     help="Comma-separated categories (default: all 23 AffordanceNet categories).",
 )
+@click.option(
+    "--model",
+    default=None,
+    metavar="CKPT|default",
+    help="Draw ground truth next to this checkpoint's prediction for each shape "
+    "('default': the shipped model). The model sees 2048-point full-shape samples.",
+)
+@click.option(
+    "--labels",
+    type=click.Choice(["seen", "synonyms"]),
+    default="seen",
+    show_default=True,
+    help="Query words with --model: the 19 class names, or OpenAD's synonyms.",
+)
 @click.option("--force", is_flag=True, help="Replace OUT_PNG if it exists.")
 @handle_errors
-def preview(out_png: Path, seed: int, points: int, categories: str | None, force: bool) -> None:
-    """Draw a gallery PNG: one random shape per category, points coloured by affordance."""
-    from afford_logs.data.gallery import render_gallery
+def preview(
+    out_png: Path,
+    seed: int,
+    points: int,
+    categories: str | None,
+    model: str | None,
+    labels: str,
+    force: bool,
+) -> None:
+    """Draw a gallery PNG: one random shape per category, points coloured by affordance.
+
+    \b
+    afford-logs synth preview shapes.png
+    afford-logs synth preview predictions.png --model default --seed 2026
+    """
+    from afford_logs.data.gallery import render_gallery, render_prediction_gallery
     from afford_logs.data.shapes import CATEGORIES
 
     cats = (
@@ -153,8 +180,26 @@ def preview(out_png: Path, seed: int, points: int, categories: str | None, force
         if categories is None
         else tuple(c.strip() for c in categories.split(",") if c.strip())
     )
-    path = render_gallery(out_png, seed=seed, points=points, categories=cats, force=force)
-    click.echo(f"wrote {path} ({len(cats)} shapes)")
+    if model is None:
+        path = render_gallery(out_png, seed=seed, points=points, categories=cats, force=force)
+        click.echo(f"wrote {path} ({len(cats)} shapes)")
+        return
+    from afford_logs.predict import class_id_predictor
+
+    ckpt = None if model == "default" else Path(model)
+    name = "shipped model" if ckpt is None else ckpt.name
+    summary = render_prediction_gallery(
+        out_png,
+        predict=class_id_predictor(model=ckpt, labels=labels),
+        seed=seed,
+        categories=cats,
+        title=f"ground truth | prediction of {name} ({labels} labels), seed {seed}",
+        force=force,
+    )
+    click.echo(
+        f"wrote {summary['out']} ({len(cats)} shapes): point accuracy "
+        f"{summary['mean_acc']:.1%}, per-shape IoU {summary['mean_miou']:.1%}"
+    )
 
 
 synth.add_command(recording)
