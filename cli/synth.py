@@ -134,7 +134,7 @@ def dataset(
     default=16000,
     show_default=True,
     type=click.IntRange(min=100),
-    help="Surface samples per shape before hidden-point removal.",
+    help="Surface samples per shape before hidden-point removal (without --model).",
 )
 @click.option(
     "--categories",
@@ -167,6 +167,9 @@ def preview(
     force: bool,
 ) -> None:
     """Draw a gallery PNG: one random shape per category, points coloured by affordance.
+
+    With --model, each shape is drawn twice side by side: ground truth and the model's
+    prediction, with the shape's point accuracy and IoU (see docs/predictions.md).
 
     \b
     afford-logs synth preview shapes.png
