@@ -4,16 +4,14 @@ Renders the recording (realsense-ros ROS 1 bag, ground truth included), runs
 ``infer_recording`` on it and prints, from this one run: frames per second end to end (wall
 clock and CPU), the median milliseconds of each stage per frame and its share of the frame
 time, objects per frame, and the object precision / recall and point mIoU / Acc / mAcc of
-``eval-recording`` on the output. The model is the shipped default checkpoint when there is one, else an untrained
-student built with the model package's API (speed is the same, predictions are not).
+``eval-recording`` on the output. The model is the shipped default checkpoint (``--model`` for another).
 
-    python benchmarks/bench_infer.py [--frames 100] [--seed 1] [--device cpu]
+    python benchmarks/bench_infer.py [--frames 100] [--seed 1] [--device cpu] [--model CKPT]
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import resource
 import sys
 import tempfile
@@ -26,28 +24,13 @@ def _cpu_s() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def _model(tmp: Path) -> tuple[Path | None, str]:
+def _model(path: str | None) -> tuple[Path | None, str]:
+    """The checkpoint to time: the one given, else the shipped default."""
     from afford_logs.model.predictor import default_checkpoint_path
 
-    if default_checkpoint_path().is_file():
-        return None, f"shipped default ({default_checkpoint_path().name})"
-    import torch
-
-    from afford_logs.labels import AFFORDANCES
-    from afford_logs.model.network import AffordanceNet, ModelConfig, save_checkpoint
-
-    torch.manual_seed(0)
-    cfg = ModelConfig.default()
-    path = tmp / "untrained.pt"
-    save_checkpoint(
-        path,
-        model=AffordanceNet(cfg),
-        kind="affordance",
-        config=dataclasses.asdict(cfg),
-        labels=AFFORDANCES,
-        text_encoder="minilm",
-    )
-    return path, "untrained student (no shipped checkpoint yet)"
+    if path is not None:
+        return Path(path), path
+    return None, f"shipped default ({default_checkpoint_path().name})"
 
 
 def main() -> int:
@@ -55,6 +38,7 @@ def main() -> int:
     ap.add_argument("--frames", type=int, default=100)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--device", default="cpu")
+    ap.add_argument("--model", default=None, help="checkpoint (default: the shipped one)")
     args = ap.parse_args()
 
     from afford_logs.data.scenes import synth_recording
@@ -70,7 +54,7 @@ def main() -> int:
             progress=False,
         )  # fmt: skip
         render_s = time.perf_counter() - t0
-        model, model_name = _model(tmp)
+        model, model_name = _model(args.model)
 
         cpu0, wall0 = _cpu_s(), time.perf_counter()
         summary = infer_recording(

@@ -18,30 +18,11 @@ from pathlib import Path
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
 
-def _model(path: str | None, tmp: Path) -> tuple[Path | None, str]:
-    """The checkpoint to time: given, shipped, or (timing only) an untrained default network."""
-    from afford_logs.model.predictor import default_checkpoint_path
-
+def _model(path: str | None) -> tuple[Path | None, str]:
+    """The checkpoint to time: the one given, else the shipped default."""
     if path is not None:
         return Path(path), path
-    if default_checkpoint_path().is_file():
-        return None, "shipped default"
-    import dataclasses
-
-    from afford_logs.labels import AFFORDANCES
-    from afford_logs.model.network import AffordanceNet, ModelConfig, save_checkpoint
-
-    cfg = ModelConfig.default()
-    out = tmp / "untrained.pt"
-    save_checkpoint(
-        out,
-        model=AffordanceNet(cfg),
-        kind="affordance",
-        config=dataclasses.asdict(cfg),
-        labels=AFFORDANCES,
-        text_encoder="minilm",
-    )
-    return out, "untrained default architecture (no shipped checkpoint yet; same compute)"
+    return None, "shipped default"
 
 
 def main() -> None:
@@ -68,7 +49,7 @@ def main() -> None:
         )  # fmt: skip
         t_synth = time.perf_counter() - t0
 
-        model, model_note = _model(args.model, d)
+        model, model_note = _model(args.model)
         out = d / "synthetic-afford.mcap"
         t0 = time.perf_counter()
         infer_recording(src=rec, dst=out, labels=args.labels, model=model, progress=False)
