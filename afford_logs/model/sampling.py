@@ -30,6 +30,11 @@ def fps_order(points: NDArray[np.float32], n: int = FPS_PREFIX) -> NDArray[np.in
         fpsample.fps_sampling(np.ascontiguousarray(points, dtype=np.float32), n, start_idx=0),
         dtype=np.int64,
     )
+    # A cloud with fewer than n distinct points (a padded partial view, a small object) makes
+    # FPS pick some rows twice; keep each row once, in selection order, so this stays a
+    # permutation. The prefix is then filled by the remaining rows, duplicates of picked ones.
+    _, keep = np.unique(first, return_index=True)
+    first = first[np.sort(keep)]
     rest = np.ones(num, dtype=bool)
     rest[first] = False
     return np.concatenate([first, np.flatnonzero(rest)])

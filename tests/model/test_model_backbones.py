@@ -118,3 +118,17 @@ def test_heads() -> None:
     tpc = tpc_head(feats, text)
     assert tpc.shape == (2, 50, 4)
     assert torch.allclose(tpc.exp().sum(-1), torch.ones(2, 50), atol=1e-5)
+
+
+def test_fps_order_is_a_permutation_with_few_distinct_points() -> None:
+    from afford_logs.model.sampling import fps_order
+
+    rng = np.random.default_rng(0)
+    distinct = rng.normal(size=(100, 3)).astype(np.float32)
+    pts = distinct[rng.integers(0, 100, 2048)]  # 2048 rows, at most 100 distinct points
+    order = fps_order(pts)
+    assert sorted(order.tolist()) == list(range(2048))
+    # the first rows cover every distinct point before any repeats
+    n_distinct = len(np.unique(pts, axis=0))
+    assert len(np.unique(pts[order[:n_distinct]], axis=0)) == n_distinct
+    assert fps_order_batch(np.stack([pts, pts])).shape == (2, 2048)
