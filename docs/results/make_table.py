@@ -22,6 +22,8 @@ ROWS = [
     ("full_openad_long", "OpenAD head, 6 epochs (shipped)", "full", "", ""),
     ("full_openad_pn2", "faithful OpenAD-PN2", "full", "", ""),
     ("partial_openad", "OpenAD head (no KD, no TPC)", "partial", "", ""),
+    ("partial_kd", "KD only", "partial", "x", ""),
+    ("partial_tpc", "TPC only", "partial", "", "x"),
     ("partial_kd_tpc", "KD + TPC", "partial", "x", "x"),
     (
         "full_openad_long.partial",
