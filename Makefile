@@ -24,7 +24,7 @@ sysdeps:
 	fi
 
 demo: $(STAMP)
-	$(BIN)/python -m cli.demo
+	$(BIN)/python -m afford_logs.cli.demo
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

@@ -5,6 +5,7 @@ from __future__ import annotations
 from afford_logs.errors import (
     AffordLogsError,
     CheckpointError,
+    ConfigError,
     DatasetError,
     LabelError,
     LayoutError,
@@ -22,6 +23,7 @@ __all__ = [
     "SYNONYMS",
     "AffordLogsError",
     "CheckpointError",
+    "ConfigError",
     "DatasetError",
     "DepthFrame",
     "GroundTruth",

@@ -29,3 +29,7 @@ class DatasetError(AffordLogsError):
 
 class LabelError(AffordLogsError):
     """A label list is empty or malformed."""
+
+
+class ConfigError(AffordLogsError):
+    """Command options that do not go together, or an option value out of its range."""

@@ -38,7 +38,7 @@ def time_generation(out: Path, *, shapes: int, workers: int) -> tuple[float, flo
     cmd = [
         sys.executable,
         "-m",
-        "cli.main",
+        "afford_logs.cli.main",
         "synth",
         "dataset",
         str(out),

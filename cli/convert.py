@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from cli.common import handle_errors
+from afford_logs.cli.common import handle_errors
 
 LAYOUT_NAMES = (
     "realsense-ros1",

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import click
 
-from cli.main import main as cli_main
+from afford_logs.cli.main import main as cli_main
 
 OUT = Path("demo-out")
 REAL_BAG = Path("..") / "shared" / "data" / "realsense" / "sdk_v3_d435_depth_color_640x480.bag"

@@ -6,7 +6,7 @@ import json
 
 import click
 
-from cli.common import handle_errors
+from afford_logs.cli.common import handle_errors
 
 JSON_KEYS = ("precision", "recall", "miou", "acc", "macc", "frames")
 

@@ -6,7 +6,7 @@ from typing import TYPE_CHECKING
 
 import click
 
-from cli.common import handle_errors
+from afford_logs.cli.common import handle_errors
 
 if TYPE_CHECKING:
     from afford_logs.infer import InferSummary

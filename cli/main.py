@@ -9,44 +9,56 @@ import click
 # name -> (module, attribute, one-line help). The help is here so that ``afford-logs --help``
 # does not import any subcommand module.
 COMMANDS: dict[str, tuple[str, str, str]] = {
-    "synth": ("cli.synth", "synth", "Synthetic affordance shapes, datasets and recordings."),
-    "info": ("cli.info", "info", "Show a recording's layout, streams, intrinsics and times."),
+    "synth": (
+        "afford_logs.cli.synth",
+        "synth",
+        "Synthetic affordance shapes, datasets and recordings.",
+    ),
+    "info": (
+        "afford_logs.cli.info",
+        "info",
+        "Show a recording's layout, streams, intrinsics and times.",
+    ),
     "convert": (
-        "cli.convert",
+        "afford_logs.cli.convert",
         "convert",
         "Convert a recording to MCAP point clouds (Foxglove, Rerun).",
     ),
     "view": (
-        "cli.view",
+        "afford_logs.cli.view",
         "view",
         "Show an infer or convert output MCAP in Rerun (.rrd, viewer, web).",
     ),
     "train": (
-        "cli.train",
+        "afford_logs.cli.train",
         "train",
         "Train the part teacher, the student (KD, TPC) or the OpenAD baseline.",
     ),
     "eval": (
-        "cli.eval",
+        "afford_logs.cli.eval",
         "eval_cmd",
         "OpenAD metrics (mIoU, Acc, mAcc) of a checkpoint on a split.",
     ),
     "predict": (
-        "cli.predict",
+        "afford_logs.cli.predict",
         "predict",
         "Label every point of one object cloud (.ply/.pcd/.npy).",
     ),
     "infer": (
-        "cli.infer",
+        "afford_logs.cli.infer",
         "infer",
         "Find objects per frame, predict affordances, write them into MCAP.",
     ),
     "eval-recording": (
-        "cli.eval_recording",
+        "afford_logs.cli.eval_recording",
         "eval_recording",
         "Object precision/recall and point mIoU of an infer output.",
     ),
-    "export": ("cli.export", "export", "Write a recording's object crops as OpenAD pkl records."),
+    "export": (
+        "afford_logs.cli.export",
+        "export",
+        "Write a recording's object crops as OpenAD pkl records.",
+    ),
 }
 
 

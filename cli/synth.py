@@ -7,8 +7,8 @@ from typing import Any
 
 import click
 
-from cli.common import handle_errors
-from cli.synth_recording import recording
+from afford_logs.cli.common import handle_errors
+from afford_logs.cli.synth_recording import recording
 
 
 def format_label_table(summary: dict[str, Any]) -> str:

@@ -6,8 +6,8 @@ import re
 
 import click
 
+from afford_logs.cli.common import handle_errors
 from afford_logs.data.scenes import LAYOUTS, synth_recording
-from cli.common import handle_errors
 
 
 def _parse_size(ctx: click.Context, param: click.Parameter, value: str) -> tuple[int, int]:

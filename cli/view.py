@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from cli.common import handle_errors
+from afford_logs.cli.common import handle_errors
 
 
 @click.command("view")

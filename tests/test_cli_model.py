@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
+from afford_logs.cli.main import main
 from afford_logs.data.datasets import generate_dataset
-from cli.main import main
 
 
 @pytest.fixture(scope="module")

@@ -8,8 +8,8 @@ import numpy as np
 from click.testing import CliRunner
 from PIL import Image
 
+from afford_logs.cli.main import main
 from afford_logs.data.datasets import load_split
-from cli.main import main
 
 
 def test_synth_dataset_writes_splits_and_prints_table(tmp_path: Path) -> None:

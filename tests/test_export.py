@@ -77,7 +77,7 @@ def test_export_from_a_converted_mcap_and_output_rules(small_bag: Path, tmp_path
 
 
 def test_cli_export(small_bag: Path, tmp_path: Path) -> None:
-    from cli.main import main
+    from afford_logs.cli.main import main
 
     runner = CliRunner()
     res = runner.invoke(

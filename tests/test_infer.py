@@ -329,7 +329,7 @@ def test_output_rules(scene_bag: Path, tiny_model: Path, tmp_path: Path) -> None
 
 
 def test_cli_infer_then_eval_recording(scene_bag: Path, tiny_model: Path, tmp_path: Path) -> None:
-    from cli.main import main
+    from afford_logs.cli.main import main
 
     out = tmp_path / "cli.mcap"
     runner = CliRunner()

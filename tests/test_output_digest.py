@@ -103,7 +103,7 @@ def reader_decode(reader: object, schema: object, channel: object, message: obje
 
 @pytest.fixture(scope="module")
 def demo_outputs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    from cli.main import main as cli_main
+    from afford_logs.cli.main import main as cli_main
 
     d = tmp_path_factory.mktemp("digest")
     rec, conv, inf = d / "synthetic.bag", d / "convert.mcap", d / "infer.mcap"

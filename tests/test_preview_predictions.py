@@ -9,12 +9,12 @@ import pytest
 from click.testing import CliRunner
 from PIL import Image
 
+from afford_logs.cli.main import main
 from afford_logs.data.datasets import generate_dataset
 from afford_logs.data.gallery import sample_category_clouds, shape_scores
 from afford_logs.labels import AFFORDANCES
 from afford_logs.predict import class_id_predictor
 from afford_logs.train import train
-from cli.main import main
 
 
 @pytest.fixture(scope="module")

@@ -305,7 +305,7 @@ def test_synth_recording_refuses_bad_requests(tmp_path):
 
 
 def test_cli_synth_recording(tmp_path):
-    from cli.main import main
+    from afford_logs.cli.main import main
 
     out = tmp_path / "cli.bag"
     args = ["synth", "recording", str(out), "--layout", "sdk-bag-249", "--frames", "2"]
@@ -338,7 +338,7 @@ def test_upsample2_is_bilinear_with_aligned_centres():
 
 
 def test_cli_synth_recording_bad_options(tmp_path):
-    from cli.main import main
+    from afford_logs.cli.main import main
 
     out = str(tmp_path / "x.bag")
     bad_size = CliRunner().invoke(main, ["synth", "recording", out, "--size", "640"])

@@ -10,11 +10,11 @@ from click.testing import CliRunner
 from rosbags.rosbag1 import Writer as Writer1
 from rosbags.typesys import Stores, get_typestore
 
+from afford_logs.cli.main import main
 from afford_logs.errors import OutputError, RecordingError
 from afford_logs.io.atomic import atomic_output
 from afford_logs.io.bags import open_recording
 from afford_logs.io.writers import write_recording
-from cli.main import main
 
 
 def run_convert(src: Path, dst: Path, *extra: str) -> tuple[int, str]:

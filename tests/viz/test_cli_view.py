@@ -7,7 +7,7 @@ from pathlib import Path
 from click.testing import CliRunner
 from test_viz_view import write_convert_like
 
-from cli.main import main
+from afford_logs.cli.main import main
 
 
 def test_cli_view_save_and_errors(tmp_path: Path) -> None:
