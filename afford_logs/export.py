@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from afford_logs.atomic import atomic_output
 from afford_logs.errors import OutputError, RecordingError
 from afford_logs.geometry.localize import LocalizeConfig
 from afford_logs.labels import NONE_ID
@@ -117,12 +118,8 @@ def export_recording(
         raise RecordingError(f"{src} has no depth frames to export")
     out.mkdir(parents=True, exist_ok=True)
     write_split(pkl, list(records.values()))
-    tmp = index_path.with_name(f".{index_path.name}.tmp")
-    try:
+    with atomic_output(index_path, force=True) as tmp:
         tmp.write_text(json.dumps({"recording": src.name, "views": index}))
-        tmp.replace(index_path)
-    finally:
-        tmp.unlink(missing_ok=True)
     return {
         "frames": frames,
         "objects": len(records),

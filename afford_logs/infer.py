@@ -269,6 +269,7 @@ def infer_recording(
     writes a Rerun recording. Raises LabelError, CheckpointError, RecordingError / LayoutError,
     OutputError (output exists without ``force``, or is the input).
     """
+    from afford_logs.atomic import atomic_output
     from afford_logs.io.afford_msgs import (
         FRAME_MSGTYPE,
         FRAME_TOPIC,
@@ -277,7 +278,6 @@ def infer_recording(
         frame_msgdef,
         label_field_names,
     )
-    from afford_logs.io.atomic import atomic_output
     from afford_logs.io.bags import open_recording
     from afford_logs.io.mcap_out import METADATA_NAME, POINTCLOUD2_MSGDEF, McapRos2Writer
     from afford_logs.model.predictor import load_predictor

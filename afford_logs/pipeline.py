@@ -206,7 +206,7 @@ def convert_recording(
         RecordingError / LayoutError: bad input. OutputError: output exists, is the input,
         or is not an .mcap.
     """
-    from afford_logs.io.atomic import atomic_output
+    from afford_logs.atomic import atomic_output
     from afford_logs.io.bags import open_recording
     from afford_logs.io.layouts import SDK_LAYOUTS
     from afford_logs.io.mcap_out import (

@@ -36,10 +36,10 @@ def predict_cloud_file(
 
     The summary has ``points`` (N), ``labels`` and ``shares`` (fraction of points per label).
     """
+    from afford_logs.atomic import atomic_output
     from afford_logs.geometry.cloud_io import read_cloud, write_colored_ply
     from afford_logs.geometry.normalize import normalize_points
     from afford_logs.geometry.sample import NUM_POINTS, farthest_point_sample, propagate_to_points
-    from afford_logs.io.atomic import atomic_output
     from afford_logs.model.predictor import load_predictor
 
     src, out = Path(src), Path(out)

@@ -28,7 +28,6 @@ numpy arrays and plain containers, so a dataset file cannot execute anything.
 from __future__ import annotations
 
 import json
-import os
 import pickle
 import re
 import time
@@ -40,6 +39,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from afford_logs.atomic import atomic_output
 from afford_logs.errors import DatasetError, OutputError
 from afford_logs.labels import AFFORDANCES, NONE_ID
 
@@ -203,13 +203,8 @@ def write_split(path: str | Path, records: Sequence[dict[str, Any]]) -> None:
             raise DatasetError(f"{path}: record {i} lacks 'shape_id' or 'semantic class'")
         if "full_shape" not in rec and "partial" not in rec:
             raise DatasetError(f"{path}: record {i} has neither 'full_shape' nor 'partial'")
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        with tmp.open("wb") as f:
-            pickle.dump(list(records), f, protocol=4)
-        tmp.replace(path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    with atomic_output(path, force=True) as tmp, tmp.open("wb") as f:
+        pickle.dump(list(records), f, protocol=4)
 
 
 # ---------------------------------------------------------------- arrays
@@ -532,6 +527,5 @@ def generate_dataset(
 
 
 def _write_json(path: Path, obj: dict[str, Any]) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(obj, indent=2) + "\n")
-    tmp.replace(path)
+    with atomic_output(path, force=True) as tmp:
+        tmp.write_text(json.dumps(obj, indent=2) + "\n")

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from afford_logs.atomic import atomic_output
 from afford_logs.data.shapes import (
     CATEGORIES,
     HPR_RADIUS_FACTOR,
@@ -251,14 +252,12 @@ def _save_figure(fig: Any, out: Path, *, dpi: int) -> None:
     """Write the figure to a temporary PNG beside ``out``, shrink it, rename it to ``out``."""
     import matplotlib.pyplot as plt
 
-    tmp = out.with_name(f".{out.name}.tmp.png")
     try:
-        fig.savefig(tmp, dpi=dpi)
-        _shrink_png(tmp)
-        tmp.replace(out)
+        with atomic_output(out, force=True) as tmp:
+            fig.savefig(tmp, dpi=dpi, format="png")  # the temporary name has no .png suffix
+            _shrink_png(tmp)
     finally:
         plt.close(fig)
-        tmp.unlink(missing_ok=True)
 
 
 def _shrink_png(path: Path) -> None:

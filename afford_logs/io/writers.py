@@ -33,8 +33,8 @@ from rosbags.rosbag2 import Writer as Writer2
 from rosbags.typesys import get_types_from_msg
 from rosbags.typesys.store import Typestore
 
+from afford_logs.atomic import atomic_output
 from afford_logs.errors import OutputError
-from afford_logs.io.atomic import atomic_output
 from afford_logs.io.layouts import GT_AFFORDANCE_SUFFIX, GT_OBJECT_SUFFIX, LAYOUTS
 from afford_logs.io.ros import matrix_to_quat, ros1_store, ros2_store
 from afford_logs.types import DepthFrame, Intrinsics

@@ -20,6 +20,7 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
+from afford_logs.atomic import atomic_output
 from afford_logs.errors import CheckpointError
 from afford_logs.model.backbones import (
     TeacherConfig,
@@ -109,12 +110,8 @@ def save_checkpoint(
         },
         "meta": meta or {},
     }
-    tmp = path.with_name(f".{path.name}.tmp")
-    try:
+    with atomic_output(path, force=True) as tmp:
         torch.save(obj, tmp)
-        tmp.replace(path)
-    finally:
-        tmp.unlink(missing_ok=True)
 
 
 def read_checkpoint(path: str | Path) -> dict[str, Any]:

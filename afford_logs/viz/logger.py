@@ -45,7 +45,7 @@ class RerunLogger:
     ) -> None:
         import rerun as rr
 
-        from afford_logs.io.atomic import atomic_output
+        from afford_logs.atomic import atomic_output
         from afford_logs.viz import log
 
         if not labels:

@@ -10,9 +10,9 @@ from click.testing import CliRunner
 from rosbags.rosbag1 import Writer as Writer1
 from rosbags.typesys import Stores, get_typestore
 
+from afford_logs.atomic import atomic_output
 from afford_logs.cli.main import main
 from afford_logs.errors import OutputError, RecordingError
-from afford_logs.io.atomic import atomic_output
 from afford_logs.io.bags import open_recording
 from afford_logs.io.writers import write_recording
 

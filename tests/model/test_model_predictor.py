@@ -109,3 +109,20 @@ def test_default_checkpoint_missing_is_a_clear_error() -> None:
     else:
         with pytest.raises(CheckpointError, match="--model"):
             load_predictor(None)
+
+
+def test_a_failed_checkpoint_write_leaves_the_old_file_and_no_leftovers(tmp_path: Path) -> None:
+    teacher = TeacherNet(TeacherConfig(num_classes=3))
+    path = tmp_path / "teacher.pt"
+    args = {
+        "model": teacher,
+        "kind": "teacher",
+        "config": asdict(teacher.cfg),
+        "text_encoder": None,
+    }
+    save_checkpoint(path, labels=["a", "b", "c"], **args)
+    before = path.read_bytes()
+    with pytest.raises(AttributeError):  # a lambda cannot be pickled: torch.save fails midway
+        save_checkpoint(path, labels=["x", "y", "z"], meta={"bad": lambda: 0}, **args)
+    assert path.read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["teacher.pt"]

@@ -1,4 +1,9 @@
-"""Write outputs under a temporary name and rename them into place only when complete."""
+"""Write outputs under a temporary name and rename them into place only when complete.
+
+Dependency-free and at the top of the package so that every layer may use it: ``io`` for
+recordings and MCAP, ``model`` (which may not import ``io``) for checkpoints, ``data`` for
+datasets and pictures.
+"""
 
 from __future__ import annotations
 
