@@ -333,33 +333,64 @@ def _serve(
     url = f"http://127.0.0.1:{web_port}/?url={proxy}"
     # stderr to a file: a pipe nobody reads would fill up and stall the server
     log_path = rrd.with_suffix(".log")
-    with log_path.open("wb") as log_file:
-        proc = subprocess.Popen(
-            cmd, stdout=subprocess.DEVNULL, stderr=log_file, start_new_session=True
-        )
-    try:
-        deadline = time.monotonic() + 20.0
-        while proc.poll() is None and time.monotonic() < deadline and not _listening(web_port):
-            time.sleep(0.1)
-        if proc.poll() is not None or not _listening(web_port):
-            err = log_path.read_text(errors="replace").strip()
-            last = err.splitlines()[-1] if err else f"exit code {proc.returncode}"
-            raise OutputError(
-                f"rerun web viewer did not start on ports {web_port}/{grpc_port}: {last}"
+    with _sigterm_as_interrupt():
+        with log_path.open("wb") as log_file:
+            proc = subprocess.Popen(
+                cmd, stdout=subprocess.DEVNULL, stderr=log_file, start_new_session=True
             )
-        if on_serve is not None:
-            on_serve(url)
-        proc.wait()
-    except KeyboardInterrupt:
-        pass
+        try:
+            _wait_listening(proc, log_path, web_port=web_port, grpc_port=grpc_port)
+            if on_serve is not None:
+                on_serve(url)
+            proc.wait()
+        except KeyboardInterrupt:
+            pass
+        finally:
+            if proc.poll() is None:
+                proc.terminate()
+                try:
+                    proc.wait(timeout=5)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    proc.wait(timeout=5)
+
+
+def _wait_listening(
+    proc: subprocess.Popen[bytes], log_path: Path, *, web_port: int, grpc_port: int
+) -> None:
+    """Return once the server listens on ``web_port``; OutputError when it exits or is slow."""
+    deadline = time.monotonic() + 20.0
+    while proc.poll() is None and time.monotonic() < deadline and not _listening(web_port):
+        time.sleep(0.1)
+    if proc.poll() is not None or not _listening(web_port):
+        err = log_path.read_text(errors="replace").strip()
+        last = err.splitlines()[-1] if err else f"exit code {proc.returncode}"
+        raise OutputError(f"rerun web viewer did not start on ports {web_port}/{grpc_port}: {last}")
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """Make SIGTERM stop the server like Ctrl-C does (while serving, in the main thread).
+
+    The rerun server runs in its own session (a Ctrl-C in the terminal reaches view, which
+    stops it), so a plain SIGTERM to view (``kill``, a CI timeout) would otherwise leave it
+    running, holding its ports.
+    """
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield  # signal handlers can only be set from the main thread
+        return
+
+    def interrupt(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
     finally:
-        if proc.poll() is None:
-            proc.terminate()
-            try:
-                proc.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(timeout=5)
+        signal.signal(signal.SIGTERM, previous)
 
 
 def _listening(port: int) -> bool:
