@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 export HF_HUB_OFFLINE := 1
 export TRANSFORMERS_OFFLINE := 1
 
-.PHONY: demo test lint bench clean sysdeps
+.PHONY: demo test e2e lint bench clean sysdeps chromium
 
 $(STAMP): pyproject.toml
 	@$(MAKE) --no-print-directory sysdeps
@@ -23,11 +23,24 @@ sysdeps:
 		$$SUDO apt-get update -qq && $$SUDO apt-get install -y -qq libusb-1.0-0 >/dev/null; \
 	fi
 
+# The browser tests drive Debian's chromium (playwright's own browser download is not reachable).
+chromium:
+	@if ! command -v chromium >/dev/null 2>&1; then \
+		echo "installing chromium (for the browser tests)"; \
+		SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+		$$SUDO apt-get update -qq && $$SUDO apt-get install -y -qq chromium >/dev/null; \
+	fi
+
 demo: $(STAMP)
 	$(BIN)/python -m afford_logs.cli.demo
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
+
+# The browser tests (also part of `make test` when chromium is present); here a missing
+# browser is an error, not a skip.
+e2e: $(STAMP) chromium
+	AFFORD_LOGS_E2E=1 $(BIN)/python -m pytest -q -rs tests/e2e
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
