@@ -23,6 +23,7 @@ import numpy as np
 from afford_logs.errors import OutputError, RecordingError
 from afford_logs.geometry.deproject import colorize, deproject, voxel_downsample
 from afford_logs.infer import infer_recording as infer_recording  # re-export (infer pipeline)
+from afford_logs.io.layouts import Layout
 from afford_logs.types import DepthFrame, Intrinsics
 
 _T = TypeVar("_T")
@@ -186,7 +187,7 @@ def convert_recording(
     voxel_m: float | None = None,
     points_only: bool = False,
     force: bool = False,
-    layout: str | None = None,
+    layout: Layout | str | None = None,
     depth_topic: str | None = None,
     intrinsics: Sequence[float] | Intrinsics | None = None,
     progress: bool = True,
@@ -208,7 +209,6 @@ def convert_recording(
     """
     from afford_logs.atomic import atomic_output
     from afford_logs.io.bags import open_recording
-    from afford_logs.io.layouts import SDK_LAYOUTS
     from afford_logs.io.mcap_out import (
         METADATA_NAME,
         TF_MESSAGE_MSGDEF,
@@ -238,7 +238,7 @@ def convert_recording(
         for spec in rec.specs:
             rec.intrinsics(spec.depth_topic)  # fail early (no camera_info) before writing
         topics = {t.topic for t in rec.topics}
-        sdk = rec.source_layout in SDK_LAYOUTS
+        sdk = rec.from_sdk
         specs = {s.depth_topic: s for s in rec.specs}
         # SDK layouts (and recordings without camera_info) get a ROS 2 CameraInfo next to the
         # cloud; realsense-ros camera_info is carried (P filled where zero).

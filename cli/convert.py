@@ -5,15 +5,7 @@ from __future__ import annotations
 import click
 
 from afford_logs.cli.common import handle_errors
-
-LAYOUT_NAMES = (
-    "realsense-ros1",
-    "realsense-ros2",
-    "sdk-bag",
-    "sdk-bag-249",
-    "sdk-db3",
-    "afford-mcap",
-)
+from afford_logs.io.layouts import Layout
 
 
 def _intrinsics(
@@ -71,7 +63,7 @@ def _intrinsics(
 @click.option(
     "--layout",
     default=None,
-    type=click.Choice(LAYOUT_NAMES),
+    type=click.Choice([layout.value for layout in Layout]),
     help="Layout to assume instead of detecting it.",
 )
 @click.option("--depth-topic", default=None, help="Convert only this depth topic.")

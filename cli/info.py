@@ -7,6 +7,7 @@ import json
 import click
 
 from afford_logs.cli.common import handle_errors
+from afford_logs.io.layouts import Layout
 
 
 def _format(info: dict) -> str:
@@ -49,7 +50,12 @@ def _format(info: dict) -> str:
 @click.command("info")
 @click.argument("recording", type=click.Path(exists=False, dir_okay=True, path_type=str))
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
-@click.option("--layout", default=None, help="Layout to assume instead of detecting it.")
+@click.option(
+    "--layout",
+    default=None,
+    type=click.Choice([layout.value for layout in Layout]),
+    help="Layout to assume instead of detecting it.",
+)
 @click.option("--depth-topic", default=None, help="Depth topic to describe (default: the first).")
 @handle_errors
 def info(recording: str, as_json: bool, layout: str | None, depth_topic: str | None) -> None:

@@ -7,7 +7,8 @@ import re
 import click
 
 from afford_logs.cli.common import handle_errors
-from afford_logs.data.scenes import LAYOUTS, synth_recording
+from afford_logs.data.scenes import synth_recording
+from afford_logs.io.layouts import WRITABLE_LAYOUTS
 
 
 def _parse_size(ctx: click.Context, param: click.Parameter, value: str) -> tuple[int, int]:
@@ -21,7 +22,7 @@ def _parse_size(ctx: click.Context, param: click.Parameter, value: str) -> tuple
 @click.argument("out", type=click.Path(dir_okay=True, writable=True))
 @click.option(
     "--layout",
-    type=click.Choice(LAYOUTS),
+    type=click.Choice([layout.value for layout in WRITABLE_LAYOUTS]),
     default="realsense-ros1",
     show_default=True,
     help="Topic layout to write, as the real tool would (realsense-ros ROS 1 / ROS 2, "

@@ -38,13 +38,13 @@ from afford_logs.data.sensor import (
 )
 from afford_logs.data.shapes import CATEGORIES, TABLETOP_CATEGORIES, ShapeMesh, make_shape
 from afford_logs.errors import AffordLogsError, OutputError
+from afford_logs.io.layouts import WRITABLE_LAYOUTS, Layout
 from afford_logs.labels import NONE_ID
 from afford_logs.types import DepthFrame, GroundTruth, Intrinsics
 
 __all__ = [
     "COLOR_INTRINSICS_640",
     "DEPTH_INTRINSICS_640",
-    "LAYOUTS",
     "MAX_RANGE_M",
     "MIN_RANGE_M",
     "NOISE_K_PER_M",
@@ -57,9 +57,6 @@ __all__ = [
     "render_frames",
     "synth_recording",
 ]
-
-LAYOUTS: tuple[str, ...] = ("realsense-ros1", "realsense-ros2", "sdk-bag", "sdk-bag-249", "sdk-db3")
-"""The layout names :func:`synth_recording` writes (see :mod:`afford_logs.io.writers`)."""
 
 FPS = 30
 DEPTH_FRAME_ID = "camera_depth_optical_frame"
@@ -661,7 +658,7 @@ class _FrameStream:
 def synth_recording(
     out: str | Path,
     *,
-    layout: str,
+    layout: Layout | str,
     frames: int,
     objects: int,
     seed: int,
@@ -685,8 +682,9 @@ def synth_recording(
     """
     from afford_logs.io.writers import write_recording
 
-    if layout not in LAYOUTS:
-        raise OutputError(f"unknown layout {layout!r}: choose one of {', '.join(LAYOUTS)}")
+    if layout not in WRITABLE_LAYOUTS:
+        choices = ", ".join(WRITABLE_LAYOUTS)
+        raise OutputError(f"unknown layout {layout!r}: choose one of {choices}")
     out = Path(out)
     if (out.exists() or out.is_symlink()) and not force:
         raise OutputError(f"{out} exists: pass --force to overwrite it or choose another name")

@@ -25,10 +25,8 @@ from afford_logs.io.camera import (
 )
 from afford_logs.io.containers import Container
 from afford_logs.io.layouts import (
-    LAYOUTS,
     METADATA_NAME,
-    ROS1_LAYOUTS,
-    SDK_LAYOUTS,
+    Layout,
     StreamSpec,
     Topic,
     detect_layout,
@@ -73,7 +71,7 @@ class _Static:
 
 
 class Recording:
-    """An open recording in one of :data:`LAYOUTS`; use as a context manager.
+    """An open recording in one of the :class:`Layout` s; use as a context manager.
 
     ``depth_topics`` lists every depth stream, primary first; :meth:`depth_frames` streams the
     primary one unless ``topics`` asks for others.
@@ -83,7 +81,7 @@ class Recording:
         self,
         path: Path,
         *,
-        layout: str | None = None,
+        layout: Layout | str | None = None,
         depth_topic: str | None = None,
         intrinsics: Sequence[float] | Intrinsics | None = None,
     ) -> None:
@@ -97,7 +95,7 @@ class Recording:
 
     def _setup(
         self,
-        layout: str | None,
+        layout: Layout | str | None,
         depth_topic: str | None,
         intrinsics: Sequence[float] | Intrinsics | None,
     ) -> None:
@@ -105,22 +103,23 @@ class Recording:
         meta = self._c.metadata_records().get(METADATA_NAME)
         if layout is None:
             if meta is not None and "streams" in meta:
-                layout = "afford-mcap"
+                layout = Layout.AFFORD_MCAP
             elif self._c.message_count == 0:
                 raise RecordingError(f"recording {self.path} holds no messages")
             else:
                 layout = detect_layout(topics, container=self._c.container)
-                if layout == "sdk-bag" and self._has_trailing_units(topics):
-                    layout = "sdk-bag-249"
-        if layout not in LAYOUTS:
-            raise LayoutError(f"unknown layout {layout!r}; choose one of {', '.join(LAYOUTS)}")
-        if (layout in ROS1_LAYOUTS) != (self._c.kind == "ros1"):
+                if layout is Layout.SDK_BAG and self._has_trailing_units(topics):
+                    layout = Layout.SDK_BAG_249
+        layout = Layout.parse(layout)
+        if layout.is_ros1 != (self._c.kind == "ros1"):
             raise LayoutError(
                 f"layout {layout} does not fit the container of {self.path.name} "
                 f"({'ROS 1 bag' if self._c.kind == 'ros1' else 'rosbag2'})"
             )
-        self.layout: str = layout
-        if layout == "afford-mcap":
+        self.layout: Layout = layout
+        #: the layout the recording was first written in (an afford-mcap's source); None unknown
+        self.source_layout: Layout | None
+        if layout is Layout.AFFORD_MCAP:
             if meta is None or "streams" not in meta:
                 raise LayoutError(
                     f"{self.path.name} has no afford-logs metadata record; read it with "
@@ -133,7 +132,8 @@ class Recording:
                     raise LayoutError(
                         f"depth topic {depth_topic} is not a depth stream of {self.path.name}"
                     )
-            self.source_layout = meta.get("source_layout", "")
+            source = meta.get("source_layout", "")
+            self.source_layout = Layout(source) if source in set(Layout) else None
         else:
             specs = stream_specs(topics, layout=layout, depth_topic=depth_topic)
             self.source_layout = layout
@@ -151,7 +151,7 @@ class Recording:
     # -------------------------------------------------------------- helpers
 
     def _has_trailing_units(self, topics: Sequence[Any]) -> bool:
-        specs = stream_specs(topics, layout="sdk-bag")
+        specs = stream_specs(topics, layout=Layout.SDK_BAG)
         for _, _, _, raw in self._c.messages([specs[0].depth_topic]):
             return bool(parse_ros1_image(raw, topic=specs[0].depth_topic).trailing)
         return False
@@ -279,13 +279,18 @@ class Recording:
         return ""
 
     def _frame_name(self, spec_topic: str, header_frame: str) -> str:
-        if self.source_layout in SDK_LAYOUTS or self.layout in SDK_LAYOUTS:
+        if self.from_sdk:
             # SDK headers carry a sensor index ("0"), not a frame: name the frame by the stream
             parts = spec_topic.split("/")
             return parts[3] if len(parts) > 3 else header_frame
         return header_frame
 
     # -------------------------------------------------------------- public API
+
+    @property
+    def from_sdk(self) -> bool:
+        """The recording is, or was converted from, a RealSense SDK recording."""
+        return self.source_layout is not None and self.source_layout.is_sdk
 
     @property
     def topics(self) -> list[Topic]:
@@ -362,7 +367,7 @@ class Recording:
         """
         if stride < 1:
             raise RecordingError(f"stride must be >= 1, got {stride}")
-        if self.layout == "afford-mcap" and not self.specs:
+        if self.layout is Layout.AFFORD_MCAP and not self.specs:
             raise LayoutError(
                 f"{self.path.name} carries no depth images (converted with --points-only)"
             )
@@ -491,7 +496,7 @@ class Recording:
             if t.msgtype not in names:
                 dst = conv.add_type(t.msgtype, self._c.msgdef(t.topic))
                 names[t.msgtype] = (dst, ros2_msgdef(conv.dst, dst))
-        tolerant = self.layout == "sdk-bag-249"
+        tolerant = self.layout is Layout.SDK_BAG_249
         for topic, msgtype, t_ns, raw in self._c.messages():
             dst, msgdef = names[msgtype]
             if tolerant and msgtype == "sensor_msgs/msg/Image":
@@ -524,15 +529,14 @@ class Recording:
         for spec in self.specs:
             static = self._static(spec)
             T = static.T_color_depth
-            sdk = self.source_layout in SDK_LAYOUTS
             color_info = spec.color_info_topic
             info_topic, info_format = spec.info_topic, spec.info_format
             if camera_info_written:
                 info_topic, info_format = spec.camera_info_out, "camera_info"
-                if sdk and spec.color_topic:
+                if self.from_sdk and spec.color_topic:
                     color_info = spec.color_topic.rsplit("/image/data", 1)[0] + "/camera_info"
             color_frame = spec.color_frame_id
-            if color_frame is None and sdk and spec.color_topic:
+            if color_frame is None and self.from_sdk and spec.color_topic:
                 color_frame = self._frame_name(spec.color_topic, "")
             streams.append(
                 replace(
@@ -549,7 +553,7 @@ class Recording:
                 ).to_dict()
             )
         return {
-            "source_layout": self.source_layout,
+            "source_layout": self.source_layout or "",
             "source": self.path.name,
             "streams": json.dumps(streams),
         }
@@ -576,7 +580,7 @@ class Recording:
         out: dict[str, Any] = {
             "path": str(self.path),
             "layout": self.layout,
-            "source_layout": self.source_layout,
+            "source_layout": self.source_layout or "",
             "streams": streams,
             "depth_topics": self.depth_topics,
             "duration_s": (self._c.end_ns - self._c.start_ns) / 1e9,
@@ -630,7 +634,7 @@ class Recording:
 def open_recording(
     path: str | Path,
     *,
-    layout: str | None = None,
+    layout: Layout | str | None = None,
     depth_topic: str | None = None,
     intrinsics: Sequence[float] | Intrinsics | None = None,
 ) -> Recording:

@@ -10,21 +10,52 @@ from __future__ import annotations
 import re
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
+from enum import StrEnum
 from typing import Any
 
 from afford_logs.errors import LayoutError
 
-LAYOUTS: tuple[str, ...] = (
-    "realsense-ros1",
-    "realsense-ros2",
-    "sdk-bag",
-    "sdk-bag-249",
-    "sdk-db3",
-    "afford-mcap",
-)
-#: layouts whose container is a ROS 1 bag
-ROS1_LAYOUTS = ("realsense-ros1", "sdk-bag", "sdk-bag-249")
-SDK_LAYOUTS = ("sdk-bag", "sdk-bag-249", "sdk-db3")
+
+class Layout(StrEnum):
+    """The recording layouts afford-logs reads; all but ``AFFORD_MCAP`` it also writes.
+
+    A closed set: code compares members, the command line and the afford-mcap metadata record
+    use the values. A ``StrEnum``, so a member prints and serialises as its value.
+    """
+
+    REALSENSE_ROS1 = "realsense-ros1"
+    REALSENSE_ROS2 = "realsense-ros2"
+    SDK_BAG = "sdk-bag"
+    SDK_BAG_249 = "sdk-bag-249"
+    SDK_DB3 = "sdk-db3"
+    AFFORD_MCAP = "afford-mcap"
+
+    @property
+    def is_sdk(self) -> bool:
+        """A RealSense SDK recording (rs-record, RealSense Viewer), not realsense-ros."""
+        return self in (Layout.SDK_BAG, Layout.SDK_BAG_249, Layout.SDK_DB3)
+
+    @property
+    def is_ros1(self) -> bool:
+        """Stored in a ROS 1 ``.bag``."""
+        return self in (Layout.REALSENSE_ROS1, Layout.SDK_BAG, Layout.SDK_BAG_249)
+
+    @classmethod
+    def parse(cls, name: str | Layout) -> Layout:
+        """Return the member named ``name``.
+
+        Raises:
+            LayoutError: not a layout name.
+        """
+        try:
+            return cls(name)
+        except ValueError:
+            choices = ", ".join(layout.value for layout in cls)
+            raise LayoutError(f"unknown layout {name!r}; choose one of {choices}") from None
+
+
+#: the layouts :func:`afford_logs.io.writers.write_recording` writes
+WRITABLE_LAYOUTS: tuple[Layout, ...] = tuple(x for x in Layout if x is not Layout.AFFORD_MCAP)
 
 #: name of the MCAP metadata record afford-logs writes (layout afford-mcap, docs/recordings.md)
 METADATA_NAME = "afford-logs"
@@ -103,13 +134,13 @@ def _present(by_name: dict[str, Topic], name: str) -> str | None:
 
 
 def _sdk_specs(
-    topics: Sequence[Topic], layout: str, depth_topics: Sequence[str]
+    topics: Sequence[Topic], layout: Layout, depth_topics: Sequence[str]
 ) -> list[StreamSpec]:
     by_name = _index(topics)
     colors = sorted(t.topic for t in topics if _SDK_COLOR.match(t.topic))
     color = colors[0] if colors else None
     color_prefix = color[: -len("/image/data")] if color else None
-    db3 = layout == "sdk-db3"
+    db3 = layout is Layout.SDK_DB3
     specs = []
     for depth in depth_topics:
         m = _SDK_DEPTH.match(depth)
@@ -137,7 +168,7 @@ def _sdk_specs(
                 depth_topic=depth,
                 info_topic=info,
                 info_format="sdk-string" if db3 else "camera_info",
-                image_parser="tolerant" if layout == "sdk-bag-249" else "rosbags",
+                image_parser="tolerant" if layout is Layout.SDK_BAG_249 else "rosbags",
                 color_topic=color,
                 color_info_topic=color_info,
                 extrinsics=("sdk-string" if db3 else "sdk-tf") if color_tf else "none",
@@ -197,7 +228,7 @@ def _ros_specs(topics: Sequence[Topic], depth_topics: Sequence[str]) -> list[Str
     return specs
 
 
-def detect_layout(topics: Sequence[Topic], *, container: str) -> str:
+def detect_layout(topics: Sequence[Topic], *, container: str) -> Layout:
     """Return the layout name from topic names and types.
 
     ``container``: ``ros1`` (a .bag), ``ros2`` (rosbag2 folder or .db3) or ``mcap``.
@@ -207,19 +238,19 @@ def detect_layout(topics: Sequence[Topic], *, container: str) -> str:
     """
     sdk = [t for t in topics if _SDK_DEPTH.match(t.topic)]
     if sdk:
-        return "sdk-bag" if container == "ros1" else "sdk-db3"
+        return Layout.SDK_BAG if container == "ros1" else Layout.SDK_DB3
     ros = [t for t in topics if _ROS_DEPTH.match(t.topic) and t.msgtype.endswith("/Image")]
     if ros:
-        return "realsense-ros1" if container == "ros1" else "realsense-ros2"
+        return Layout.REALSENSE_ROS1 if container == "ros1" else Layout.REALSENSE_ROS2
     raise LayoutError(
         "no RealSense depth topic found (looked for */depth/image_rect_raw and "
         "/device_N/sensor_N/Depth_N/image/data); pass --depth-topic and --layout"
     )
 
 
-def depth_topics_of(topics: Sequence[Topic], layout: str) -> list[str]:
+def depth_topics_of(topics: Sequence[Topic], layout: Layout) -> list[str]:
     """Return the depth topics of a layout, primary first."""
-    if layout in SDK_LAYOUTS:
+    if layout.is_sdk:
         return sorted(t.topic for t in topics if _SDK_DEPTH.match(t.topic))
     found = [t.topic for t in topics if _ROS_DEPTH.match(t.topic) and t.msgtype.endswith("/Image")]
     # image_rect_raw (the sensor's own stream) before aligned_depth_to_color
@@ -227,15 +258,14 @@ def depth_topics_of(topics: Sequence[Topic], layout: str) -> list[str]:
 
 
 def stream_specs(
-    topics: Sequence[Topic], *, layout: str, depth_topic: str | None = None
+    topics: Sequence[Topic], *, layout: Layout | str, depth_topic: str | None = None
 ) -> list[StreamSpec]:
     """Return the StreamSpecs of a recording in ``layout``; ``depth_topic`` picks one stream.
 
     Raises:
         LayoutError: unknown layout, or the depth topic is not in the recording.
     """
-    if layout not in LAYOUTS:
-        raise LayoutError(f"unknown layout {layout!r}; choose one of {', '.join(LAYOUTS)}")
+    layout = Layout.parse(layout)
     by_name = _index(topics)
     if depth_topic is not None:
         if depth_topic not in by_name:
@@ -249,6 +279,6 @@ def stream_specs(
             raise LayoutError(
                 f"layout {layout} expects a depth topic the recording lacks; pass --depth-topic"
             )
-    if layout in SDK_LAYOUTS:
+    if layout.is_sdk:
         return _sdk_specs(topics, layout, chosen)
     return _ros_specs(topics, chosen)

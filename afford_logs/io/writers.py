@@ -35,11 +35,15 @@ from rosbags.typesys.store import Typestore
 
 from afford_logs.atomic import atomic_output
 from afford_logs.errors import OutputError
-from afford_logs.io.layouts import GT_AFFORDANCE_SUFFIX, GT_OBJECT_SUFFIX, LAYOUTS
+from afford_logs.io.layouts import (
+    GT_AFFORDANCE_SUFFIX,
+    GT_OBJECT_SUFFIX,
+    WRITABLE_LAYOUTS,
+    Layout,
+)
 from afford_logs.io.ros import matrix_to_quat, ros1_store, ros2_store
 from afford_logs.types import DepthFrame, Intrinsics
 
-WRITE_LAYOUTS = tuple(x for x in LAYOUTS if x != "afford-mcap")
 ROS1_NS = "/camera"
 ROS2_NS = "/camera/camera"
 SDK_DEPTH = "/device_0/sensor_0/Depth_0"
@@ -524,15 +528,18 @@ def _write_sdk_db3(sink: _Sink, m: _Msgs, frames: Iterator[DepthFrame]) -> int:
 # ---------------------------------------------------------------- entry point
 
 
-def _container(path: Path, layout: str) -> str:
+_SUFFIXES = {
+    Layout.REALSENSE_ROS1: (".bag",),
+    Layout.SDK_BAG: (".bag",),
+    Layout.SDK_BAG_249: (".bag",),
+    Layout.REALSENSE_ROS2: (".db3", ".mcap", ""),
+    Layout.SDK_DB3: (".db3",),
+}
+
+
+def _container(path: Path, layout: Layout) -> str:
     suffix = path.suffix
-    allowed = {
-        "realsense-ros1": (".bag",),
-        "sdk-bag": (".bag",),
-        "sdk-bag-249": (".bag",),
-        "realsense-ros2": (".db3", ".mcap", ""),
-        "sdk-db3": (".db3",),
-    }[layout]
+    allowed = _SUFFIXES[layout]
     if suffix not in allowed:
         names = ", ".join(a or "no extension (rosbag2 folder)" for a in allowed)
         raise OutputError(f"layout {layout} cannot be written to {path.name}: use {names}")
@@ -542,7 +549,7 @@ def _container(path: Path, layout: str) -> str:
 def write_recording(
     path: str | Path,
     *,
-    layout: str,
+    layout: Layout | str,
     frames: Iterable[DepthFrame],
     progress: bool = True,
     force: bool = False,
@@ -556,10 +563,11 @@ def write_recording(
     Raises:
         OutputError: unknown layout, extension the layout does not allow, existing output.
     """
-    if layout not in WRITE_LAYOUTS:
+    if layout not in WRITABLE_LAYOUTS:
         raise OutputError(
-            f"cannot write layout {layout!r}; choose one of {', '.join(WRITE_LAYOUTS)}"
+            f"cannot write layout {layout!r}; choose one of {', '.join(WRITABLE_LAYOUTS)}"
         )
+    layout = Layout(layout)
     path = Path(path)
     suffix = _container(path, layout)
     it = iter(_progress(frames, progress, f"writing {path.name}"))
@@ -569,10 +577,10 @@ def write_recording(
             m = _Msgs(store, ros2=False)
             with Writer1(tmp) as w1:
                 sink = _Sink(w1, store, ros2=False)
-                if layout == "realsense-ros1":
+                if layout is Layout.REALSENSE_ROS1:
                     return_n = _write_realsense_ros(sink, m, it, ROS1_NS)
                 else:
-                    return_n = _write_sdk_bag(sink, m, it, trailing=layout == "sdk-bag-249")
+                    return_n = _write_sdk_bag(sink, m, it, trailing=layout is Layout.SDK_BAG_249)
             return return_n
         store = ros2_store()
         m = _Msgs(store, ros2=True)
@@ -581,7 +589,7 @@ def write_recording(
         try:
             with Writer2(folder, version=8, storage_plugin=plugin) as w2:
                 sink = _Sink(w2, store, ros2=True)
-                if layout == "realsense-ros2":
+                if layout is Layout.REALSENSE_ROS2:
                     return_n = _write_realsense_ros(sink, m, it, ROS2_NS)
                 else:
                     return_n = _write_sdk_db3(sink, m, it)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import struct
 
+import click
 import numpy as np
 import pytest
 from rosbags.rosbag1 import Reader as Reader1
@@ -12,6 +13,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from afford_logs.errors import LayoutError, OutputError, RecordingError
 from afford_logs.io.bags import open_recording
+from afford_logs.io.layouts import WRITABLE_LAYOUTS, Layout
 from afford_logs.io.writers import write_recording
 
 CASES = [
@@ -142,6 +144,36 @@ def test_layout_override_and_depth_topic(tmp_path, scene):
         open_recording(path, depth_topic="/nope")
     with pytest.raises(LayoutError, match="does not fit"):
         open_recording(path, layout="sdk-db3")
+    with pytest.raises(
+        LayoutError, match="unknown layout 'sdk-bag-2'; choose one of realsense-ros1"
+    ):
+        open_recording(path, layout="sdk-bag-2")
+
+
+def test_one_layout_list_behind_every_command() -> None:
+    """Every --layout choice and writer comes from the Layout enum, afford-mcap read-only."""
+    from afford_logs.cli.main import main
+
+    names = [layout.value for layout in Layout]
+    assert names == [
+        "realsense-ros1",
+        "realsense-ros2",
+        "sdk-bag",
+        "sdk-bag-249",
+        "sdk-db3",
+        "afford-mcap",
+    ]
+    assert list(WRITABLE_LAYOUTS) == names[:-1]
+    assert Layout.parse("sdk-db3") is Layout.SDK_DB3
+    assert [x for x in Layout if x.is_sdk] == [Layout.SDK_BAG, Layout.SDK_BAG_249, Layout.SDK_DB3]
+    choices = {}
+    for path in (("convert",), ("info",), ("synth", "recording")):
+        cmd, ctx = main, click.Context(main)
+        for name in path:
+            cmd = cmd.get_command(ctx, name)
+        option = next(p for p in cmd.params if p.name == "layout")
+        choices[path[-1]] = list(option.type.choices)
+    assert choices == {"convert": names, "info": names, "recording": names[:-1]}
 
 
 def test_writer_rejects_bad_container(tmp_path, scene):
