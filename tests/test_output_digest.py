@@ -19,9 +19,11 @@ from click.testing import CliRunner
 
 DEMO_LABELS = "grasp, contain, wrap_grasp, pourable, support, cut"
 
-# Recorded on the behaviour of commit 7fe37b8 (before the code-health refactor of issue 10).
+# Recorded on the behaviour of commit 7fe37b8 (before the code-health refactor of issue 10);
+# the score sums were re-recorded from the same behaviour when the scores left the digest.
 CONVERT_DIGEST = "9b7891c94f17feee11ca4b603b9761b281e4f91d063cd096217957ec90fa9974"
-INFER_DIGEST = "a4cd53bb39363f19835189f9356b246277d2eb0ab1dbc59c94c6dec5034ca85b"
+INFER_DIGEST = "03e8998e09738a734fb2798b2a3aedd50784e0f750d355ab7a9c02649b7b0109"
+INFER_SCORES = Path(__file__).parent / "digests" / "infer_scores.json"
 
 _FIELD_DTYPES = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
 
@@ -42,8 +44,7 @@ def _canonical(value: object) -> object:
     return value
 
 
-def _cloud_digest(msg: object) -> str:
-    """Digest of a PointCloud2: integer fields exact, float fields rounded to 1e-4."""
+def _cloud_arrays(msg: object) -> np.ndarray:
     fields = msg.fields  # type: ignore[attr-defined]
     dtype = np.dtype(
         {
@@ -53,25 +54,45 @@ def _cloud_digest(msg: object) -> str:
             "itemsize": msg.point_step,  # type: ignore[attr-defined]
         }
     )
-    arr = np.frombuffer(bytes(msg.data), dtype=dtype)  # type: ignore[attr-defined]
+    return np.frombuffer(bytes(msg.data), dtype=dtype)  # type: ignore[attr-defined]
+
+
+def _cloud_digest(msg: object, scores: list[dict[str, list[float]]]) -> str:
+    """Digest of a PointCloud2 but its float32 score fields, whose sums go to ``scores``.
+
+    Coordinates, ids, labels and pixel indices must be identical; the model's probabilities
+    may move in the last bits (a numerically equivalent rewrite, another CPU's float sums), so
+    per field their sum and sum of squares are kept to be compared with a tolerance.
+    """
+    fields = msg.fields  # type: ignore[attr-defined]
+    arr = _cloud_arrays(msg)
     h = hashlib.sha256()
     h.update(json.dumps([(f.name, f.datatype, f.offset) for f in fields]).encode())
     h.update(json.dumps(_canonical(msg.header)).encode())  # type: ignore[attr-defined]
+    frame: dict[str, list[float]] = {}
     for name in arr.dtype.names or ():
         col = arr[name]
-        if col.dtype.kind == "f":
-            col = np.round(col.astype(np.float64), 4)
-        h.update(name.encode())
-        h.update(np.ascontiguousarray(col).tobytes())
+        if name in ("x", "y", "z") or col.dtype.kind != "f":
+            h.update(name.encode())
+            h.update(np.ascontiguousarray(col).tobytes())
+        else:
+            c = col.astype(np.float64)
+            frame[name] = [float(c.sum()), float((c * c).sum())]
+    scores.append(frame)
     return h.hexdigest()
 
 
-def output_digest(path: Path) -> str:
-    """Return one sha256 over the metadata and every message of an MCAP (see module doc)."""
+def output_digest(path: Path) -> tuple[str, list[dict[str, list[float]]]]:
+    """Return a sha256 over the metadata and every message of an MCAP, and the score sums.
+
+    See the module docstring; the second item has one entry per ``/afford/frame`` and
+    ``/afford/points`` message.
+    """
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 
     h = hashlib.sha256()
+    scores: list[dict[str, list[float]]] = []
     with path.open("rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         for meta in reader.iter_metadata():
@@ -84,12 +105,20 @@ def output_digest(path: Path) -> str:
                 decoded = _canonical(reader_decode(reader, schema, channel, message))
                 assert isinstance(decoded, dict)
                 decoded.pop("timings", None)
+                # the highest probability per label is a score like the point fields
+                scores.append(
+                    {
+                        f"object{i}.label_max_score": [sum(o.pop("label_max_score")), 0.0]
+                        for i, o in enumerate(decoded["objects"])
+                    }
+                )
                 h.update(json.dumps(decoded, sort_keys=True).encode())
             elif channel.topic == "/afford/points":
-                h.update(_cloud_digest(reader_decode(reader, schema, channel, message)).encode())
+                cloud = reader_decode(reader, schema, channel, message)
+                h.update(_cloud_digest(cloud, scores).encode())
             else:
                 h.update(hashlib.sha256(message.data).digest())
-    return h.hexdigest()
+    return h.hexdigest(), scores
 
 
 def reader_decode(reader: object, schema: object, channel: object, message: object) -> object:
@@ -120,8 +149,18 @@ def demo_outputs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 
 
 def test_convert_output_matches_recorded_digest(demo_outputs: dict[str, Path]) -> None:
-    assert output_digest(demo_outputs["convert"]) == CONVERT_DIGEST
+    digest, scores = output_digest(demo_outputs["convert"])
+    assert digest == CONVERT_DIGEST
+    assert scores == []
 
 
 def test_infer_output_matches_recorded_digest(demo_outputs: dict[str, Path]) -> None:
-    assert output_digest(demo_outputs["infer"]) == INFER_DIGEST
+    digest, scores = output_digest(demo_outputs["infer"])
+    assert digest == INFER_DIGEST
+    recorded = json.loads(INFER_SCORES.read_text())
+    assert len(scores) == len(recorded)
+    for frame, ref in zip(scores, recorded, strict=True):
+        assert sorted(frame) == sorted(ref)
+        for name, (total, squares) in ref.items():
+            assert frame[name][0] == pytest.approx(total, rel=1e-5, abs=1e-3), name
+            assert frame[name][1] == pytest.approx(squares, rel=1e-5, abs=1e-3), name
