@@ -12,7 +12,7 @@ annotations can be carried back to the recording.
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
+from itertools import islice
 from pathlib import Path
 from typing import Any
 
@@ -21,8 +21,8 @@ import numpy as np
 from afford_logs.atomic import atomic_output
 from afford_logs.errors import OutputError, RecordingError
 from afford_logs.geometry.localize import LocalizeConfig
+from afford_logs.geometry.sample import NUM_POINTS
 from afford_logs.labels import NONE_ID
-from afford_logs.types import DepthFrame
 
 SPLITS = ("train", "val", "test")
 
@@ -34,7 +34,7 @@ def export_recording(
     split: str = "train",
     stride: int = 1,
     max_frames: int | None = None,
-    num_points: int = 2048,
+    num_points: int = NUM_POINTS,
     force: bool = False,
     progress: bool = True,
     localize: LocalizeConfig | None = None,
@@ -47,14 +47,15 @@ def export_recording(
     from tqdm import tqdm
 
     from afford_logs.data.datasets import write_split
-    from afford_logs.geometry.normalize import normalize_points
-    from afford_logs.infer import FramePipeline
+    from afford_logs.geometry.crops import FrameCropper
     from afford_logs.io.bags import open_recording
 
     if split not in SPLITS:
         raise OutputError(f"split {split!r} is not one of {', '.join(SPLITS)}")
     if stride < 1:
         raise RecordingError(f"--stride must be >= 1, got {stride}")
+    if max_frames is not None and max_frames < 1:
+        raise RecordingError(f"--max-frames must be >= 1, got {max_frames}")
     src, out = Path(src), Path(out_dir)
     if out.exists() and not out.is_dir():
         raise OutputError(f"{out} exists and is not a folder")
@@ -63,30 +64,25 @@ def export_recording(
     for p in (pkl, index_path):
         if p.exists() and not force:
             raise OutputError(f"{p} exists: pass --force to overwrite it")
-    pipeline = FramePipeline(
-        predictor=None, labels=("none",), localize=localize, num_points=num_points
-    )
+    cropper = FrameCropper(localize=localize, num_points=num_points)
     records: dict[int, dict[str, Any]] = {}
     index: list[dict[str, Any]] = []
     frames = 0
     with open_recording(src) as rec:
         for frame in tqdm(
-            _frames(rec, stride, max_frames),
+            islice(rec.depth_frames(stride=stride), max_frames),
             unit="frame",
             desc="export",
             disable=not progress,
             leave=False,
         ):
             frames += 1
-            points, pixel_index, crops = pipeline.crops(frame, {})
+            _, pixel_index, crops = cropper.crops(frame)
             for crop in crops:
-                obj = points[crop["rows"]]
-                sampled = obj[crop["sample"]]
-                normalised, centroid, scale = normalize_points(sampled)
                 view = f"f{frame.index:06d}"
-                shape_id = f"{src.stem}/obj{crop['id']}"
+                shape_id = f"{src.stem}/obj{crop.id}"
                 rec_entry = records.setdefault(
-                    crop["id"],
+                    crop.id,
                     {
                         "shape_id": shape_id,
                         "semantic class": "unknown",
@@ -95,7 +91,7 @@ def export_recording(
                     },
                 )
                 rec_entry["partial"][view] = {
-                    "coordinate": normalised.astype(np.float32),
+                    "coordinate": crop.normalised.astype(np.float32),
                     "label": np.full(num_points, NONE_ID, np.uint8),
                 }
                 index.append(
@@ -107,11 +103,11 @@ def export_recording(
                         "stamp_ns": frame.stamp_ns,
                         "log_time_ns": frame.log_time_ns,
                         "frame_id": frame.frame_id,
-                        "object_id": int(crop["id"]),
-                        "point_count": len(crop["rows"]),
-                        "centroid": [float(v) for v in centroid],
-                        "scale": float(scale),
-                        "pixel_index": pixel_index[crop["rows"][crop["sample"]]].tolist(),
+                        "object_id": crop.id,
+                        "point_count": len(crop.rows),
+                        "centroid": [float(v) for v in crop.centroid],
+                        "scale": float(crop.scale),
+                        "pixel_index": pixel_index[crop.rows[crop.sample]].tolist(),
                     }
                 )
     if frames == 0:
@@ -127,10 +123,3 @@ def export_recording(
         "pkl": str(pkl),
         "index": str(index_path),
     }
-
-
-def _frames(rec: Any, stride: int, max_frames: int | None) -> Iterator[DepthFrame]:
-    for k, frame in enumerate(rec.depth_frames(stride=stride)):
-        if max_frames is not None and k >= max_frames:
-            return
-        yield frame

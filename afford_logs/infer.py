@@ -14,8 +14,9 @@ message, so memory stays flat however long the recording is.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from itertools import islice
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +24,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from afford_logs.errors import OutputError, RecordingError
-from afford_logs.geometry.localize import CentroidTracker, LocalizeConfig
+from afford_logs.geometry.crops import FrameCropper
+from afford_logs.geometry.localize import LocalizeConfig
+from afford_logs.geometry.sample import NUM_POINTS
 from afford_logs.labels import parse_labels
 from afford_logs.types import DepthFrame
 
@@ -88,108 +91,68 @@ class InferSummary:
 
 
 class FramePipeline:
-    """The per-frame work of infer (and of export, which stops after sampling)."""
+    """The per-frame work of infer: crop the objects, one batched forward pass, map back."""
 
     def __init__(
         self,
         *,
-        predictor: Any | None,
+        predictor: Any,
         labels: Sequence[str],
         localize: LocalizeConfig | None = None,
-        num_points: int = 2048,
+        num_points: int = NUM_POINTS,
     ) -> None:
         self.predictor = predictor
         self.labels = tuple(labels)
-        self.config = localize or LocalizeConfig()
-        self.num_points = num_points
-        self.tracker = CentroidTracker()
-
-    def crops(
-        self, frame: DepthFrame, timings: dict[str, float]
-    ) -> tuple[NDArray[np.float32], NDArray[np.int64], list[dict[str, Any]]]:
-        """Deproject, localize and sample one frame; return (points, pixel_index, crops).
-
-        Each crop: ``rows`` (K,) into points, ``id``, ``sample`` (S,) rows of the crop,
-        ``normalised`` (S, 3).
-        """
-        from afford_logs.geometry.deproject import deproject
-        from afford_logs.geometry.localize import localize_objects
-        from afford_logs.geometry.sample import sample_object
-
-        t0 = time.perf_counter()
-        points, pixel_index = deproject(frame.depth_m, frame.intrinsics)
-        t1 = time.perf_counter()
-        groups = localize_objects(points, config=self.config) if len(points) else []
-        centroids = np.array([points[g].mean(axis=0) for g in groups], np.float32).reshape(-1, 3)
-        ids = self.tracker.assign(centroids)
-        t2 = time.perf_counter()
-        crops = []
-        for rows, oid in zip(groups, ids, strict=True):
-            sample, normalised = sample_object(points[rows], self.num_points)
-            crops.append({"rows": rows, "id": oid, "sample": sample, "normalised": normalised})
-        t3 = time.perf_counter()
-        timings["deproject"] = (t1 - t0) * 1e3
-        timings["localize"] = (t2 - t1) * 1e3
-        timings["sample"] = (t3 - t2) * 1e3
-        return points, pixel_index, crops
+        self.cropper = FrameCropper(localize=localize, num_points=num_points)
 
     def run(self, frame: DepthFrame) -> FrameResult:
         """Process one frame: crops, one batched forward pass, predictions on every point."""
-        from afford_logs.geometry.sample import nearest_index
         from afford_logs.io.afford_msgs import ObjectSummary, summarize_labels
 
         timings: dict[str, float] = {}
-        points, pixel_index, crops = self.crops(frame, timings)
+        points, pixel_index, crops = self.cropper.crops(frame, timings)
         n_labels = len(self.labels)
-        t0 = time.perf_counter()
-        if crops and self.predictor is not None:
-            batch = np.stack([c["normalised"] for c in crops])  # (B, S, 3)
-            probs = self.predictor.predict(batch, list(self.labels), fps_sorted=True)
-            probs = np.asarray(probs, np.float32)  # (B, S, L)
-        else:
-            probs = np.zeros((len(crops), self.num_points, n_labels), np.float32)
-        t1 = time.perf_counter()
-        parts_pts, parts_ids, parts_scores, parts_pix, objects = [], [], [], [], []
-        for crop, p in zip(crops, probs, strict=True):
-            rows = crop["rows"]
-            pts = points[rows]
-            near = nearest_index(pts, pts[crop["sample"]])
-            scores = p[near]  # (K, L)
-            label_ids = scores.argmax(axis=1)
-            fraction, max_score, dominant, share = summarize_labels(self.labels, label_ids, scores)
+        preds = self.predictor.predict_crops(crops, self.labels, timings=timings)
+        objects = []
+        for pred in preds:
+            crop, pts = pred.crop, pred.crop.points
+            fraction, max_score, dominant, share = summarize_labels(
+                self.labels, pred.label_ids, pred.scores
+            )
             objects.append(
                 ObjectSummary(
-                    id=int(crop["id"]),
+                    id=crop.id,
                     centroid=pts.mean(axis=0),
                     box_min=pts.min(axis=0),
                     box_max=pts.max(axis=0),
-                    point_count=len(rows),
-                    sample_count=len(np.unique(crop["sample"])),
+                    point_count=len(crop.rows),
+                    sample_count=crop.sample_count,
                     label_fraction=fraction,
                     label_max_score=max_score,
                     dominant_label=dominant,
                     dominant_fraction=share,
                 )
             )
-            parts_pts.append(pts)
-            parts_ids.append(np.full(len(rows), crop["id"], np.uint16))
-            parts_scores.append(scores)
-            parts_pix.append(pixel_index[rows])
-        t2 = time.perf_counter()
-        timings["model"] = (t1 - t0) * 1e3
-        timings["sample"] += (t2 - t1) * 1e3  # mapping back is the inverse of sampling
         scores_all = (
-            np.concatenate(parts_scores) if parts_scores else np.zeros((0, n_labels), np.float32)
+            np.concatenate([p.scores for p in preds])
+            if preds
+            else np.zeros((0, n_labels), np.float32)
         )
         return FrameResult(
             frame=frame,
             labels=self.labels,
             points_cam=points,
-            object_points=np.concatenate(parts_pts) if parts_pts else np.zeros((0, 3), np.float32),
-            object_ids=np.concatenate(parts_ids) if parts_ids else np.zeros(0, np.uint16),
+            object_points=np.concatenate([c.points for c in crops])
+            if crops
+            else np.zeros((0, 3), np.float32),
+            object_ids=np.concatenate([np.full(len(c.rows), c.id, np.uint16) for c in crops])
+            if crops
+            else np.zeros(0, np.uint16),
             affordance_ids=scores_all.argmax(axis=1).astype(np.uint8),
             scores=scores_all,
-            pixel_index=np.concatenate(parts_pix) if parts_pix else np.zeros(0, np.int64),
+            pixel_index=np.concatenate([pixel_index[c.rows] for c in crops])
+            if crops
+            else np.zeros(0, np.int64),
             objects=objects,
             timings_ms=timings,
         )
@@ -237,13 +200,6 @@ def _frame_total(rec: Any, stride: int, max_frames: int | None) -> int | None:
         return max_frames
     total = -(-int(count) // stride)
     return min(total, max_frames) if max_frames is not None else total
-
-
-def _frames(rec: Any, *, stride: int, max_frames: int | None) -> Iterator[DepthFrame]:
-    for k, frame in enumerate(rec.depth_frames(stride=stride)):
-        if max_frames is not None and k >= max_frames:
-            return
-        yield frame
 
 
 def infer_recording(
@@ -314,7 +270,7 @@ def infer_recording(
                 writer.write_metadata(METADATA_NAME, rec_frames.afford_metadata())
                 writer.add_schema_text(FRAME_MSGTYPE, frame_msgdef())
                 writer.add_schema_text(POINTS_MSGTYPE, POINTCLOUD2_MSGDEF)
-                frames = _frames(rec_frames, stride=stride, max_frames=max_frames)
+                frames = islice(rec_frames.depth_frames(stride=stride), max_frames)
                 pending = next(frames, None)
                 bar = _progress(progress, _frame_total(rec_frames, stride, max_frames))
 

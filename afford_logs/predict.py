@@ -38,8 +38,6 @@ def predict_cloud_file(
     """
     from afford_logs.atomic import atomic_output
     from afford_logs.geometry.cloud_io import read_cloud, write_colored_ply
-    from afford_logs.geometry.normalize import normalize_points
-    from afford_logs.geometry.sample import NUM_POINTS, farthest_point_sample, propagate_to_points
     from afford_logs.model.predictor import load_predictor
 
     src, out = Path(src), Path(out)
@@ -48,13 +46,8 @@ def predict_cloud_file(
     query = parse_labels(labels if isinstance(labels, str) else list(labels))
     points = read_cloud(src)  # (N, 3)
     predictor = load_predictor(model, device=device, clip_checkpoint=clip_checkpoint)
-    idx = farthest_point_sample(points, NUM_POINTS)  # (2048,), repeats rows when N < 2048
-    sampled = points[idx]
-    normalised, _, _ = normalize_points(sampled)
-    # geometry.sample returns the sample in FPS order (first 512 rows), as the nets want it
-    probs = predictor.predict(normalised[None], query, fps_sorted=True)[0]  # (2048, L)
-    scores = propagate_to_points(points, sampled, probs).astype(np.float32)  # (N, L)
-    label_ids = scores.argmax(axis=1).astype(np.int64)
+    prediction = predictor.predict_points(points, query)
+    scores, label_ids = prediction.scores, prediction.label_ids  # (N, L), (N,)
     with atomic_output(out, force=force, inputs=[src]) as tmp:
         with open(tmp, "wb") as fh:
             if out.suffix.lower() == ".npz":

@@ -6,7 +6,7 @@ io.mcap_out / viz. Every type is a frozen dataclass; arrays are not copied on co
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -72,31 +72,40 @@ class DepthFrame:
 
 @dataclass(frozen=True, eq=False)
 class ObjectCrop:
-    """One localized object of one frame.
+    """One object's points, sampled and normalised the way the model takes them.
 
-    ``points_cam`` (N, 3) float32 in the camera optical frame; ``pixel_index`` (N,) int64 flat
-    index into the frame's depth image (or -1 when unknown); ``sample_index`` (S,) int64 rows of
-    ``points_cam`` chosen by farthest point sampling (S = 2048 normally).
+    ``rows`` (K,) int64: the object's rows in the cloud it was cut from (a frame's valid
+    points; every row for a lone cloud). ``points`` (K, 3) float32: those points, camera
+    optical frame. ``sample`` (S,) int64: rows of ``points`` chosen by farthest point sampling,
+    the first 512 in greedy FPS order (S = 2048; rows repeat when K < S). ``normalised``
+    (S, 3) float32: ``(points[sample] - centroid) / scale``, the training normalisation, which
+    ``centroid`` (3,) float32 and ``scale`` undo. ``id``: the tracker's object id (1, 2, ...),
+    0 for a cloud that has none.
     """
 
-    frame_index: int
-    object_id: int
-    points_cam: NDArray[np.float32]
-    sample_index: NDArray[np.int64]
-    pixel_index: NDArray[np.int64] | None = None
-    centroid: NDArray[np.float32] = field(default_factory=lambda: np.zeros(3, np.float32))
-    box_min: NDArray[np.float32] = field(default_factory=lambda: np.zeros(3, np.float32))
-    box_max: NDArray[np.float32] = field(default_factory=lambda: np.zeros(3, np.float32))
+    id: int
+    rows: NDArray[np.int64]
+    points: NDArray[np.float32]
+    sample: NDArray[np.int64]
+    normalised: NDArray[np.float32]
+    centroid: NDArray[np.float32]
+    scale: float
+
+    @property
+    def sample_count(self) -> int:
+        """Number of distinct points the model saw (fewer than S when K < S)."""
+        return len(np.unique(self.sample))
 
 
 @dataclass(frozen=True, eq=False)
 class Prediction:
-    """Per-point affordance scores for one point set.
+    """The model's answer on one crop, carried to every point of it.
 
-    ``scores`` (N, L) float32 probabilities over ``labels`` (each row sums to 1);
-    ``label_ids`` (N,) argmax into ``labels``.
+    ``scores`` (K, L) float32: probabilities over ``labels`` (each row sums to 1), row i for
+    ``crop.points[i]``; ``label_ids`` (K,) int64: the arg-max of each row, into ``labels``.
     """
 
     labels: tuple[str, ...]
+    crop: ObjectCrop
     scores: NDArray[np.float32]
     label_ids: NDArray[np.int64]

@@ -366,3 +366,47 @@ def test_infer_reads_a_convert_output(scene_bag: Path, scene_out: Any, tiny_mode
     got = _raw_by_topic(out)
     assert got.keys() >= _raw_by_topic(mcap).keys()
     assert all(got[t] == v for t, v in _raw_by_topic(mcap).items())
+
+
+# ---------------------------------------------------------------- one crop path
+
+
+def test_infer_predict_and_export_see_the_same_object(
+    scene_bag: Path, scene_out: Any, tiny_model: Path, tmp_path: Path
+) -> None:
+    """The three jobs crop an object alike: infer's per-point labels are predict's on the
+    object's points, and export's sample is what the model saw in infer."""
+    from afford_logs.data.datasets import read_records
+    from afford_logs.export import export_recording
+    from afford_logs.model.predictor import load_predictor
+    from afford_logs.predict import predict_cloud_file
+
+    _, _, results = scene_out
+    first = results[0]
+    labels = list(first.labels)
+    export_recording(src=scene_bag, out_dir=tmp_path / "ds", max_frames=1, progress=False)
+    records = {
+        r["shape_id"]: r for r in read_records(tmp_path / "ds" / "partial_view_train_data.pkl")
+    }
+    index = json.loads((tmp_path / "ds" / "export_index.json").read_text())["views"]
+    predictor = load_predictor(tiny_model)
+    assert len(first.objects) == 3
+    for obj in first.objects:
+        mine = first.object_ids == obj.id
+        points = first.object_points[mine]
+        np.save(tmp_path / "obj.npy", points)
+        predict_cloud_file(
+            src=tmp_path / "obj.npy", out=tmp_path / "obj.npz", labels=labels, model=tiny_model,
+            force=True,
+        )  # fmt: skip
+        with np.load(tmp_path / "obj.npz") as got:
+            assert (got["label_ids"] == first.affordance_ids[mine]).all()
+            np.testing.assert_allclose(got["scores"], first.scores[mine], atol=1e-5)
+        # export: the same sample; the model on it answers as infer did at those pixels
+        view = next(v for v in index if v["object_id"] == obj.id)
+        coord = records[view["shape_id"]]["partial"][view["view"]]["coordinate"]
+        probs = predictor.predict(coord[None], labels, fps_sorted=True)[0]
+        at_pixel = np.full(first.frame.depth_m.size, -1)
+        at_pixel[first.pixel_index[mine]] = first.affordance_ids[mine]
+        assert (probs.argmax(axis=1) == at_pixel[view["pixel_index"]]).all()
+        assert view["point_count"] == obj.point_count

@@ -1,9 +1,11 @@
 """Sample an object's points for the model, and carry the model's answers back to every point.
 
 Farthest point sampling is fpsample's C++ QuickFPS (bucket KD-line), started at row 0 so a
-run is deterministic. Normalisation is the training one (OpenAD: centre on the centroid, scale
-to the unit sphere). Mapping back gives each point of the cluster the values of its nearest
-sampled point (an open3d KD-tree query, vectorised over all points).
+run is deterministic. The sample comes in "FPS order": its first ``FPS_PREFIX`` rows are a
+greedy FPS selection order, so every prefix of them is itself an FPS sample and the networks
+take their level centres as prefixes (:mod:`afford_logs.model.sampling` orders training clouds
+with the same :func:`fps_order`). Mapping back gives each point of the cluster the values of
+its nearest sampled point (an open3d KD-tree query, vectorised over all points).
 """
 
 from __future__ import annotations
@@ -12,7 +14,35 @@ import numpy as np
 from numpy.typing import NDArray
 
 NUM_POINTS = 2048
-FPS_PREFIX = 512  # centres of the model's first level (afford_logs.model.sampling)
+"""Points per object the model sees (OpenAD / OpenKD train and test on 2048)."""
+
+FPS_PREFIX = 512
+"""Centres of the first level of every backbone; later levels are prefixes of it."""
+
+
+def fps_order(points: NDArray[np.float32], n: int = FPS_PREFIX) -> NDArray[np.int64]:
+    """Return a permutation (N,) whose first ``min(n, N)`` rows are an FPS selection order.
+
+    ``points`` (N, 3). The rest keep their input order. Starts at point 0 (deterministic).
+    """
+    import fpsample
+
+    num = points.shape[0]
+    n = min(n, num)
+    if n <= 1:
+        return np.arange(num, dtype=np.int64)
+    first = np.asarray(
+        fpsample.fps_sampling(np.ascontiguousarray(points, dtype=np.float32), n, start_idx=0),
+        dtype=np.int64,
+    )
+    # A cloud with fewer than n distinct points (a padded partial view, a small object) makes
+    # FPS pick some rows twice; keep each row once, in selection order, so this stays a
+    # permutation. The prefix is then filled by the remaining rows, duplicates of picked ones.
+    _, keep = np.unique(first, return_index=True)
+    first = first[np.sort(keep)]
+    rest = np.ones(num, dtype=bool)
+    rest[first] = False
+    return np.concatenate([first, np.flatnonzero(rest)])
 
 
 def farthest_point_sample(
@@ -33,43 +63,10 @@ def farthest_point_sample(
     if count == 0:
         raise ValueError("farthest_point_sample needs at least one point")
     if count <= n:
-        order = _fps_order(pts, count)
-        return np.resize(order, n)
+        return np.resize(fps_order(pts, count), n)
     height = 5 if count < 20_000 else 7
     idx = np.asarray(fpsample.bucket_fps_kdline_sampling(pts, n, h=height, start_idx=0), np.int64)
-    return idx[_fps_order(pts[idx], ordered_prefix)]
-
-
-def _fps_order(points: NDArray[np.float32], prefix: int) -> NDArray[np.int64]:
-    """Return a permutation of the rows whose first ``prefix`` rows are a greedy FPS order."""
-    import fpsample
-
-    count = len(points)
-    prefix = min(prefix, count)
-    if prefix <= 1:
-        return np.arange(count, dtype=np.int64)
-    first = np.asarray(fpsample.fps_sampling(points, prefix, start_idx=0), np.int64)
-    rest = np.ones(count, bool)
-    rest[first] = False
-    return np.concatenate([first, np.flatnonzero(rest)])
-
-
-def normalize_sample(
-    points: NDArray[np.float32],
-) -> tuple[NDArray[np.float32], NDArray[np.float32], float]:
-    """Normalise sampled points (S, 3) exactly as the training data; return (points, centroid, scale)."""
-    from afford_logs.geometry.normalize import normalize_points
-
-    return normalize_points(points)
-
-
-def sample_object(
-    points: NDArray[np.float32], n: int = NUM_POINTS
-) -> tuple[NDArray[np.int64], NDArray[np.float32]]:
-    """FPS ``n`` rows of an object's points (N, 3); return (sample_index (n,), normalised (n, 3))."""
-    idx = farthest_point_sample(points, n)
-    normalised, _, _ = normalize_sample(np.asarray(points, np.float32)[idx])
-    return idx, normalised
+    return idx[fps_order(pts[idx], ordered_prefix)]
 
 
 def nearest_index(

@@ -1,14 +1,18 @@
 """Run a trained affordance checkpoint on normalised point clouds with free-text labels.
 
 ``load_predictor(path)`` rebuilds the network from the checkpoint alone; ``Predictor.predict``
-takes (B, N, 3) clouds normalised as in training (centroid at 0, unit sphere) and any labels.
+takes (B, N, 3) clouds normalised as in training (centroid at 0, unit sphere) and any labels;
+``Predictor.predict_points`` takes an object's points as they are (any number, any scale) and
+answers for every point: sample, normalise (:mod:`afford_logs.geometry.crops`), predict, map
+back. ``infer`` runs the same path on the crops of a frame, all in one forward pass.
 Embeddings of the checkpoint's own labels (and OpenAD's synonyms) are cached in the
 checkpoint; other labels are encoded at run time with the checkpoint's text encoder.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import time
+from collections.abc import MutableMapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -17,9 +21,12 @@ import torch
 from numpy.typing import NDArray
 
 from afford_logs.errors import CheckpointError, LabelError
+from afford_logs.geometry.crops import crop_object, map_to_points
+from afford_logs.geometry.sample import NUM_POINTS
 from afford_logs.model.network import AffordanceNet, build_from_checkpoint, read_checkpoint
 from afford_logs.model.sampling import FPS_PREFIX, fps_order_batch
 from afford_logs.model.text import get_text_encoder
+from afford_logs.types import ObjectCrop, Prediction
 
 DEFAULT_CHECKPOINT = "student_minilm.pt"
 MAX_BATCH = 4  # clouds per forward: larger batches fall out of the CPU caches (slower per cloud)
@@ -33,7 +40,7 @@ def default_checkpoint_path() -> Path:
 class Predictor:
     """A loaded affordance network; see :func:`load_predictor`."""
 
-    num_points: int = 2048
+    num_points: int = NUM_POINTS
 
     def __init__(
         self,
@@ -107,6 +114,44 @@ class Predictor:
                 probs = log_probs.exp().float().cpu().numpy()
             np.put_along_axis(out[start : start + len(chunk)], order[..., None], probs, axis=1)
         return out
+
+    def predict_crops(
+        self,
+        crops: Sequence[ObjectCrop],
+        labels: Sequence[str],
+        *,
+        timings: MutableMapping[str, float] | None = None,
+    ) -> list[Prediction]:
+        """Predict every point of each crop: one batched pass over the samples, then map back.
+
+        ``timings``, when given, gets the forward pass's milliseconds added under ``model``
+        and mapping back's under ``sample`` (the inverse of sampling).
+        """
+        query = tuple(str(lab) for lab in labels)
+        t0 = time.perf_counter()
+        if crops:
+            batch = np.stack([c.normalised for c in crops])  # (B, S, 3), FPS order
+            probs = self.predict(batch, query, fps_sorted=True)  # (B, S, L)
+        t1 = time.perf_counter()
+        out = []
+        for crop, p in zip(crops, probs if crops else (), strict=True):
+            scores = map_to_points(crop, p)  # (K, L)
+            out.append(
+                Prediction(labels=query, crop=crop, scores=scores, label_ids=scores.argmax(axis=1))
+            )
+        if timings is not None:
+            timings["model"] = timings.get("model", 0.0) + (t1 - t0) * 1e3
+            timings["sample"] = timings.get("sample", 0.0) + (time.perf_counter() - t1) * 1e3
+        return out
+
+    def predict_points(self, points: NDArray[np.float32], labels: Sequence[str]) -> Prediction:
+        """Predict every point of one object's ``points`` (N, 3), as they are (any N, any scale).
+
+        The cloud is sampled to :attr:`num_points` by farthest point sampling, normalised as in
+        training, scored for ``labels``, and each point gets the scores of its nearest sample.
+        """
+        crop = crop_object(np.asarray(points, np.float32), num_points=self.num_points)
+        return self.predict_crops([crop], labels)[0]
 
 
 def load_predictor(

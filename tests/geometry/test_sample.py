@@ -8,9 +8,7 @@ import pytest
 from afford_logs.geometry.sample import (
     farthest_point_sample,
     nearest_index,
-    normalize_sample,
     propagate_to_points,
-    sample_object,
 )
 
 
@@ -35,17 +33,6 @@ def test_fps_pads_small_sets_by_repetition() -> None:
     assert set(idx.tolist()) == set(range(300))
     with pytest.raises(ValueError):
         farthest_point_sample(np.zeros((0, 3), np.float32))
-
-
-def test_normalisation_is_the_training_one() -> None:
-    pts = np.random.default_rng(2).uniform(-1, 3, (2048, 3)).astype(np.float32)
-    out, centroid, scale = normalize_sample(pts)
-    assert np.allclose(centroid, pts.mean(axis=0), atol=1e-5)
-    assert np.allclose(out.mean(axis=0), 0, atol=1e-5)
-    assert np.isclose(np.linalg.norm(out, axis=1).max(), 1.0, atol=1e-5)
-    assert np.allclose(out * scale + centroid, pts, atol=1e-4)
-    idx, norm = sample_object(pts, 512)
-    assert idx.shape == (512,) and norm.shape == (512, 3) and norm.dtype == np.float32
 
 
 def test_propagation_gives_each_point_its_nearest_sample() -> None:

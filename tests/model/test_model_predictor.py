@@ -126,3 +126,33 @@ def test_a_failed_checkpoint_write_leaves_the_old_file_and_no_leftovers(tmp_path
         save_checkpoint(path, labels=["x", "y", "z"], meta={"bad": lambda: 0}, **args)
     assert path.read_bytes() == before
     assert [p.name for p in tmp_path.iterdir()] == ["teacher.pt"]
+
+
+def test_predict_points_answers_every_point_of_a_large_object(
+    checkpoint: tuple[Path, AffordanceNet],
+) -> None:
+    from afford_logs.geometry.crops import crop_object, map_to_points
+
+    pred = load_predictor(checkpoint[0])
+    rng = np.random.default_rng(11)
+    # an object of 20,000 points in camera coordinates (not normalised: metres, 1.3 m away)
+    points = (rng.normal(size=(20_000, 3)) * [0.08, 0.12, 0.05] + [0.1, 0.0, 1.3]).astype(
+        np.float32
+    )
+    labels = ["grasp", "contain", "none"]
+    got = pred.predict_points(points, labels)
+    assert got.labels == tuple(labels) and got.crop.points.shape == (20_000, 3)
+    assert got.scores.shape == (20_000, 3) and got.scores.dtype == np.float32
+    np.testing.assert_allclose(got.scores.sum(axis=1), 1.0, atol=1e-5)
+    assert (got.label_ids == got.scores.argmax(axis=1)).all()
+    # the same as the steps done by hand: crop, predict the normalised sample, map back
+    crop = crop_object(points)
+    assert (got.crop.sample == crop.sample).all()
+    probs = pred.predict(crop.normalised[None], labels, fps_sorted=True)[0]  # (2048, L)
+    np.testing.assert_allclose(got.scores, map_to_points(crop, probs), atol=1e-6)
+    # and the prediction does not depend on where the object is or how large
+    moved = pred.predict_points(points * 2.0 + np.float32(5.0), labels)
+    np.testing.assert_allclose(moved.scores, got.scores, atol=1e-4)
+    timings: dict[str, float] = {}
+    assert pred.predict_crops([], labels, timings=timings) == []
+    assert set(timings) == {"model", "sample"}
