@@ -64,6 +64,7 @@ class InferSummary:
     messages_in: int
     messages_out: int
     wall_s: float
+    viewer: str | None = None  # the Rerun viewer streamed to (gRPC URL), if any
 
     @property
     def fps(self) -> float:
@@ -87,6 +88,7 @@ class InferSummary:
             "messages_out": self.messages_out,
             "wall_s": self.wall_s,
             "fps": self.fps,
+            "viewer": self.viewer,
         }
 
 
@@ -212,6 +214,8 @@ def infer_recording(
     stride: int = 1,
     max_frames: int | None = None,
     rrd: str | Path | None = None,
+    connect: str | None = None,
+    spawn: bool = False,
     force: bool = False,
     progress: bool = True,
     localize: LocalizeConfig | None = None,
@@ -222,7 +226,8 @@ def infer_recording(
     ``labels`` free text ("grasp, pour") or a list; ``none`` is appended. ``model`` None
     takes the shipped checkpoint. ``stride`` keeps every n-th depth frame, ``max_frames`` stops
     after that many processed frames (every input message is still carried over). ``rrd`` also
-    writes a Rerun recording. Raises LabelError, CheckpointError, RecordingError / LayoutError,
+    writes a Rerun recording; ``connect`` (a viewer's address, "" for Rerun's default) or
+    ``spawn`` (a new native viewer) streams the frames live as they are computed. Raises LabelError, CheckpointError, RecordingError / LayoutError,
     OutputError (output exists without ``force``, or is the input).
     """
     from afford_logs.atomic import atomic_output
@@ -249,6 +254,7 @@ def infer_recording(
     if rrd is not None and Path(rrd).resolve() == dst.resolve():
         raise OutputError(f"--rrd {rrd} is the same file as the MCAP output")
     label_fields = label_field_names(query)
+    _check_live(connect=connect, spawn=spawn)  # before the model loads: fail fast
     started = time.perf_counter()
     predictor = load_predictor(model, device=device)
     pipeline = FramePipeline(
@@ -264,7 +270,7 @@ def infer_recording(
         open_recording(src, layout=rec_frames.layout) as rec_msgs,
         atomic_output(dst, force=force, inputs=[src]) as tmp,
     ):
-        logger = _open_rrd(rrd, query, force=force, src=src)
+        logger = _open_rrd(rrd, query, force=force, src=src, connect=connect, spawn=spawn)
         try:
             with tmp.open("wb") as stream, McapRos2Writer(stream) as writer:
                 writer.write_metadata(METADATA_NAME, rec_frames.afford_metadata())
@@ -329,6 +335,8 @@ def infer_recording(
             raise
         if logger is not None:
             logger.close()
+    if logger is not None and logger.stream_error:  # the MCAP and .rrd are in place
+        raise OutputError(f"wrote {dst}, but {logger.stream_error}")
 
     return InferSummary(
         src=src,
@@ -342,6 +350,7 @@ def infer_recording(
         messages_in=messages_in,
         messages_out=messages_out,
         wall_s=time.perf_counter() - started,
+        viewer=logger.url if logger is not None else None,
     )
 
 
@@ -355,14 +364,32 @@ def _dominant(seen: dict[int, list[tuple[str, float]]]) -> dict[int, tuple[str, 
     return out
 
 
-def _open_rrd(rrd: str | Path | None, labels: Sequence[str], *, force: bool, src: Path) -> Any:
-    if rrd is None:
+def _check_live(*, connect: str | None, spawn: bool) -> None:
+    if connect is not None or spawn:
+        from afford_logs.viz.live import check_live
+
+        check_live(connect=connect, spawn=spawn)
+
+
+def _open_rrd(
+    rrd: str | Path | None,
+    labels: Sequence[str],
+    *,
+    force: bool,
+    src: Path,
+    connect: str | None = None,
+    spawn: bool = False,
+) -> Any:
+    """Return a RerunLogger writing ``rrd`` and/or streaming live, or None when neither."""
+    if rrd is None and connect is None and not spawn:
         return None
     from afford_logs.viz.logger import RerunLogger
 
-    if Path(rrd).resolve() == src.resolve():
+    if rrd is not None and Path(rrd).resolve() == src.resolve():
         raise OutputError(f"--rrd {rrd} is the input recording; choose another path")
-    return RerunLogger(labels, rrd, force=force, recording_name=src.stem)
+    return RerunLogger(
+        labels, rrd, force=force, recording_name=src.stem, connect=connect, spawn=spawn
+    )
 
 
 def _log_rrd(logger: Any, result: FrameResult) -> None:

@@ -29,3 +29,18 @@ def handle_errors(func: F) -> F:
             sys.exit(130)
 
     return wrapper  # type: ignore[return-value]
+
+
+def connect_option(func: F) -> F:
+    """``--connect [ADDR]``: stream into a running Rerun viewer (infer, view)."""
+    return click.option(
+        "--connect",
+        "connect",
+        is_flag=False,
+        flag_value="",
+        default=None,
+        metavar="[ADDR]",
+        help="Stream into a running Rerun viewer as it goes: a port, HOST:PORT or "
+        "rerun+http://HOST:PORT/proxy (alone: 127.0.0.1:9876, where `rerun` listens). "
+        "Put it after the positional argument.",
+    )(func)

@@ -6,7 +6,7 @@ from typing import TYPE_CHECKING
 
 import click
 
-from afford_logs.cli.common import handle_errors
+from afford_logs.cli.common import connect_option, handle_errors
 
 if TYPE_CHECKING:
     from afford_logs.infer import InferSummary
@@ -16,7 +16,9 @@ def format_summary(s: InferSummary) -> str:
     """Return the end-of-run table: frames, objects per frame, median ms per stage, labels."""
     counts = s.objects_per_frame
     lines = [
-        f"wrote {s.dst}" + (f" and {s.rrd}" if s.rrd else ""),
+        f"wrote {s.dst}"
+        + (f" and {s.rrd}" if s.rrd else "")
+        + (f"; streamed to the Rerun viewer at {s.viewer}" if s.viewer else ""),
         f"frames            {s.frames}   ({s.fps:.2f} frames/s end to end, {s.wall_s:.1f} s)",
         f"objects per frame min {min(counts)}  median {sorted(counts)[len(counts) // 2]}  "
         f"max {max(counts)}",
@@ -78,6 +80,12 @@ def format_summary(s: InferSummary) -> str:
     type=click.Path(path_type=str),
     help="Also write a Rerun recording (.rrd) of the run.",
 )
+@connect_option
+@click.option(
+    "--spawn",
+    is_flag=True,
+    help="Open a native Rerun viewer and stream into it as it goes (needs a display).",
+)
 @click.option("--force", is_flag=True, help="Overwrite OUTPUT (and --rrd) if they exist.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @handle_errors
@@ -90,6 +98,8 @@ def infer(
     stride: int,
     max_frames: int | None,
     rrd: str | None,
+    connect: str | None,
+    spawn: bool,
     force: bool,
     quiet: bool,
 ) -> None:
@@ -104,6 +114,7 @@ def infer(
     \b
     Example:
       afford-logs infer run.bag -o run-afford.mcap --labels "grasp, contain" --rrd run.rrd
+      afford-logs infer run.bag -o run-afford.mcap --labels "grasp" --connect  # watch it live
     """
     from afford_logs.infer import infer_recording
 
@@ -116,6 +127,8 @@ def infer(
         stride=stride,
         max_frames=max_frames,
         rrd=rrd,
+        connect=connect,
+        spawn=spawn,
         force=force,
         progress=not quiet,
     )

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from afford_logs.cli.common import handle_errors
+from afford_logs.cli.common import connect_option, handle_errors
 
 
 @click.command("view")
@@ -23,6 +23,7 @@ from afford_logs.cli.common import handle_errors
     is_flag=True,
     help="Host the Rerun web viewer on 127.0.0.1 and print its address; Ctrl-C stops it.",
 )
+@connect_option
 @click.option(
     "--max-frames",
     type=click.IntRange(min=1),
@@ -42,6 +43,7 @@ def view(
     save: Path | None,
     spawn: bool,
     serve: bool,
+    connect: str | None,
     max_frames: int | None,
     force: bool,
     web_port: int,
@@ -52,24 +54,26 @@ def view(
     An infer output shows, per frame: the object points coloured by their most likely
     affordance, one box per object labelled "#id label share", one score colouring per query
     label (tabs of the 3D view), the depth and colour images and per-stage timings. A convert
-    output shows its point clouds and images. Pick one of --save, --spawn or --serve
-    (default: --save MCAP-stem.rrd next to the input).
+    output shows its point clouds and images. Pick one of --save, --spawn, --serve or
+    --connect (default: --save MCAP-stem.rrd next to the input).
 
     \b
     Examples:
       afford-logs view run-afford.mcap --save run-afford.rrd   # then: rerun run-afford.rrd
       afford-logs view run-afford.mcap --spawn
       afford-logs view run-afford.mcap --serve
+      afford-logs view run-afford.mcap --connect        # a viewer started with `rerun`
     """
     from afford_logs.viz import view_recording
 
-    if not (save or spawn or serve):
+    if not (save or spawn or serve or connect is not None):
         save = mcap.with_suffix(".rrd")
     summary = view_recording(
         src=mcap,
         save=save,
         spawn=spawn,
         serve=serve,
+        connect=connect,
         max_frames=max_frames,
         force=force,
         web_port=web_port,
@@ -81,5 +85,5 @@ def view(
             f"wrote {save}: {summary['frames']} frames of {summary['primary']} "
             f"in {summary['seconds']:.1f} s; open it with: rerun {save}"
         )
-    elif spawn:
-        click.echo(f"sent {summary['frames']} frames to the Rerun viewer")
+    elif summary["viewer"]:
+        click.echo(f"sent {summary['frames']} frames to the Rerun viewer at {summary['viewer']}")

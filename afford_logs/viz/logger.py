@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 
 from afford_logs.errors import AffordLogsError, OutputError
 from afford_logs.types import DepthFrame, Intrinsics
+from afford_logs.viz import live
 
 if TYPE_CHECKING:
     import rerun as rr
@@ -30,8 +31,11 @@ class RerunLogger:
     ``labels`` are the query labels of the run (``none`` included) in the order that
     ``affordance_ids`` index. ``path`` is the ``.rrd`` to write: it is written under a temporary
     name in the same folder and renamed by :meth:`close`; :class:`OutputError` when it exists and
-    ``force`` is false. ``view --spawn`` streams to a native viewer instead: ``path=None,
-    spawn=True``.
+    ``force`` is false. The frames can also (or instead) stream live: ``spawn=True`` starts a
+    native viewer on ``spawn_port`` (or uses the one already listening there), ``connect`` is a
+    running viewer's address (see :func:`afford_logs.viz.live.grpc_url`), checked to listen
+    before anything is sent. A stream that breaks mid-run does not stop the run: :meth:`close`
+    sets :attr:`stream_error`, and the caller reports it once its own outputs are in place.
     """
 
     def __init__(
@@ -42,6 +46,8 @@ class RerunLogger:
         recording_name: str | None = None,
         force: bool = False,
         spawn: bool = False,
+        connect: str | None = None,
+        spawn_port: int = live.DEFAULT_PORT,
     ) -> None:
         import rerun as rr
 
@@ -50,8 +56,14 @@ class RerunLogger:
 
         if not labels:
             raise AffordLogsError("RerunLogger needs at least one label")
-        if (path is None) == (not spawn):
-            raise OutputError("RerunLogger writes either to an .rrd path or to a spawned viewer")
+        if path is None and not spawn and connect is None:
+            raise OutputError(
+                "RerunLogger needs an .rrd path, spawn=True or a viewer to connect to"
+            )
+        self.url = live.check_live(connect=connect, spawn=spawn)
+        if spawn:
+            self.url = f"rerun+http://127.0.0.1:{spawn_port}/proxy"
+        self.stream_error: str | None = None
         self.labels = tuple(labels)
         self.path = Path(path) if path is not None else None
         self._log = log
@@ -71,13 +83,18 @@ class RerunLogger:
         self._scores_logged = False
         self._timings_logged = False
         self._images_logged: set[str] = set()
+        sinks: list[Any] = []
         if self.path is not None:
             if self.path.suffix.lower() != ".rrd":
                 raise OutputError(f"Rerun output {self.path} must end in .rrd")
             tmp = self._stack.enter_context(atomic_output(self.path, force=force))
-            self.rec.save(tmp)
-        else:
-            self.rec.spawn()
+            sinks.append(rr.FileSink(str(tmp)))
+        if spawn:
+            # Rerun's spawn: a viewer already listening on the port is used, else one starts
+            rr.spawn(port=spawn_port, connect=False, recording=self.rec)
+        if self.url is not None:
+            sinks.append(rr.GrpcSink(self.url))
+        self.rec.set_sinks(*sinks)
         self.rec.send_recording_name(
             recording_name or (self.path.stem if self.path is not None else APPLICATION_ID)
         )
@@ -275,9 +292,11 @@ class RerunLogger:
             return
         self._closed = True
         self._send_blueprint()
-        self.rec.flush()
-        if self.path is not None:
-            self.rec.disconnect()
+        try:
+            self.rec.flush()
+        except RuntimeError as err:  # a live viewer went away; the .rrd (if any) is complete
+            self.stream_error = f"the Rerun viewer at {self.url} went away: {err}"
+        self.rec.disconnect()
         self._stack.close()
 
     def abort(self) -> None:

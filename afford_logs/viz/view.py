@@ -34,6 +34,7 @@ from afford_logs.io.afford_msgs import (
     points_fields,
 )
 from afford_logs.types import Intrinsics
+from afford_logs.viz import live
 from afford_logs.viz.log import GREY
 
 AFFORD_POINTS = POINTS_TOPIC
@@ -184,6 +185,26 @@ def _first_frame(src: Path, channels: Sequence[mcap_in.ChannelInfo]) -> FrameSum
     return None
 
 
+def _labels(
+    src: Path, channels: Sequence[mcap_in.ChannelInfo], *, is_infer: bool
+) -> tuple[list[str], list[str]]:
+    """Return the query labels of an infer output and their PointCloud2 field names
+    (``["none"]`` for a convert output)."""
+    first = _first_frame(src, channels) if is_infer else None
+    if is_infer and (first is None or not first.labels):
+        raise RecordingError(
+            f"{src} has {AFFORD_POINTS} but no {AFFORD_FRAME} with labels; "
+            "was it written by afford-logs infer?"
+        )
+    labels = list(first.labels) if first is not None else ["none"]
+    label_fields = (
+        list(first.label_fields)
+        if first is not None and len(first.label_fields) == len(labels)
+        else label_field_names(labels)
+    )
+    return labels, label_fields
+
+
 def _rerun_cli() -> list[str]:
     """The rerun executable of this environment (the binary, not the ``python -m`` wrapper,
     so that stopping it stops the server)."""
@@ -206,6 +227,7 @@ def view_recording(
     save: str | Path | None = None,
     spawn: bool = False,
     serve: bool = False,
+    connect: str | None = None,
     max_frames: int | None = None,
     force: bool = False,
     web_port: int = 9090,
@@ -215,43 +237,21 @@ def view_recording(
 ) -> dict[str, Any]:
     """Show an ``infer`` or ``convert`` output MCAP in Rerun.
 
-    Exactly one of ``save`` (write an ``.rrd``, headless), ``spawn`` (stream to a native viewer)
-    or ``serve`` (host the web viewer on 127.0.0.1 and block until interrupted; ``on_serve`` gets
-    the address) is used; ``save`` is the default when none is given. Returns a summary:
-    ``{"frames", "labels", "primary", "kind", "seconds", "rrd"}``.
+    Exactly one of ``save`` (write an ``.rrd``, headless), ``spawn`` (stream to a native viewer),
+    ``serve`` (host the web viewer on 127.0.0.1 and block until interrupted; ``on_serve`` gets
+    the address) or ``connect`` (stream to a running viewer: a port, ``HOST:PORT`` or Rerun URL,
+    "" for Rerun's default) is used. Returns ``{"frames", "labels", "primary", "kind",
+    "seconds", "rrd", "viewer"}`` (``viewer``: the gRPC URL streamed to, or None).
     """
     from afford_logs.viz.logger import RerunLogger
 
     src = Path(src)
-    if sum([save is not None, spawn, serve]) != 1:
-        raise OutputError("view needs exactly one of --save OUT.rrd, --spawn or --serve")
-    if max_frames is not None and max_frames < 1:
-        raise OutputError(f"--max-frames must be at least 1, got {max_frames}")
-    if (
-        spawn
-        and sys.platform.startswith("linux")
-        and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-    ):
-        raise OutputError(
-            "--spawn needs a display (no DISPLAY / WAYLAND_DISPLAY set); use --save OUT.rrd "
-            "and open it elsewhere, or --serve for the web viewer"
-        )
-    if save is not None and Path(save).resolve() == src.resolve():
-        raise OutputError(f"output {save} is the input; choose another .rrd path")
+    _check_options(
+        src=src, save=save, spawn=spawn, serve=serve, connect=connect, max_frames=max_frames
+    )
     channels = mcap_in.list_channels(src)
     primary, is_infer = _pick_primary(channels, src)
-    first = _first_frame(src, channels) if is_infer else None
-    if is_infer and (first is None or not first.labels):
-        raise RecordingError(
-            f"{src} has {AFFORD_POINTS} but no {AFFORD_FRAME} with labels; "
-            "was it written by afford-logs infer?"
-        )
-    labels = list(first.labels) if first is not None else ["none"]
-    label_fields = (
-        list(first.label_fields)
-        if first is not None and len(first.label_fields) == len(labels)
-        else label_field_names(labels)
-    )
+    labels, label_fields = _labels(src, channels, is_infer=is_infer)
     raw_clouds = [
         c.topic
         for c in channels
@@ -270,7 +270,14 @@ def view_recording(
             rrd = Path(save) if save is not None else None
         with contextlib.ExitStack() as stack:
             logger = stack.enter_context(
-                RerunLogger(labels, rrd, recording_name=src.name, force=force, spawn=spawn)
+                RerunLogger(
+                    labels,
+                    rrd,
+                    recording_name=src.name,
+                    force=force,
+                    spawn=spawn,
+                    connect=connect,
+                )
             )
             metadata = mcap_in.read_metadata(src)
             scene = _Scene(
@@ -298,6 +305,8 @@ def view_recording(
                 )
                 frames += 1
                 bar.update(1)
+        if logger.stream_error:
+            raise OutputError(f"view: {logger.stream_error}")
         seconds = time.perf_counter() - t_start
         summary: dict[str, Any] = {
             "frames": frames,
@@ -306,11 +315,33 @@ def view_recording(
             "kind": "infer" if is_infer else "convert",
             "seconds": seconds,
             "rrd": str(save) if save is not None else None,
+            "viewer": logger.url,
         }
         if serve:
             assert rrd is not None
             _serve(rrd, web_port=web_port, grpc_port=grpc_port, on_serve=on_serve)
     return summary
+
+
+def _check_options(
+    *,
+    src: Path,
+    save: str | Path | None,
+    spawn: bool,
+    serve: bool,
+    connect: str | None,
+    max_frames: int | None,
+) -> None:
+    """Refuse bad options before reading anything: exactly one output, and a usable one."""
+    if max_frames is not None and max_frames < 1:
+        raise OutputError(f"--max-frames must be at least 1, got {max_frames}")
+    if sum([save is not None, spawn, serve, connect is not None]) != 1:
+        raise OutputError(
+            "view needs exactly one of --save OUT.rrd, --spawn, --serve or --connect [ADDR]"
+        )
+    live.check_live(connect=connect, spawn=spawn)
+    if save is not None and Path(save).resolve() == src.resolve():
+        raise OutputError(f"output {save} is the input; choose another .rrd path")
 
 
 def _serve(
