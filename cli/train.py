@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import click
 
 from afford_logs.cli.common import handle_errors
@@ -95,24 +97,13 @@ from afford_logs.cli.common import handle_errors
 )
 @handle_errors
 def train(
-    mode: str,
     data: str,
     out: str,
-    epochs: int,
-    batch: int,
-    lr: float,
-    task: str,
-    backbone: str | None,
-    head: str,
-    tpc: bool | None,
-    kd: bool | None,
     teacher: str | None,
-    text_encoder: str,
     clip_checkpoint: str | None,
-    device: str,
-    seed: int,
-    max_steps: int | None,
     log: str | None,
+    tpc: bool | None,
+    **options: Any,
 ) -> None:
     """Train MODE on the dataset in --data and write the best checkpoint (by val mIoU) to --out.
 
@@ -125,28 +116,14 @@ def train(
       afford-logs train teacher --data parts/ --out teacher.pt
       afford-logs train student --data shapes/ --out student.pt --teacher teacher.pt --tpc
     """
+    from afford_logs.train import TrainConfig
     from afford_logs.train import train as run_train
 
     if tpc is not None:
-        head = "tpc" if tpc else "cosine"
+        options["head"] = "tpc" if tpc else "cosine"
+    cfg = TrainConfig(**options)  # the other options are TrainConfig's fields, by name
     summary = run_train(
-        mode=mode,
-        data=data,
-        out=out,
-        epochs=epochs,
-        batch=batch,
-        lr=lr,
-        task=task,
-        backbone=backbone,
-        head=head,
-        kd=kd,
-        teacher=teacher,
-        text_encoder=text_encoder,
-        clip_checkpoint=clip_checkpoint,
-        device=device,
-        seed=seed,
-        max_steps=max_steps,
-        log=log,
+        cfg, data=data, out=out, teacher=teacher, clip_checkpoint=clip_checkpoint, log=log
     )
     click.echo(
         f"wrote {summary['out']}: {summary['mode']}, {summary['params']:,} weights, "

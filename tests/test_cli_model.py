@@ -41,6 +41,13 @@ def trained(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     return data, ck
 
 
+def test_cli_train_refuses_clashing_options(tmp_path: Path) -> None:
+    args = ["train", "baseline", "--data", str(tmp_path), "--out", str(tmp_path / "b.pt")]
+    res = CliRunner().invoke(main, [*args, "--tpc"])
+    assert res.exit_code == 1 and res.output.startswith("error: the baseline is OpenAD")
+    assert "Traceback" not in res.output and not (tmp_path / "b.pt").exists()
+
+
 def test_cli_eval_json_and_table(trained: tuple[Path, Path]) -> None:
     data, ck = trained
     res = CliRunner().invoke(

@@ -17,7 +17,7 @@ from afford_logs.evaluate import (
     resolve_label_set,
 )
 from afford_logs.labels import AFFORDANCES, HELD_OUT, SYNONYMS
-from afford_logs.train import train
+from afford_logs.train import TrainConfig, train
 
 
 def test_metrics_match_hand_computed_confusion() -> None:
@@ -59,7 +59,7 @@ def trained(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     data = tmp_path_factory.mktemp("evdata")
     generate_dataset(data, shapes=30, seed=1, points=512, views=1, progress=False)
     ck = data / "s.pt"
-    train(mode="student", data=data, out=ck, epochs=1, max_steps=1, progress=False)
+    train(TrainConfig(epochs=1, max_steps=1), data=data, out=ck, progress=False)
     return data, ck
 
 

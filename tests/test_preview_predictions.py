@@ -14,7 +14,7 @@ from afford_logs.data.datasets import generate_dataset
 from afford_logs.data.gallery import sample_category_clouds, shape_scores
 from afford_logs.labels import AFFORDANCES
 from afford_logs.predict import class_id_predictor
-from afford_logs.train import train
+from afford_logs.train import TrainConfig, train
 
 
 @pytest.fixture(scope="module")
@@ -22,7 +22,7 @@ def tiny_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
     data = tmp_path_factory.mktemp("previewdata")
     generate_dataset(data, shapes=24, seed=3, points=256, views=1, progress=False)
     ck = data / "tiny.pt"
-    train(mode="student", data=data, out=ck, epochs=1, max_steps=1, progress=False)
+    train(TrainConfig(epochs=1, max_steps=1), data=data, out=ck, progress=False)
     return ck
 
 

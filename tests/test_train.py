@@ -4,6 +4,7 @@ held-out labels never reach the loss."""
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -11,12 +12,13 @@ import pytest
 import torch
 
 from afford_logs.data.datasets import generate_dataset, load_split
+from afford_logs.errors import ConfigError
 from afford_logs.evaluate import evaluate_checkpoint
 from afford_logs.labels import AFFORDANCES, HELD_OUT_IDS, NONE_ID, SEEN, SYNONYMS
 from afford_logs.model.distill import IGNORE_INDEX, Distiller, point_loss
 from afford_logs.model.network import AffordanceNet, ModelConfig, load_teacher, read_checkpoint
 from afford_logs.model.text import get_text_encoder
-from afford_logs.train import prepare, seen_targets, train
+from afford_logs.train import TrainConfig, check_config, prepare, seen_targets, train
 
 
 @pytest.fixture(scope="module")
@@ -30,8 +32,45 @@ def tiny_data(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="module")
 def teacher_ckpt(tiny_data: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("teacher") / "teacher.pt"
-    train(mode="teacher", data=tiny_data, out=out, epochs=1, max_steps=1, progress=False)
+    train(
+        TrainConfig(mode="teacher", epochs=1, max_steps=1), data=tiny_data, out=out, progress=False
+    )
     return out
+
+
+SAVED_TRAIN_KEYS = (
+    "mode epochs batch lr weight_decay step_epochs gamma task backbone head kd text_encoder "
+    "device seed max_steps w_att w_geo"
+).split()
+
+
+@pytest.mark.parametrize(
+    ("cfg", "teacher", "message"),
+    [
+        (TrainConfig(mode="finetune"), None, "unknown training mode 'finetune'"),
+        (TrainConfig(mode="baseline", head="tpc"), None, "the baseline is OpenAD"),
+        (TrainConfig(mode="baseline", kd=True), "t.pt", "the baseline is OpenAD"),
+        (TrainConfig(mode="teacher"), "t.pt", "--kd applies to `train student` only"),
+        (TrainConfig(mode="student", kd=True), None, "--kd needs --teacher CKPT"),
+        (TrainConfig(batch=1), None, "--batch 1: must be at least 2"),
+        (TrainConfig(max_steps=0), None, "--max-steps 0: must be at least 1"),
+    ],
+)
+def test_check_config_refuses_clashing_options(
+    cfg: TrainConfig, teacher: str | None, message: str
+) -> None:
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        check_config(cfg, teacher=teacher)
+
+
+def test_check_config_fills_the_mode_defaults() -> None:
+    assert check_config(TrainConfig(mode="baseline"), teacher="t.pt").backbone == "openad_pn2"
+    assert check_config(TrainConfig(mode="baseline"), teacher="t.pt").kd is False
+    assert check_config(TrainConfig(mode="teacher")).backbone == "teacher"
+    student = check_config(TrainConfig(mode="student"), teacher="t.pt")
+    assert student.kd is True and student.backbone == "student"
+    assert check_config(TrainConfig(kd=False), teacher="t.pt").kd is False
+    assert check_config(TrainConfig(backbone="openkd_student")).backbone == "openkd_student"
 
 
 def test_seen_targets_ignore_held_out_and_keep_none() -> None:
@@ -55,7 +94,7 @@ def test_point_loss_ignores_held_out_points() -> None:
 
 def test_loss_decreases_over_a_few_steps(tiny_data: Path) -> None:
     split = load_split(tiny_data, split="train", task="full")
-    data = prepare(split.points[:4], seen_targets(split.labels[:4]), split.labels[:4])
+    data = prepare(split.points[:4], seen_targets(split.labels[:4]))
     text = get_text_encoder("minilm").encode(list(SEEN))
     torch.manual_seed(0)
     net = AffordanceNet(ModelConfig.default(backbone="student", dim=384)).train()
@@ -73,9 +112,8 @@ def test_loss_decreases_over_a_few_steps(tiny_data: Path) -> None:
 
 def test_train_student_writes_checkpoint_and_log(tiny_data: Path, tmp_path: Path) -> None:
     out, log = tmp_path / "s.pt", tmp_path / "log.jsonl"
-    summary = train(
-        mode="student", data=tiny_data, out=out, epochs=2, max_steps=2, log=log, progress=False
-    )
+    cfg = TrainConfig(mode="student", epochs=2, max_steps=2)
+    summary = train(cfg, data=tiny_data, out=out, log=log, progress=False)
     assert summary["steps"] == 2 and out.is_file()
     ck = read_checkpoint(out)
     assert ck["kind"] == "affordance" and ck["labels"] == list(SEEN)
@@ -83,6 +121,9 @@ def test_train_student_writes_checkpoint_and_log(tiny_data: Path, tmp_path: Path
     cached = ck["label_embeddings"]["labels"]
     assert set(AFFORDANCES) | set(SYNONYMS) <= set(cached)
     assert ck["label_embeddings"]["embeddings"].shape == (len(cached), 384)
+    # meta["train"] keeps the keys older checkpoints and docs/results logs were written with
+    assert list(ck["meta"]["train"]) == SAVED_TRAIN_KEYS
+    assert ck["meta"]["train"]["kd"] is False and ck["meta"]["train"]["backbone"] == "student"
     rows = [json.loads(line) for line in log.read_text().splitlines()]
     assert len(rows) == summary["epochs_run"] >= 1
     assert {"epoch", "wall_s", "train_loss", "val_mIoU", "lr"} <= set(rows[0])
@@ -93,7 +134,7 @@ def test_teacher_gets_no_gradient_in_distillation(tiny_data: Path, teacher_ckpt:
     before = {k: v.clone() for k, v in teacher.state_dict().items()}
     assert not any(p.requires_grad for p in teacher.parameters())
     split = load_split(tiny_data, split="train", task="full")
-    data = prepare(split.points[:4], seen_targets(split.labels[:4]), split.labels[:4])
+    data = prepare(split.points[:4], seen_targets(split.labels[:4]))
     xyz = torch.from_numpy(data.points)
     net = AffordanceNet(ModelConfig.default(backbone="student", dim=384)).train()
     distiller = Distiller(teacher.feat_dim, 384)
@@ -110,16 +151,9 @@ def test_teacher_gets_no_gradient_in_distillation(tiny_data: Path, teacher_ckpt:
 
 def test_train_student_with_kd_and_tpc(tiny_data: Path, teacher_ckpt: Path, tmp_path: Path) -> None:
     log = tmp_path / "kd.jsonl"
+    cfg = TrainConfig(mode="student", epochs=1, max_steps=1, head="tpc")
     train(
-        mode="student",
-        data=tiny_data,
-        out=tmp_path / "kd.pt",
-        epochs=1,
-        max_steps=1,
-        teacher=teacher_ckpt,
-        head="tpc",
-        log=log,
-        progress=False,
+        cfg, data=tiny_data, out=tmp_path / "kd.pt", teacher=teacher_ckpt, log=log, progress=False
     )
     row = json.loads(log.read_text().splitlines()[0])
     assert row["train_att"] > 0 and row["train_geo"] > 0
