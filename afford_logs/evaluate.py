@@ -27,6 +27,8 @@ from afford_logs.errors import LabelError
 from afford_logs.labels import AFFORDANCES, HELD_OUT, HELD_OUT_IDS, SYNONYMS
 
 EPS = 1e-6  # OpenAD's denominator guard
+METRIC_KEYS: tuple[str, ...] = ("mIoU", "Acc", "mAcc")
+"""The one spelling of the aggregate metrics in every report, log and JSON output (OpenAD's)."""
 LABEL_SETS: tuple[str, ...] = ("seen", "synonyms", "held-out")
 
 

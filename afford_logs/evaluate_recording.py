@@ -83,7 +83,7 @@ def evaluate_recording(
 ) -> dict[str, Any]:
     """Score an infer output of a synthetic recording; see the module docstring.
 
-    Returns {"precision", "recall", "miou", "acc", "macc", "frames", "tp", "fp", "fn",
+    Returns {"precision", "recall", "mIoU", "Acc", "mAcc", "frames", "tp", "fp", "fn",
     "per_class_iou", "labels", "label_classes"}. Raises RecordingError when ``src`` is not an
     infer output or carries no ground truth.
     """
@@ -183,9 +183,9 @@ def _metrics(
     return {
         "precision": tp / (tp + fp) if tp + fp else 0.0,
         "recall": tp / (tp + fn) if tp + fn else 0.0,
-        "miou": float(iou[present].mean()) if present.any() else 0.0,
-        "acc": float(hits.sum() / total) if total else 0.0,
-        "macc": float((hits[in_gt] / gt_count[in_gt]).mean()) if in_gt.any() else 0.0,
+        "mIoU": float(iou[present].mean()) if present.any() else 0.0,
+        "Acc": float(hits.sum() / total) if total else 0.0,
+        "mAcc": float((hits[in_gt] / gt_count[in_gt]).mean()) if in_gt.any() else 0.0,
         "frames": frames,
         "tp": tp,
         "fp": fp,

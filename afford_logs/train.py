@@ -32,7 +32,7 @@ import torch
 from numpy.typing import NDArray
 
 from afford_logs.errors import ConfigError, DatasetError
-from afford_logs.evaluate import confusion_matrix, metrics_from_confusion
+from afford_logs.evaluate import METRIC_KEYS, confusion_matrix, metrics_from_confusion
 from afford_logs.labels import AFFORDANCES, HELD_OUT_IDS, SEEN, SYNONYMS
 from afford_logs.model.backbones import TeacherConfig, TeacherNet, count_parameters
 from afford_logs.model.distill import IGNORE_INDEX, DistillConfig, Distiller, point_loss
@@ -391,7 +391,7 @@ class Trainer:
                 "lr": self.opt.param_groups[0]["lr"],
                 "wall_s": round(time.perf_counter() - self.t0, 2),
                 **{f"train_{k}": v for k, v in losses.items()},
-                **{f"val_{k}": val[k] for k in ("mIoU", "Acc", "mAcc")},
+                **{f"val_{k}": val[k] for k in METRIC_KEYS},
             }
             row["best"] = val["mIoU"] > self.best
             if row["best"]:

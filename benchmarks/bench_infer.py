@@ -78,8 +78,8 @@ def main() -> int:
           "model load and text encoding included")  # fmt: skip
     print(f"objects per frame: min {min(counts)} median {sorted(counts)[len(counts) // 2]} "
           f"max {max(counts)}; object precision {ev['precision']:.3f} recall {ev['recall']:.3f}")  # fmt: skip
-    print(f"points of matched objects: mIoU {100 * ev['miou']:.2f} Acc {100 * ev['acc']:.2f} "
-          f"mAcc {100 * ev['macc']:.2f} (eval-recording; meaningful with a trained model only)")  # fmt: skip
+    print(f"points of matched objects: mIoU {100 * ev['mIoU']:.2f} Acc {100 * ev['Acc']:.2f} "
+          f"mAcc {100 * ev['mAcc']:.2f} (eval-recording; meaningful with a trained model only)")  # fmt: skip
     print(f"{'stage':<12}{'median ms':>10}{'share':>8}")
     for stage, ms in summary.median_ms.items():
         print(f"{stage:<12}{ms:>10.1f}{100 * ms / total_ms:>7.1f}%")

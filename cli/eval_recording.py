@@ -8,7 +8,7 @@ import click
 
 from afford_logs.cli.common import handle_errors
 
-JSON_KEYS = ("precision", "recall", "miou", "acc", "macc", "frames")
+JSON_KEYS = ("precision", "recall", "mIoU", "Acc", "mAcc", "frames")
 
 
 @click.command("eval-recording")
@@ -41,8 +41,8 @@ def eval_recording(output: str, as_json: bool, iou: float) -> None:
         f"recall {res['recall']:.3f}  (matched {res['tp']}, false {res['fp']}, missed {res['fn']})"
     )
     click.echo(
-        f"points of matched objects ({res['points']}): mIoU {100 * res['miou']:.2f}  "
-        f"Acc {100 * res['acc']:.2f}  mAcc {100 * res['macc']:.2f}"
+        f"points of matched objects ({res['points']}): mIoU {100 * res['mIoU']:.2f}  "
+        f"Acc {100 * res['Acc']:.2f}  mAcc {100 * res['mAcc']:.2f}"
     )
     mapped = ", ".join(f"{k} -> {v or 'no class'}" for k, v in res["label_classes"].items())
     click.echo(f"labels: {mapped}")

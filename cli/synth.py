@@ -201,7 +201,7 @@ def preview(
     )
     click.echo(
         f"wrote {summary['out']} ({len(cats)} shapes): point accuracy "
-        f"{summary['mean_acc']:.1%}, per-shape IoU {summary['mean_miou']:.1%}"
+        f"{summary['mean_Acc']:.1%}, per-shape IoU {summary['mean_mIoU']:.1%}"
     )
 
 

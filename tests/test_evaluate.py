@@ -10,6 +10,7 @@ import pytest
 from afford_logs.data.datasets import generate_dataset
 from afford_logs.errors import LabelError
 from afford_logs.evaluate import (
+    METRIC_KEYS,
     confusion_matrix,
     evaluate_checkpoint,
     format_report,
@@ -32,6 +33,35 @@ def test_metrics_match_hand_computed_confusion() -> None:
     assert m["Acc"] == pytest.approx(4 / 6)
     assert m["mAcc"] == pytest.approx((1 / 2 + 1 + 1 / 2 + 0) / 4, abs=1e-6)
     assert m["points"] == 6
+
+
+def test_metric_keys_have_one_spelling() -> None:
+    """eval, eval-recording and the training log name the aggregates alike (METRIC_KEYS)."""
+    from afford_logs.cli.eval_recording import JSON_KEYS
+    from afford_logs.evaluate_recording import _metrics
+
+    assert METRIC_KEYS == ("mIoU", "Acc", "mAcc")
+    assert set(METRIC_KEYS) <= set(metrics_from_confusion(np.eye(3, dtype=np.int64)))
+    conf = np.zeros((len(AFFORDANCES), len(AFFORDANCES) + 1), np.int64)
+    rec = _metrics(conf, tp=0, fp=0, fn=0, frames=1, labels=(), classes=np.zeros(0, np.int64))
+    assert set(METRIC_KEYS) <= set(rec) and set(METRIC_KEYS) <= set(JSON_KEYS)
+
+
+def test_results_table_reads_the_kept_logs() -> None:
+    """docs/results/make_table.py prints, from the logs kept there, the table docs/results.md
+    shows (the logs' keys are data written before the metric keys were unified)."""
+    import contextlib
+    import io
+    import runpy
+
+    root = Path(__file__).resolve().parents[1]
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        runpy.run_path(str(root / "docs" / "results" / "make_table.py"), run_name="__main__")
+    lines = [line for line in buf.getvalue().splitlines() if line.strip()]
+    assert len(lines) >= 10
+    doc = (root / "docs" / "results.md").read_text(encoding="utf-8")
+    assert [line for line in lines if line not in doc] == []
 
 
 def test_confusion_accumulates_and_skips_ignored() -> None:

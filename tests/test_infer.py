@@ -199,7 +199,7 @@ def test_synthetic_recording_localization_acceptance(scene_out: Any) -> None:
     assert res["tp"] + res["fn"] == 6  # 3 objects in view in both frames
     assert res["precision"] >= 0.9, res
     assert res["recall"] >= 0.9, res
-    assert 0.0 <= res["miou"] <= 1.0 and 0.0 <= res["acc"] <= 1.0 and res["points"] > 1000
+    assert 0.0 <= res["mIoU"] <= 1.0 and 0.0 <= res["Acc"] <= 1.0 and res["points"] > 1000
     assert res["label_classes"] == {"grasp": "grasp", "contain": "contain", "cut": "cut",
                                     "none": "none"}  # fmt: skip
     # object ids stay the same over the two frames (the camera moves little in 1/30 s)
@@ -344,7 +344,7 @@ def test_cli_infer_then_eval_recording(scene_bag: Path, tiny_model: Path, tmp_pa
     res = runner.invoke(main, ["eval-recording", str(out), "--json"])
     assert res.exit_code == 0, res.output
     data = json.loads(res.output)
-    assert set(data) == {"precision", "recall", "miou", "acc", "macc", "frames"}
+    assert set(data) == {"precision", "recall", "mIoU", "Acc", "mAcc", "frames"}
     assert data["frames"] == 1
     # bad input: one line on stderr, exit 1
     res = runner.invoke(main, ["infer", str(scene_bag), "-o", str(out), "--labels", " , "])

@@ -142,7 +142,7 @@ def render_prediction_gallery(
     same view, hidden ones removed (open3d's hidden point removal on the cloud); the
     prediction's title gives the point accuracy and the mean IoU over the classes present in
     either panel, computed on all ``points`` points. Returns {"out", "title", "shapes":
-    {category: {"acc", "miou"}}, "mean_acc", "mean_miou"}.
+    {category: {"Acc", "mIoU"}}, "mean_Acc", "mean_mIoU"}.
     """
     import matplotlib
 
@@ -172,7 +172,7 @@ def render_prediction_gallery(
         _, visible = cloud.hidden_point_removal(eye, 3.0 * HPR_RADIUS_FACTOR)
         seen = np.sort(np.asarray(visible, dtype=np.int64))
         acc, miou = shape_scores(pred[k], truth[k])
-        scores[category] = {"acc": acc, "miou": miou}
+        scores[category] = {"Acc": acc, "mIoU": miou}
         name = category.replace("_", " ")
         for j, (ids, caption) in enumerate(
             (
@@ -188,8 +188,8 @@ def render_prediction_gallery(
     fig.legend(
         handles=handles, loc="lower center", ncol=min(10, len(handles)), fontsize=9, frameon=False
     )
-    mean_acc = float(np.mean([v["acc"] for v in scores.values()]))
-    mean_miou = float(np.mean([v["miou"] for v in scores.values()]))
+    mean_acc = float(np.mean([v["Acc"] for v in scores.values()]))
+    mean_miou = float(np.mean([v["mIoU"] for v in scores.values()]))
     heading = title or "ground truth | prediction, one shape per category"
     fig.suptitle(
         f"{heading}\nmean over the shapes: point accuracy {mean_acc:.1%}, per-shape IoU "
@@ -208,8 +208,8 @@ def render_prediction_gallery(
         "out": str(out),
         "title": heading,
         "shapes": scores,
-        "mean_acc": mean_acc,
-        "mean_miou": mean_miou,
+        "mean_Acc": mean_acc,
+        "mean_mIoU": mean_miou,
     }
 
 
