@@ -51,7 +51,9 @@ def _read_predictions(path: Path) -> dict[int, tuple[Any, dict[str, NDArray[Any]
         frame_from_msg,
         points_fields,
     )
-    from afford_logs.io.mcap_in import pointcloud2_array, read_messages, stamp_ns
+    from afford_logs.io.mcap_in import read_messages
+    from afford_logs.io.pointcloud2 import cloud_array_from_msg
+    from afford_logs.io.ros_msgs import header_stamp_ns
 
     frames: dict[int, Any] = {}
     clouds: dict[int, Any] = {}
@@ -62,7 +64,7 @@ def _read_predictions(path: Path) -> dict[int, tuple[Any, dict[str, NDArray[Any]
             summary = frame_from_msg(m.msg)
             frames[summary.stamp_ns] = summary
         else:
-            clouds[stamp_ns(m.msg.header)] = pointcloud2_array(m.msg, topic=POINTS_TOPIC)
+            clouds[header_stamp_ns(m.msg.header)] = cloud_array_from_msg(m.msg, topic=POINTS_TOPIC)
     if not frames:
         raise RecordingError(
             f"{path} has no {FRAME_TOPIC} messages: pass an output of `afford-logs infer`"

@@ -97,7 +97,7 @@ def convert(
     ROS 2 type. Log times and header stamps are kept. The output is written under a temporary
     name and renamed when complete; the input is never overwritten.
     """
-    from afford_logs.pipeline import convert_recording
+    from afford_logs.convert import convert_recording
 
     if start is not None and end is not None and end < start:
         raise click.BadParameter(f"--end {end} is before --start {start}", param_hint="--end")

@@ -7,7 +7,6 @@ import json
 import click
 
 from afford_logs.cli.common import handle_errors
-from afford_logs.io.layouts import Layout
 
 
 def _format(info: dict) -> str:
@@ -50,12 +49,7 @@ def _format(info: dict) -> str:
 @click.command("info")
 @click.argument("recording", type=click.Path(exists=False, dir_okay=True, path_type=str))
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
-@click.option(
-    "--layout",
-    default=None,
-    type=click.Choice([layout.value for layout in Layout]),
-    help="Layout to assume instead of detecting it.",
-)
+@click.option("--layout", default=None, help="Layout to assume instead of detecting it.")
 @click.option("--depth-topic", default=None, help="Depth topic to describe (default: the first).")
 @handle_errors
 def info(recording: str, as_json: bool, layout: str | None, depth_topic: str | None) -> None:
@@ -64,7 +58,8 @@ def info(recording: str, as_json: bool, layout: str | None, depth_topic: str | N
 
     RECORDING is a .bag (realsense-ros ROS 1 or RealSense SDK), a rosbag2 folder, .db3 or .mcap.
     """
-    from afford_logs.pipeline import recording_info
+    from afford_logs.io.bags import open_recording
 
-    summary = recording_info(src=recording, layout=layout, depth_topic=depth_topic)
+    with open_recording(recording, layout=layout, depth_topic=depth_topic) as rec:
+        summary = rec.info()
     click.echo(json.dumps(summary, indent=2) if as_json else _format(summary))

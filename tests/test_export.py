@@ -63,7 +63,7 @@ def test_export_writes_openad_partial_records(small_bag: Path, tmp_path: Path) -
 
 
 def test_export_from_a_converted_mcap_and_output_rules(small_bag: Path, tmp_path: Path) -> None:
-    from afford_logs.pipeline import convert_recording
+    from afford_logs.convert import convert_recording
 
     mcap = tmp_path / "small.mcap"
     convert_recording(src=small_bag, dst=mcap, progress=False)

@@ -145,7 +145,7 @@ def test_afford_channels_decode_with_mcap_ros2(scene_bag: Path, scene_out: Any) 
     from mcap_ros2.decoder import DecoderFactory
 
     from afford_logs.io.bags import open_recording
-    from afford_logs.io.mcap_in import pointcloud2_array
+    from afford_logs.io.pointcloud2 import cloud_array_from_msg
 
     out, _, results = scene_out
     with open_recording(scene_bag) as rec:
@@ -168,7 +168,7 @@ def test_afford_channels_decode_with_mcap_ros2(scene_bag: Path, scene_out: Any) 
     for (_, _, _, fmsg), (_, _, _, cmsg), result in zip(frames, clouds, results, strict=True):
         assert list(fmsg.labels) == ["grasp", "contain", "cut", "none"]
         assert [t.name for t in fmsg.timings] == ["deproject", "localize", "sample", "model"]
-        cloud = pointcloud2_array(cmsg)
+        cloud = cloud_array_from_msg(cmsg)
         assert cloud.dtype.names == (
             "x", "y", "z", "object_id", "affordance_id", "score",
             "grasp", "contain", "cut", "none", "pixel_index",
@@ -354,7 +354,7 @@ def test_cli_infer_then_eval_recording(scene_bag: Path, tiny_model: Path, tmp_pa
 
 
 def test_infer_reads_a_convert_output(scene_bag: Path, scene_out: Any, tiny_model: Path) -> None:
-    from afford_logs.pipeline import convert_recording
+    from afford_logs.convert import convert_recording
 
     mcap = scene_bag.with_name("scene-converted.mcap")
     convert_recording(src=scene_bag, dst=mcap, progress=False, force=True)

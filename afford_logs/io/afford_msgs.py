@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from afford_logs.io.ros import ros2_msgdef, ros2_store
+from afford_logs.io.ros_msgs import header_stamp_ns, split_ns
 
 FRAME_TOPIC = "/afford/frame"
 POINTS_TOPIC = "/afford/points"
@@ -187,9 +188,8 @@ def encode_frame(frame: FrameSummary) -> bytes:
     """Return the ROS 2 CDR bytes of an ``afford_logs/msg/AffordanceFrame``."""
     store = afford_typestore()
     t = store.types
-    stamp = t["builtin_interfaces/msg/Time"](
-        sec=int(frame.stamp_ns // 1_000_000_000), nanosec=int(frame.stamp_ns % 1_000_000_000)
-    )
+    sec, nanosec = split_ns(frame.stamp_ns)
+    stamp = t["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec)
 
     def point(v: NDArray[np.float32]) -> Any:
         return t["geometry_msgs/msg/Point"](x=float(v[0]), y=float(v[1]), z=float(v[2]))
@@ -241,9 +241,8 @@ def frame_from_msg(msg: Any) -> FrameSummary:
         )
         for o in msg.objects
     )
-    stamp = msg.header.stamp
     return FrameSummary(
-        stamp_ns=int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec),
+        stamp_ns=header_stamp_ns(msg.header),
         frame_id=str(msg.header.frame_id),
         frame_index=int(msg.frame_index),
         labels=tuple(str(x) for x in msg.labels),
@@ -275,7 +274,7 @@ def encode_points(
     labels), score (float32, the probability of that label), one float32 per label, and
     pixel_index (uint32, row * width + col in the depth image).
     """
-    from afford_logs.io.mcap_out import encode_pointcloud2
+    from afford_logs.io.pointcloud2 import encode_pointcloud2
 
     n = len(points)
     scores = np.asarray(scores, np.float32).reshape(n, len(label_fields))

@@ -19,47 +19,42 @@ from numpy.typing import NDArray
 from afford_logs.errors import LayoutError, RecordingError
 from afford_logs.io.camera import (
     extrinsics_from_sdk_string,
-    image_cdr,
-    intrinsics_from_camera_info,
     intrinsics_from_sdk_string,
+    matrix_from_rs_extrinsics,
 )
 from afford_logs.io.containers import Container
+from afford_logs.io.images import (
+    color_to_rgb,
+    depth_to_metres,
+    image_array,
+    image_from_msg,
+    is_color_encoding,
+    parse_ros1_image,
+    trailing_depth_units,
+)
 from afford_logs.io.layouts import (
     METADATA_NAME,
     Layout,
     StreamSpec,
     Topic,
+    color_info_out,
     detect_layout,
+    specs_from_metadata,
     stream_specs,
 )
-from afford_logs.io.ros import (
+from afford_logs.io.messages import RosMessage, ros2_messages
+from afford_logs.io.ros_msgs import (
     ImageMsg,
-    Ros1ToRos2,
-    color_to_rgb,
-    depth_to_metres,
-    image_array,
-    image_from_msg,
-    parse_ros1_image,
-    ros2_msgdef,
-    trailing_depth_units,
+    TfEdge,
+    intrinsics_from_camera_info,
+    lookup_transform,
+    tf_edges,
     transform_matrix,
 )
 from afford_logs.types import DepthFrame, GroundTruth, Intrinsics
 
 #: colour frames further than this from a depth frame (log time) are not paired with it
 COLOR_PAIR_MAX_NS = 200_000_000
-
-
-@dataclass(frozen=True)
-class RosMessage:
-    """One message of a recording, converted to ROS 2 (CDR, little endian, 4-byte header)."""
-
-    topic: str
-    msgtype: str
-    msgdef: str
-    log_time_ns: int
-    publish_time_ns: int
-    cdr: bytes
 
 
 @dataclass(frozen=True)
@@ -120,20 +115,9 @@ class Recording:
         #: the layout the recording was first written in (an afford-mcap's source); None unknown
         self.source_layout: Layout | None
         if layout is Layout.AFFORD_MCAP:
-            if meta is None or "streams" not in meta:
-                raise LayoutError(
-                    f"{self.path.name} has no afford-logs metadata record; read it with "
-                    "--layout realsense-ros2 and --depth-topic"
-                )
-            specs = [StreamSpec.from_dict(d) for d in json.loads(meta["streams"])]
-            if depth_topic is not None:
-                specs = [s for s in specs if s.depth_topic == depth_topic]
-                if not specs:
-                    raise LayoutError(
-                        f"depth topic {depth_topic} is not a depth stream of {self.path.name}"
-                    )
-            source = meta.get("source_layout", "")
-            self.source_layout = Layout(source) if source in set(Layout) else None
+            specs, self.source_layout = specs_from_metadata(
+                meta, depth_topic=depth_topic, name=self.path.name
+            )
         else:
             specs = stream_specs(topics, layout=layout, depth_topic=depth_topic)
             self.source_layout = layout
@@ -173,24 +157,24 @@ class Recording:
             raise RecordingError(f"topic {topic} holds {msgtype}, not sensor_msgs Image")
         return image_from_msg(msg)
 
+    def _first_image(self, topic: str | None) -> ImageMsg | None:
+        if not topic:
+            return None
+        for _, msgtype, _, raw in self._c.messages([topic]):
+            return self._image(topic, msgtype, raw, self.specs[0])
+        return None
+
+    def _intrinsics_of(self, topic: str | None, spec: StreamSpec) -> Intrinsics | None:
+        info = self._first(topic)
+        if info is None:
+            return None
+        if spec.info_format == "sdk-string":
+            return intrinsics_from_sdk_string(info.data)
+        return intrinsics_from_camera_info(info)
+
     def _static(self, spec: StreamSpec) -> _Static:
         if spec.depth_topic in self._statics:
             return self._statics[spec.depth_topic]
-        intr = None
-        info = self._first(spec.info_topic)
-        if info is not None:
-            if spec.info_format == "sdk-string":
-                intr = intrinsics_from_sdk_string(info.data)
-            else:
-                intr = intrinsics_from_camera_info(info)
-        color_intr = None
-        cinfo = self._first(spec.color_info_topic)
-        if cinfo is not None:
-            color_intr = (
-                intrinsics_from_sdk_string(cinfo.data)
-                if spec.info_format == "sdk-string"
-                else intrinsics_from_camera_info(cinfo)
-            )
         scale = spec.depth_scale
         units = self._first(spec.depth_units_topic)
         if units is not None:
@@ -200,8 +184,12 @@ class Recording:
                 value = 0.0
             if value > 0:
                 scale = float(f"{value:.7g}")  # a float32 option: 0.0010000000475 -> 0.001
-        T = self._extrinsics(spec)
-        static = _Static(intr, scale, color_intr, T)
+        static = _Static(
+            intrinsics=self._intrinsics_of(spec.info_topic, spec),
+            depth_scale=scale,
+            color_intrinsics=self._intrinsics_of(spec.color_info_topic, spec),
+            T_color_depth=self._extrinsics(spec),
+        )
         self._statics[spec.depth_topic] = static
         return static
 
@@ -210,73 +198,43 @@ class Recording:
             return np.asarray(spec.T_color_depth, dtype=np.float64).reshape(4, 4)
         if spec.extrinsics == "identity":
             return np.eye(4)
-        if spec.extrinsics == "sdk-tf":
-            color = self._first(spec.color_tf_topic)
-            if color is None:
+        if spec.extrinsics in ("sdk-tf", "sdk-string"):
+            # each stream's pose relative to the device's reference stream (the depth one)
+            T_color_ref = self._sdk_pose(spec.color_tf_topic, spec)
+            if T_color_ref is None:
                 return None
-            T_color_ref = transform_matrix(color.translation, color.rotation)
-            depth = self._first(spec.depth_tf_topic)
-            T_depth = transform_matrix(depth.translation, depth.rotation) if depth else np.eye(4)
-            return np.asarray(T_color_ref @ np.linalg.inv(T_depth), dtype=np.float64)
-        if spec.extrinsics == "sdk-string":
-            color = self._first(spec.color_tf_topic)
-            T_color_s = extrinsics_from_sdk_string(color.data) if color is not None else None
-            if T_color_s is None:
-                return None
-            depth = self._first(spec.depth_tf_topic)
-            T_depth_s = extrinsics_from_sdk_string(depth.data) if depth is not None else None
-            T_ref = T_depth_s if T_depth_s is not None else np.eye(4)
-            return np.asarray(T_color_s @ np.linalg.inv(T_ref), dtype=np.float64)
+            T_depth_ref = self._sdk_pose(spec.depth_tf_topic, spec)
+            T_ref = T_depth_ref if T_depth_ref is not None else np.eye(4)
+            return np.asarray(T_color_ref @ np.linalg.inv(T_ref), dtype=np.float64)
         if spec.extrinsics == "ros":
             ext = self._first(spec.extrinsics_topic)
             if ext is not None:
-                T = np.eye(4)
-                T[:3, :3] = (
-                    np.asarray(ext.rotation, dtype=np.float64).reshape(3, 3).T
-                )  # column-major
-                T[:3, 3] = np.asarray(ext.translation, dtype=np.float64)
-                return T
+                return matrix_from_rs_extrinsics(ext.rotation, ext.translation)
             return self._tf_static_extrinsics(spec)
         return None
 
-    def _tf_static_extrinsics(self, spec: StreamSpec) -> NDArray[np.float64] | None:
-        """Compose ``/tf_static`` edges from the colour to the depth optical frame.
-
-        realsense-ros publishes a tree (camera_link -> camera_depth_frame ->
-        camera_depth_optical_frame, and the same for colour), not a direct edge.
-        """
-        depth_frame = self._frame_id_of(spec.depth_topic)
-        color_frame = self._frame_id_of(spec.color_topic)
-        if not depth_frame or not color_frame:
+    def _sdk_pose(self, topic: str | None, spec: StreamSpec) -> NDArray[np.float64] | None:
+        msg = self._first(topic)
+        if msg is None:
             return None
-        # pose[a][b]: T_a_b (maps frame-b points into frame a), both directions
-        pose: dict[str, dict[str, NDArray[np.float64]]] = {}
-        for _, msgtype, _, raw in self._c.messages(["/tf_static"]):
-            for ts in self._c.decode(msgtype, raw, topic="/tf_static").transforms:
-                T = transform_matrix(ts.transform.translation, ts.transform.rotation)
-                parent, child = ts.header.frame_id.lstrip("/"), ts.child_frame_id.lstrip("/")
-                pose.setdefault(parent, {})[child] = T
-                pose.setdefault(child, {})[parent] = np.asarray(np.linalg.inv(T), np.float64)
-        start, goal = color_frame.lstrip("/"), depth_frame.lstrip("/")
-        # breadth-first from the colour frame: T_color_x for every reachable frame x
-        reached: dict[str, NDArray[np.float64]] = {start: np.eye(4)}
-        queue = [start]
-        while queue and goal not in reached:
-            a = queue.pop(0)
-            for b, T_ab in pose.get(a, {}).items():
-                if b not in reached:
-                    reached[b] = reached[a] @ T_ab
-                    queue.append(b)
-        found = reached.get(goal)
-        return None if found is None else np.asarray(found, dtype=np.float64)
+        if spec.extrinsics == "sdk-string":
+            return extrinsics_from_sdk_string(msg.data)
+        return transform_matrix(msg.translation, msg.rotation)
 
-    def _frame_id_of(self, topic: str | None) -> str:
-        if not topic:
-            return ""
-        for _, msgtype, _, raw in self._c.messages([topic]):
-            spec = self.specs[0]
-            return self._image(topic, msgtype, raw, spec).frame_id
-        return ""
+    def _tf_static_extrinsics(self, spec: StreamSpec) -> NDArray[np.float64] | None:
+        """T_color_depth through the ``/tf_static`` tree, from the images' header frames."""
+        depth = self._first_image(spec.depth_topic)
+        color = self._first_image(spec.color_topic)
+        if depth is None or color is None or not depth.frame_id or not color.frame_id:
+            return None
+        edges = [
+            edge
+            for _, msgtype, _, raw in self._c.messages(["/tf_static"])
+            for edge in tf_edges(self._c.decode(msgtype, raw, topic="/tf_static"))
+        ]
+        return lookup_transform(
+            edges, target=color.frame_id.lstrip("/"), source=depth.frame_id.lstrip("/")
+        )
 
     def _frame_name(self, spec_topic: str, header_frame: str) -> str:
         if self.from_sdk:
@@ -482,39 +440,7 @@ class Recording:
 
     def messages(self) -> Iterator[RosMessage]:
         """Yield every message in log-time order, converted to its ROS 2 type (CDR)."""
-        if self._c.is2:
-            store = self._c.typestore
-            defs: dict[str, str] = {}
-            for topic, msgtype, t_ns, raw in self._c.messages():
-                if msgtype not in defs:
-                    defs[msgtype] = self._ros2_def(store, msgtype, topic)
-                yield RosMessage(topic, msgtype, defs[msgtype], t_ns, t_ns, bytes(raw))
-            return
-        conv = Ros1ToRos2()
-        names: dict[str, tuple[str, str]] = {}
-        for t in self._c.topics:
-            if t.msgtype not in names:
-                dst = conv.add_type(t.msgtype, self._c.msgdef(t.topic))
-                names[t.msgtype] = (dst, ros2_msgdef(conv.dst, dst))
-        tolerant = self.layout is Layout.SDK_BAG_249
-        for topic, msgtype, t_ns, raw in self._c.messages():
-            dst, msgdef = names[msgtype]
-            if tolerant and msgtype == "sensor_msgs/msg/Image":
-                cdr = image_cdr(conv, parse_ros1_image(raw, topic=topic))
-            else:
-                try:
-                    cdr = conv.to_cdr(msgtype, raw)
-                except Exception as err:  # rosbags raises assorted errors on malformed data
-                    raise RecordingError(
-                        f"message on {topic} ({msgtype}) cannot be converted to ROS 2: {err}"
-                    ) from err
-            yield RosMessage(topic, dst, msgdef, t_ns, t_ns, cdr)
-
-    def _ros2_def(self, store: Any, msgtype: str, topic: str) -> str:
-        try:
-            return ros2_msgdef(store, msgtype)
-        except Exception:  # unknown type without a stored definition: carry the stored text
-            return self._c.msgdef(topic)
+        return ros2_messages(self._c, tolerant_images=self.layout is Layout.SDK_BAG_249)
 
     def afford_metadata(self, *, camera_info_written: bool = False) -> dict[str, str]:
         """Return the MCAP metadata record that lets an afford-mcap reader find the streams.
@@ -533,8 +459,7 @@ class Recording:
             info_topic, info_format = spec.info_topic, spec.info_format
             if camera_info_written:
                 info_topic, info_format = spec.camera_info_out, "camera_info"
-                if self.from_sdk and spec.color_topic:
-                    color_info = spec.color_topic.rsplit("/image/data", 1)[0] + "/camera_info"
+                color_info = color_info_out(spec, source=self.source_layout) or color_info
             color_frame = spec.color_frame_id
             if color_frame is None and self.from_sdk and spec.color_topic:
                 color_frame = self._frame_name(spec.color_topic, "")
@@ -560,14 +485,10 @@ class Recording:
 
     def info(self) -> dict[str, Any]:
         """Return a JSON-able summary: layout, streams, resolution, intrinsics, depth scale, times."""
-        per_topic: dict[str, list[int]] = {}
-        for topic, _, t_ns, _ in self._c.messages():
-            rec = per_topic.setdefault(topic, [t_ns, t_ns, 0])
-            rec[1] = t_ns
-            rec[2] += 1
+        per_topic = self._c.topic_times()
         streams = []
         for t in self._c.topics:
-            first, last, count = per_topic.get(t.topic, [0, 0, 0])
+            first, last, count = per_topic.get(t.topic, (0, 0, 0))
             rate = (count - 1) / ((last - first) / 1e9) if count > 1 and last > first else None
             streams.append(
                 {
@@ -620,6 +541,29 @@ class Recording:
         out["color_topic"] = spec.color_topic
         out["ground_truth"] = bool(spec.gt_object_topic and spec.gt_affordance_topic)
         return out
+
+    def color_edge(self, topic: str | None = None) -> TfEdge | None:
+        """Return ``(depth frame, colour frame, T_depth_color)`` of a stream, for ``/tf_static``.
+
+        The pose of the colour camera in the depth camera's frame, from the extrinsics resolved
+        once per stream (no depth frame is decoded); None when the stream has no colour images
+        with intrinsics, or no extrinsics.
+        """
+        spec = self.spec(topic)
+        static = self._static(spec)
+        if static.T_color_depth is None or static.color_intrinsics is None:
+            return None
+        color = self._first_image(spec.color_topic)
+        depth = self._first_image(spec.depth_topic)
+        if color is None or depth is None or not is_color_encoding(color.encoding):
+            return None
+        color_frame = spec.color_frame_id or self._frame_name(
+            spec.color_topic or "", color.frame_id
+        )
+        if not color_frame:
+            return None
+        T_depth_color = np.linalg.inv(np.asarray(static.T_color_depth, dtype=np.float64))
+        return self._frame_name(spec.depth_topic, depth.frame_id), color_frame, T_depth_color
 
     def close(self) -> None:
         self._c.close()

@@ -1,15 +1,22 @@
-"""Camera parameters as the layouts store them: CameraInfo (ROS 1 ``K`` / ROS 2 ``k``), SDK 2.58
-``key=value;`` strings, SDK extrinsics strings; and re-encoding a tolerantly parsed Image."""
+"""Camera parameters as the RealSense tools store them, both ways.
+
+SDK 2.58 ``.db3`` recordings hold intrinsics and extrinsics as ``key=value;`` strings; the SDK
+and realsense-ros ``Extrinsics`` messages store a rotation column-major (``rs2_extrinsics``).
+CameraInfo messages are read and built in :mod:`afford_logs.io.ros_msgs`.
+"""
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Sequence
+from dataclasses import replace
 
 import numpy as np
 from numpy.typing import NDArray
 
-from afford_logs.io.ros import ImageMsg, Ros1ToRos2
 from afford_logs.types import Intrinsics
+
+#: the distortion model the SDK names an undistorted (rectified) stream
+SDK_UNDISTORTED = "Brown Conrady"
 
 
 def parse_kv(text: str) -> dict[str, str]:
@@ -22,31 +29,21 @@ def parse_kv(text: str) -> dict[str, str]:
     return out
 
 
-def intrinsics_from_camera_info(msg: Any) -> Intrinsics | None:
-    """Return intrinsics from a ROS 1 (``K``, ``P``) or ROS 2 (``k``, ``p``) CameraInfo.
+def matrix_from_rs_extrinsics(
+    rotation: Sequence[float] | NDArray[np.float64],
+    translation: Sequence[float] | NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """Return the 4x4 of an ``rs2_extrinsics`` (rotation 9 values column-major, translation 3)."""
+    T = np.eye(4)
+    T[:3, :3] = np.asarray(rotation, dtype=np.float64).reshape(3, 3).T
+    T[:3, 3] = np.asarray(translation, dtype=np.float64)
+    return T
 
-    K first (the SDK fills only K), P when K is zero; None when neither holds a focal length.
-    """
-    k = np.asarray(getattr(msg, "k", None) if hasattr(msg, "k") else msg.K, dtype=np.float64)
-    p_raw = getattr(msg, "p", None) if hasattr(msg, "p") else getattr(msg, "P", None)
-    p = np.asarray(p_raw if p_raw is not None else np.zeros(12), dtype=np.float64)
-    d = getattr(msg, "d", None) if hasattr(msg, "d") else getattr(msg, "D", ())
-    if k.size == 9 and k[0] > 0 and k[4] > 0:
-        fx, fy, cx, cy = k[0], k[4], k[2], k[5]
-    elif p.size == 12 and p[0] > 0 and p[5] > 0:
-        fx, fy, cx, cy = p[0], p[5], p[2], p[6]
-    else:
-        return None
-    return Intrinsics(
-        width=int(msg.width),
-        height=int(msg.height),
-        fx=float(fx),
-        fy=float(fy),
-        cx=float(cx),
-        cy=float(cy),
-        distortion_model=str(msg.distortion_model or "plumb_bob"),
-        distortion=tuple(float(x) for x in np.asarray(d, dtype=np.float64)),
-    )
+
+def rs_extrinsics_of(T: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Return (rotation (9,) column-major, translation (3,)) of a 4x4, as ``rs2_extrinsics``."""
+    T = np.asarray(T, dtype=np.float64)
+    return T[:3, :3].T.ravel().copy(), T[:3, 3].copy()
 
 
 def intrinsics_from_sdk_string(text: str) -> Intrinsics | None:
@@ -69,6 +66,23 @@ def intrinsics_from_sdk_string(text: str) -> Intrinsics | None:
     return intr if intr.fx > 0 and intr.fy > 0 else None
 
 
+def sdk_intrinsics_string(intr: Intrinsics) -> str:
+    """Return the SDK 2.58 ``key=value;`` string of ``intr`` (inverse of the reader above)."""
+    coeffs = ",".join(repr(float(c)) for c in (intr.distortion or (0.0,) * 5))
+    model = SDK_UNDISTORTED if intr.distortion_model in ("plumb_bob", "") else intr.distortion_model
+    return (
+        f"width={intr.width};height={intr.height};fx={intr.fx!r};ppx={intr.cx!r};"
+        f"fy={intr.fy!r};ppy={intr.cy!r};model={model};coeffs={coeffs}"
+    )
+
+
+def sdk_intrinsics(intr: Intrinsics) -> Intrinsics:
+    """Return ``intr`` as the SDK names it: plumb_bob without distortion is Brown Conrady."""
+    if intr.distortion_model in ("plumb_bob", "") and not any(intr.distortion):
+        return replace(intr, distortion_model=SDK_UNDISTORTED, distortion=(0.0,) * 5)
+    return intr
+
+
 def extrinsics_from_sdk_string(text: str) -> NDArray[np.float64] | None:
     """Return the 4x4 of an SDK 2.58 ``rotation=r0,..,r8;translation=t0,t1,t2`` string."""
     kv = parse_kv(text)
@@ -79,27 +93,12 @@ def extrinsics_from_sdk_string(text: str) -> NDArray[np.float64] | None:
         return None
     if rot.size != 9 or trans.size != 3:
         return None
-    T = np.eye(4)
-    T[:3, :3] = rot.reshape(3, 3).T  # rs2_extrinsics rotation is column-major
-    T[:3, 3] = trans
-    return T
+    return matrix_from_rs_extrinsics(rot, trans)
 
 
-def image_cdr(conv: Ros1ToRos2, img: ImageMsg) -> bytes:
-    """Return the ROS 2 CDR of an Image parsed by :func:`afford_logs.io.ros.parse_ros1_image`."""
-    t = conv.dst.types
-    msg = t["sensor_msgs/msg/Image"](
-        header=t["std_msgs/msg/Header"](
-            stamp=t["builtin_interfaces/msg/Time"](
-                sec=img.stamp_ns // 1_000_000_000, nanosec=img.stamp_ns % 1_000_000_000
-            ),
-            frame_id=img.frame_id,
-        ),
-        height=img.height,
-        width=img.width,
-        encoding=img.encoding,
-        is_bigendian=int(img.is_bigendian),
-        step=img.step,
-        data=img.data,
-    )
-    return bytes(conv.dst.serialize_cdr(msg, "sensor_msgs/msg/Image"))
+def sdk_extrinsics_string(T: NDArray[np.float64]) -> str:
+    """Return the SDK 2.58 string of a 4x4 (inverse of :func:`extrinsics_from_sdk_string`)."""
+    rotation, translation = rs_extrinsics_of(T)
+    rot = ",".join(f"{v:.6f}" for v in rotation)
+    trans = ",".join(f"{v:.6f}" for v in translation)
+    return f"rotation={rot};translation={trans}"

@@ -8,19 +8,19 @@ from __future__ import annotations
 
 from collections.abc import Collection, Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from rosbags.rosbag1 import Reader as Reader1
 from rosbags.rosbag1 import ReaderError as ReaderError1
 from rosbags.rosbag2 import Reader as Reader2
 from rosbags.rosbag2 import ReaderError as ReaderError2
-from rosbags.typesys.store import Typestore
 
 from afford_logs.errors import RecordingError
 from afford_logs.io.layouts import Topic
 from afford_logs.io.ros import register_msgdef, ros1_store, ros2_store
 
-SUFFIXES = (".bag", ".db3", ".mcap")
+if TYPE_CHECKING:
+    from afford_logs.io.rosbags_shim import Typestore
 
 
 def _one_line(err: BaseException) -> str:
@@ -107,12 +107,11 @@ class Container:
         """Return the MCAP metadata records of an .mcap file ({} for other containers)."""
         if self.container != "mcap":
             return {}
-        from mcap.reader import make_reader
+        from afford_logs.io.mcap_in import read_metadata
 
         try:
-            with self.path.open("rb") as f:
-                return {m.name: dict(m.metadata) for m in make_reader(f).iter_metadata()}
-        except Exception:  # an MCAP without summary: no metadata to use
+            return read_metadata(self.path)
+        except RecordingError:  # an MCAP without summary: no metadata to use
             return {}
 
     # -------------------------------------------------------------- messages
@@ -135,6 +134,14 @@ class Container:
             raise RecordingError(
                 f"{self.path} is truncated or corrupt while reading messages: {_one_line(err)}"
             ) from err
+
+    def topic_times(self) -> dict[str, tuple[int, int, int]]:
+        """Return topic -> (first log time, last log time, message count), in one pass."""
+        out: dict[str, tuple[int, int, int]] = {}
+        for topic, _, t_ns, _ in self.messages():
+            first, _, count = out.get(topic, (t_ns, t_ns, 0))
+            out[topic] = (first, t_ns, count + 1)
+        return out
 
     def decode(self, msgtype: str, raw: bytes | memoryview, *, topic: str = "") -> Any:
         """Deserialise one message with the container's typestore."""

@@ -7,6 +7,7 @@ The readers in :mod:`afford_logs.io.bags` only follow a StreamSpec.
 
 from __future__ import annotations
 
+import json
 import re
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
@@ -228,6 +229,31 @@ def _ros_specs(topics: Sequence[Topic], depth_topics: Sequence[str]) -> list[Str
     return specs
 
 
+def specs_from_metadata(
+    meta: dict[str, str] | None, *, depth_topic: str | None, name: str
+) -> tuple[list[StreamSpec], Layout | None]:
+    """Return the streams and source layout of an afford-mcap from its metadata record.
+
+    The record is the one writers add (:data:`METADATA_NAME`, see
+    :meth:`afford_logs.io.bags.Recording.afford_metadata`); ``depth_topic`` keeps one stream.
+
+    Raises:
+        LayoutError: no record in file ``name``, or ``depth_topic`` is not one of its streams.
+    """
+    if meta is None or "streams" not in meta:
+        raise LayoutError(
+            f"{name} has no afford-logs metadata record; read it with "
+            "--layout realsense-ros2 and --depth-topic"
+        )
+    specs = [StreamSpec.from_dict(d) for d in json.loads(meta["streams"])]
+    if depth_topic is not None:
+        specs = [s for s in specs if s.depth_topic == depth_topic]
+        if not specs:
+            raise LayoutError(f"depth topic {depth_topic} is not a depth stream of {name}")
+    source = meta.get("source_layout", "")
+    return specs, (Layout(source) if source in set(Layout) else None)
+
+
 def detect_layout(topics: Sequence[Topic], *, container: str) -> Layout:
     """Return the layout name from topic names and types.
 
@@ -282,3 +308,24 @@ def stream_specs(
     if layout.is_sdk:
         return _sdk_specs(topics, layout, chosen)
     return _ros_specs(topics, chosen)
+
+
+# Which CameraInfo topics convert writes. An SDK recording keeps intrinsics in its own form
+# (K-only CameraInfo under info/, or a key=value string), so convert adds a ROS 2 CameraInfo
+# beside the images; a realsense-ros recording's own camera_info is carried over.
+
+
+def color_info_out(spec: StreamSpec, *, source: Layout | None) -> str | None:
+    """Return where convert writes the colour stream's CameraInfo, or None (it is carried).
+
+    ``source``: the layout the recording was first written in (for an afford-mcap, its source).
+    """
+    if source is None or not source.is_sdk or not spec.color_topic:
+        return None
+    return spec.color_topic.rsplit("/image/data", 1)[0] + "/camera_info"
+
+
+def writes_depth_info(spec: StreamSpec, *, source: Layout | None) -> bool:
+    """Whether convert writes a CameraInfo on ``spec.camera_info_out`` (not carried as is)."""
+    sdk = source is not None and source.is_sdk
+    return sdk or spec.info_topic is None or spec.info_topic != spec.camera_info_out

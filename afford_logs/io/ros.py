@@ -1,24 +1,21 @@
-"""ROS message plumbing: typestores, ROS 1 -> ROS 2 conversion, tolerant Image parsing.
+"""ROS type stores and ROS 1 -> ROS 2 message conversion (rosbags does the serialisation).
 
-rosbags does the (de)serialisation. The only hand-written parser is
-:func:`parse_ros1_image`, for RealSense SDK >= 2.49 bags that append a float32 ``depth_units``
-after ``Image.data`` while declaring the standard ``sensor_msgs/Image`` definition.
+Message builders and readers are in :mod:`afford_logs.io.ros_msgs`, images in
+:mod:`afford_logs.io.images`.
 """
 
 from __future__ import annotations
 
-import struct
-from dataclasses import dataclass
 from functools import cache
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
-from numpy.typing import NDArray
-from rosbags.convert.converter import is_same_wireformat, migrate_message
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-from rosbags.typesys.store import Typestore
 
 from afford_logs.errors import RecordingError
+from afford_logs.io.rosbags_shim import migrate_message, same_wireformat
+
+if TYPE_CHECKING:
+    from afford_logs.io.rosbags_shim import Typestore
 
 #: ROS 1 names that ROS 2 renamed (rosbags-convert does the same).
 MSGTYPE_RENAMES = {"tf/msg/tfMessage": "tf2_msgs/msg/TFMessage"}
@@ -82,7 +79,7 @@ class Ros1ToRos2:
         dst_type = MSGTYPE_RENAMES.get(msgtype, msgtype)
         conv = self._converters.get(msgtype)
         if conv is None:
-            if is_same_wireformat(self.src, self.dst, msgtype, dst_type):
+            if same_wireformat(src=self.src, dst=self.dst, src_type=msgtype, dst_type=dst_type):
 
                 def conv(data: bytes | memoryview, t: str = dst_type) -> bytes:
                     return bytes(self.dst.ros1_to_cdr(data, t))
@@ -90,198 +87,15 @@ class Ros1ToRos2:
 
                 def conv(data: bytes | memoryview, t: str = dst_type) -> bytes:
                     msg = self.src.deserialize_ros1(data, msgtype)
-                    new = migrate_message(self.src, self.dst, msgtype, t, self._cache, msg)
+                    new = migrate_message(
+                        msg,
+                        src=self.src,
+                        dst=self.dst,
+                        src_type=msgtype,
+                        dst_type=t,
+                        cache=self._cache,
+                    )
                     return bytes(self.dst.serialize_cdr(new, t))
 
             self._converters[msgtype] = conv
         return conv(raw)  # type: ignore[no-any-return]
-
-
-# ---------------------------------------------------------------- images
-
-
-@dataclass(frozen=True, eq=False)
-class ImageMsg:
-    """The fields of a ``sensor_msgs/Image`` that afford-logs uses; ``data`` is a uint8 view."""
-
-    stamp_ns: int
-    frame_id: str
-    height: int
-    width: int
-    encoding: str
-    is_bigendian: bool
-    step: int
-    data: NDArray[np.uint8]
-    seq: int = 0
-    trailing: bytes = b""
-
-
-def image_from_msg(msg: Any) -> ImageMsg:
-    """Build an :class:`ImageMsg` from a rosbags-deserialised ROS 1 or ROS 2 Image."""
-    stamp = msg.header.stamp
-    return ImageMsg(
-        stamp_ns=int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec),
-        frame_id=msg.header.frame_id,
-        height=int(msg.height),
-        width=int(msg.width),
-        encoding=msg.encoding,
-        is_bigendian=bool(msg.is_bigendian),
-        step=int(msg.step),
-        data=np.asarray(msg.data, dtype=np.uint8),
-        seq=int(getattr(msg.header, "seq", 0)),
-    )
-
-
-def parse_ros1_image(raw: bytes | memoryview, *, topic: str = "") -> ImageMsg:
-    """Parse a ROS 1 serialised ``sensor_msgs/Image``, ignoring bytes after ``data``.
-
-    RealSense SDK >= 2.49 writes a float32 ``depth_units`` there; it is returned in
-    ``trailing`` so the caller may read it.
-    """
-    buf = memoryview(raw)
-    try:
-        seq, sec, nsec, n = struct.unpack_from("<IIII", buf, 0)
-        pos = 16
-        frame_id = bytes(buf[pos : pos + n]).decode("utf-8", "replace")
-        pos += n
-        height, width, n = struct.unpack_from("<III", buf, pos)
-        pos += 12
-        encoding = bytes(buf[pos : pos + n]).decode("ascii", "replace")
-        pos += n
-        is_bigendian, step, n = struct.unpack_from("<BII", buf, pos)
-        pos += 9
-    except struct.error as err:
-        raise RecordingError(f"image message on {topic or 'an image topic'} is truncated") from err
-    if pos + n > len(buf):
-        raise RecordingError(
-            f"image message on {topic or 'an image topic'} is truncated: data needs {n} bytes, "
-            f"{len(buf) - pos} present"
-        )
-    data = np.frombuffer(buf, dtype=np.uint8, count=n, offset=pos)
-    return ImageMsg(
-        stamp_ns=sec * 1_000_000_000 + nsec,
-        frame_id=frame_id,
-        height=height,
-        width=width,
-        encoding=encoding,
-        is_bigendian=bool(is_bigendian),
-        step=step,
-        data=data,
-        seq=seq,
-        trailing=bytes(buf[pos + n :]),
-    )
-
-
-def trailing_depth_units(img: ImageMsg) -> float | None:
-    """Return the SDK >= 2.49 ``depth_units`` float32 after ``Image.data``, if present."""
-    if len(img.trailing) >= 4:
-        value = struct.unpack_from("<f", img.trailing, 0)[0]
-        if np.isfinite(value) and value > 0:
-            return float(value)
-    return None
-
-
-#: depth encodings -> (dtype, kind): "raw" scaled by depth units, "m" metres
-DEPTH_ENCODINGS: dict[str, tuple[str, str]] = {
-    "16UC1": ("u2", "raw"),
-    "mono16": ("u2", "raw"),
-    "z16": ("u2", "raw"),
-    "Z16": ("u2", "raw"),
-    "32FC1": ("f4", "m"),
-}
-
-
-def image_array(img: ImageMsg, *, channels: int, dtype: str, topic: str) -> NDArray[Any]:
-    """Return the image as an (H, W) or (H, W, C) array of ``dtype`` (a view where possible)."""
-    dt = np.dtype(dtype).newbyteorder(">" if img.is_bigendian else "<")
-    row_bytes = img.width * channels * dt.itemsize
-    if img.step < row_bytes or img.data.size < img.step * img.height:
-        raise RecordingError(
-            f"image on {topic} has {img.data.size} bytes, expected {img.height} rows of "
-            f"step {img.step} >= {row_bytes}"
-        )
-    rows = img.data[: img.step * img.height].reshape(img.height, img.step)[:, :row_bytes]
-    arr = np.ascontiguousarray(rows).view(dt).reshape(img.height, img.width, channels)
-    if dt.byteorder == ">":
-        arr = arr.astype(dt.newbyteorder("="))
-    return arr[:, :, 0] if channels == 1 else arr
-
-
-def depth_to_metres(img: ImageMsg, *, scale: float, topic: str) -> NDArray[np.float32]:
-    """Return depth in metres (H, W) float32; zero, NaN and inf become 0 (invalid)."""
-    spec = DEPTH_ENCODINGS.get(img.encoding)
-    if spec is None:
-        known = ", ".join(sorted(DEPTH_ENCODINGS))
-        raise RecordingError(
-            f"depth topic {topic} has encoding {img.encoding!r}, not a depth encoding "
-            f"({known}); pass --depth-topic to pick another stream"
-        )
-    dtype, kind = spec
-    arr = image_array(img, channels=1, dtype=dtype, topic=topic)
-    if kind == "raw":
-        return arr.astype(np.float32) * np.float32(scale)
-    depth = arr.astype(np.float32, copy=True)
-    depth[~np.isfinite(depth)] = 0.0
-    depth[depth < 0] = 0.0
-    return depth
-
-
-COLOR_ENCODINGS = {"rgb8": (3, False), "bgr8": (3, True), "rgba8": (4, False), "bgra8": (4, True)}
-
-
-def color_to_rgb(img: ImageMsg, *, topic: str) -> NDArray[np.uint8] | None:
-    """Return the colour image as (H, W, 3) uint8 RGB, or None for an unsupported encoding."""
-    spec = COLOR_ENCODINGS.get(img.encoding.lower())
-    if spec is None:
-        if img.encoding.lower() in ("mono8", "y8"):
-            gray = image_array(img, channels=1, dtype="u1", topic=topic)
-            return np.repeat(gray[:, :, None], 3, axis=2)
-        return None
-    channels, bgr = spec
-    arr = image_array(img, channels=channels, dtype="u1", topic=topic)[:, :, :3]
-    return np.ascontiguousarray(arr[:, :, ::-1] if bgr else arr)
-
-
-def quat_to_matrix(x: float, y: float, z: float, w: float) -> NDArray[np.float64]:
-    """Return the 3x3 rotation of a unit quaternion."""
-    q = np.array([x, y, z, w], dtype=np.float64)
-    norm = float(np.linalg.norm(q))
-    x, y, z, w = (q / norm) if norm > 0 else (0.0, 0.0, 0.0, 1.0)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
-def matrix_to_quat(rot: NDArray[np.float64]) -> tuple[float, float, float, float]:
-    """Return (x, y, z, w) of a 3x3 rotation matrix."""
-    m = np.asarray(rot, dtype=np.float64)
-    trace = m[0, 0] + m[1, 1] + m[2, 2]
-    if trace > 0:
-        s = np.sqrt(trace + 1.0) * 2
-        w, x = 0.25 * s, (m[2, 1] - m[1, 2]) / s
-        y, z = (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = np.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2]) * 2
-        w, x = (m[2, 1] - m[1, 2]) / s, 0.25 * s
-        y, z = (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s
-    elif m[1, 1] > m[2, 2]:
-        s = np.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2]) * 2
-        w, x = (m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s
-        y, z = 0.25 * s, (m[1, 2] + m[2, 1]) / s
-    else:
-        s = np.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1]) * 2
-        w, x = (m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s
-        y, z = (m[1, 2] + m[2, 1]) / s, 0.25 * s
-    return float(x), float(y), float(z), float(w)
-
-
-def transform_matrix(translation: Any, rotation: Any) -> NDArray[np.float64]:
-    """Return a 4x4 matrix from ROS ``Vector3`` translation and ``Quaternion`` rotation."""
-    T = np.eye(4)
-    T[:3, :3] = quat_to_matrix(rotation.x, rotation.y, rotation.z, rotation.w)
-    T[:3, 3] = [translation.x, translation.y, translation.z]
-    return T

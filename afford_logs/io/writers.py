@@ -13,6 +13,7 @@ import shutil
 import struct
 import sys
 from collections.abc import Iterable, Iterator, Sized
+from dataclasses import replace
 from itertools import chain
 from pathlib import Path
 from typing import Any
@@ -30,18 +31,23 @@ from rosbags.interfaces import (
 from rosbags.rosbag1 import Writer as Writer1
 from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Writer2
-from rosbags.typesys import get_types_from_msg
-from rosbags.typesys.store import Typestore
 
 from afford_logs.atomic import atomic_output
 from afford_logs.errors import OutputError
+from afford_logs.io.camera import (
+    rs_extrinsics_of,
+    sdk_extrinsics_string,
+    sdk_intrinsics,
+    sdk_intrinsics_string,
+)
 from afford_logs.io.layouts import (
     GT_AFFORDANCE_SUFFIX,
     GT_OBJECT_SUFFIX,
     WRITABLE_LAYOUTS,
     Layout,
 )
-from afford_logs.io.ros import matrix_to_quat, ros1_store, ros2_store
+from afford_logs.io.ros import register_msgdef, ros1_store, ros2_store
+from afford_logs.io.ros_msgs import MessageBuilder
 from afford_logs.types import DepthFrame, Intrinsics
 
 ROS1_NS = "/camera"
@@ -55,7 +61,6 @@ SDK_FILE_VERSION = 3
 STREAM_INFO_MSG = "uint32 fps\nstring encoding\nbool is_recommended\n"
 EXTRINSICS_ROS1_MSG = "std_msgs/Header header\nfloat64[9] rotation\nfloat64[3] translation\n"
 EXTRINSICS_ROS2_MSG = "float64[9] rotation\nfloat64[3] translation\n"
-TF_MESSAGE_MSG = "geometry_msgs/TransformStamped[] transforms\n"
 
 _LATCH = [
     Qos(
@@ -72,109 +77,19 @@ _LATCH = [
 ]
 
 
-def _register(store: Typestore, msgtype: str, text: str) -> None:
-    if msgtype not in store.fielddefs:
-        types = get_types_from_msg(text, msgtype)
-        types.pop("std_msgs/msg/Header", None)
-        store.register(types)
-
-
-class _Msgs:
-    """Build ROS 1 or ROS 2 message objects with one API (Header seq only in ROS 1)."""
-
-    def __init__(self, store: Typestore, *, ros2: bool) -> None:
-        self.store = store
-        self.ros2 = ros2
-        self.t = store.types
-
-    def header(self, stamp_ns: int, frame_id: str, seq: int = 0) -> Any:
-        stamp = self.t["builtin_interfaces/msg/Time"](
-            sec=int(stamp_ns // 1_000_000_000), nanosec=int(stamp_ns % 1_000_000_000)
-        )
-        if self.ros2:
-            return self.t["std_msgs/msg/Header"](stamp=stamp, frame_id=frame_id)
-        return self.t["std_msgs/msg/Header"](seq=seq, stamp=stamp, frame_id=frame_id)
-
-    def image(
-        self, arr: NDArray[Any], encoding: str, stamp_ns: int, frame_id: str, seq: int = 0
-    ) -> Any:
-        arr = np.ascontiguousarray(arr)
-        h, w = arr.shape[:2]
-        data = np.frombuffer(
-            arr.astype(arr.dtype.newbyteorder("<"), copy=False).tobytes(), np.uint8
-        )
-        return self.t["sensor_msgs/msg/Image"](
-            header=self.header(stamp_ns, frame_id, seq),
-            height=h,
-            width=w,
-            encoding=encoding,
-            is_bigendian=0,
-            step=arr.nbytes // h,
-            data=data,
-        )
-
-    def camera_info(
-        self, intr: Intrinsics, stamp_ns: int, frame_id: str, *, k_only: bool = False, seq: int = 0
-    ) -> Any:
-        k = np.array([intr.fx, 0, intr.cx, 0, intr.fy, intr.cy, 0, 0, 1], dtype=np.float64)
-        if k_only:  # the SDK fills K only; R and P stay zero
-            r, p = np.zeros(9), np.zeros(12)
-        else:
-            r = np.eye(3).ravel()
-            p = np.array([intr.fx, 0, intr.cx, 0, 0, intr.fy, intr.cy, 0, 0, 0, 1, 0], np.float64)
-        d = np.array(intr.distortion or (0.0,) * 5, dtype=np.float64)
-        roi = self.t["sensor_msgs/msg/RegionOfInterest"](
-            x_offset=0, y_offset=0, height=0, width=0, do_rectify=False
-        )
-        names = ("d", "k", "r", "p") if self.ros2 else ("D", "K", "R", "P")
-        fields = dict(zip(names, (d, k, r, p), strict=True))
-        return self.t["sensor_msgs/msg/CameraInfo"](
-            header=self.header(stamp_ns, frame_id, seq),
-            height=intr.height,
-            width=intr.width,
-            distortion_model=intr.distortion_model,
-            binning_x=0,
-            binning_y=0,
-            roi=roi,
-            **fields,
-        )
-
-    def transform(self, T: NDArray[np.float64]) -> Any:
-        x, y, z, w = matrix_to_quat(T[:3, :3])
-        return self.t["geometry_msgs/msg/Transform"](
-            translation=self.t["geometry_msgs/msg/Vector3"](
-                x=float(T[0, 3]), y=float(T[1, 3]), z=float(T[2, 3])
-            ),
-            rotation=self.t["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w),
-        )
-
-    def tf_message(self, edges: list[tuple[str, str, NDArray[np.float64]]], stamp_ns: int) -> Any:
-        _register(self.store, "tf2_msgs/msg/TFMessage", TF_MESSAGE_MSG)  # not in the Noetic store
-        return self.t["tf2_msgs/msg/TFMessage"](
-            transforms=[
-                self.t["geometry_msgs/msg/TransformStamped"](
-                    header=self.header(stamp_ns, parent),
-                    child_frame_id=child,
-                    transform=self.transform(T),
-                )
-                for parent, child, T in edges
-            ]
-        )
-
-    def string(self, text: str) -> Any:
-        return self.t["std_msgs/msg/String"](data=text)
-
-    def key_value(self, key: str, value: str) -> Any:
-        return self.t["diagnostic_msgs/msg/KeyValue"](key=key, value=value)
+def _five_coefficients(intr: Intrinsics) -> Intrinsics:
+    """The tools always write five distortion coefficients (zeros when there are none)."""
+    return intr if intr.distortion else replace(intr, distortion=(0.0,) * 5)
 
 
 class _Sink:
     """One open container: add topics once, write message objects (or raw bytes)."""
 
-    def __init__(self, writer: Writer1 | Writer2, store: Typestore, *, ros2: bool) -> None:
+    def __init__(self, writer: Writer1 | Writer2, m: MessageBuilder) -> None:
         self.writer = writer
-        self.store = store
-        self.ros2 = ros2
+        self.m = m
+        self.store = m.store
+        self.ros2 = m.ros2
         self.conns: dict[str, Any] = {}
 
     def conn(self, topic: str, msgtype: str, *, latched: bool = False) -> Any:
@@ -199,13 +114,7 @@ class _Sink:
     def write(
         self, topic: str, msgtype: str, t_ns: int, msg: Any, *, latched: bool = False
     ) -> None:
-        raw = self.serialize(msg, msgtype)
-        self.write_raw(topic, msgtype, t_ns, raw, latched=latched)
-
-    def serialize(self, msg: Any, msgtype: str) -> bytes:
-        if self.ros2:
-            return bytes(self.store.serialize_cdr(msg, msgtype))
-        return bytes(self.store.serialize_ros1(msg, msgtype))
+        self.write_raw(topic, msgtype, t_ns, self.m.serialize(msg, msgtype), latched=latched)
 
     def write_raw(
         self, topic: str, msgtype: str, t_ns: int, raw: bytes, *, latched: bool = False
@@ -225,6 +134,20 @@ def _pose_inv(T: NDArray[np.float64]) -> NDArray[np.float64]:
     return out
 
 
+def _camera_info(
+    m: MessageBuilder,
+    intr: Intrinsics,
+    *,
+    stamp_ns: int,
+    frame_id: str,
+    seq: int = 0,
+    k_only: bool = False,
+) -> Any:
+    return m.camera_info(
+        _five_coefficients(intr), stamp_ns=stamp_ns, frame_id=frame_id, seq=seq, k_only=k_only
+    )
+
+
 def _progress(frames: Iterable[DepthFrame], progress: bool, desc: str) -> Iterator[DepthFrame]:
     if not progress:
         yield from frames
@@ -238,7 +161,8 @@ def _progress(frames: Iterable[DepthFrame], progress: bool, desc: str) -> Iterat
 # ---------------------------------------------------------------- realsense-ros
 
 
-def _write_realsense_ros(sink: _Sink, m: _Msgs, frames: Iterator[DepthFrame], ns: str) -> int:
+def _write_realsense_ros(sink: _Sink, frames: Iterator[DepthFrame], ns: str) -> int:
+    m = sink.m
     first = next(frames, None)
     if first is None:
         raise OutputError("no frames to write")
@@ -252,14 +176,15 @@ def _write_realsense_ros(sink: _Sink, m: _Msgs, frames: Iterator[DepthFrame], ns
             if m.ros2
             else "realsense2_camera/msg/Extrinsics"
         )
-        _register(m.store, ext_type, EXTRINSICS_ROS2_MSG if m.ros2 else EXTRINSICS_ROS1_MSG)
-        fields = {"rotation": T[:3, :3].T.ravel().copy(), "translation": T[:3, 3].copy()}
+        register_msgdef(m.store, ext_type, EXTRINSICS_ROS2_MSG if m.ros2 else EXTRINSICS_ROS1_MSG)
+        rotation, translation = rs_extrinsics_of(T)
+        fields = {"rotation": rotation, "translation": translation}
         if not m.ros2:
-            fields["header"] = m.header(first.stamp_ns, depth_frame)
-        ext = m.t[ext_type](**fields)
+            fields["header"] = m.header(stamp_ns=first.stamp_ns, frame_id=depth_frame)
+        ext = m.types[ext_type](**fields)
         sink.write(f"{ns}/extrinsics/depth_to_color", ext_type, t0, ext, latched=True)
         # tf: the pose of the colour optical frame in the depth optical frame
-        tf = m.tf_message([(depth_frame, color_frame, _pose_inv(T))], first.stamp_ns)
+        tf = m.tf_message([(depth_frame, color_frame, _pose_inv(T))], stamp_ns=first.stamp_ns)
         sink.write("/tf_static", "tf2_msgs/msg/TFMessage", t0, tf, latched=True)
     n = 0
     for f in chain([first], frames):
@@ -270,13 +195,13 @@ def _write_realsense_ros(sink: _Sink, m: _Msgs, frames: Iterator[DepthFrame], ns
             f"{ns}/depth/image_rect_raw",
             "sensor_msgs/msg/Image",
             t,
-            m.image(depth, "16UC1", stamp, fid, seq),
+            m.image(depth, encoding="16UC1", stamp_ns=stamp, frame_id=fid, seq=seq),
         )
         sink.write(
             f"{ns}/depth/camera_info",
             "sensor_msgs/msg/CameraInfo",
             t,
-            m.camera_info(f.intrinsics, stamp, fid, seq=seq),
+            _camera_info(m, f.intrinsics, stamp_ns=stamp, frame_id=fid, seq=seq),
         )
         if f.color is not None and f.color_intrinsics is not None:
             cfid = f.color_frame_id or color_frame
@@ -284,35 +209,31 @@ def _write_realsense_ros(sink: _Sink, m: _Msgs, frames: Iterator[DepthFrame], ns
                 f"{ns}/color/image_raw",
                 "sensor_msgs/msg/Image",
                 t,
-                m.image(f.color, "rgb8", stamp, cfid, seq),
+                m.image(f.color, encoding="rgb8", stamp_ns=stamp, frame_id=cfid, seq=seq),
             )
             sink.write(
                 f"{ns}/color/camera_info",
                 "sensor_msgs/msg/CameraInfo",
                 t,
-                m.camera_info(f.color_intrinsics, stamp, cfid, seq=seq),
+                _camera_info(m, f.color_intrinsics, stamp_ns=stamp, frame_id=cfid, seq=seq),
             )
-        _write_gt(sink, m, f, ns, fid)
+        _write_gt(sink, f, ns, fid)
         n += 1
     return n
 
 
-def _write_gt(sink: _Sink, m: _Msgs, f: DepthFrame, ns: str, frame_id: str) -> None:
+def _write_gt(sink: _Sink, f: DepthFrame, ns: str, frame_id: str) -> None:
     if f.ground_truth is None:
         return
     gt = f.ground_truth
-    sink.write(
-        ns + GT_OBJECT_SUFFIX,
-        "sensor_msgs/msg/Image",
-        f.log_time_ns,
-        m.image(gt.object_ids.astype(np.uint16), "mono16", f.stamp_ns, frame_id, f.index),
-    )
-    sink.write(
-        ns + GT_AFFORDANCE_SUFFIX,
-        "sensor_msgs/msg/Image",
-        f.log_time_ns,
-        m.image(gt.affordance_ids.astype(np.uint8), "mono8", f.stamp_ns, frame_id, f.index),
-    )
+    for suffix, ids, encoding in (
+        (GT_OBJECT_SUFFIX, gt.object_ids.astype(np.uint16), "mono16"),
+        (GT_AFFORDANCE_SUFFIX, gt.affordance_ids.astype(np.uint8), "mono8"),
+    ):
+        img = sink.m.image(
+            ids, encoding=encoding, stamp_ns=f.stamp_ns, frame_id=frame_id, seq=f.index
+        )
+        sink.write(ns + suffix, "sensor_msgs/msg/Image", f.log_time_ns, img)
 
 
 # ---------------------------------------------------------------- RealSense SDK
@@ -327,200 +248,137 @@ _DEVICE_INFO = {
 }
 
 
+_DEPTH_UNITS_TEXT = "Number of meters represented by a single depth unit"
+
+
 def _sdk_units(f: DepthFrame) -> float:
     return float(f.depth_scale) if f.depth_scale and f.depth_scale > 0 else 0.001
 
 
-def _write_sdk_bag(sink: _Sink, m: _Msgs, frames: Iterator[DepthFrame], *, trailing: bool) -> int:
+# (sensor, its name, stream, StreamInfo encoding) of the two streams the SDK writers record
+_SDK_DEPTH_STREAM = ("/device_0/sensor_0", "Stereo Module", SDK_DEPTH, "mono16")
+_SDK_COLOR_STREAM = ("/device_0/sensor_1", "RGB Camera", SDK_COLOR, "rgb8")
+
+
+def _write_sdk_bag_stream(sink: _Sink, which: tuple[str, str, str, str], intr: Intrinsics) -> None:
+    """The static topics of one SDK v3 sensor and stream: names, StreamInfo, K-only CameraInfo."""
+    sensor, sensor_name, stream, encoding = which
+    m = sink.m
+    sink.write(
+        f"{sensor}/info", "diagnostic_msgs/msg/KeyValue", 0, m.key_value("Name", sensor_name)
+    )
+    info = m.types["realsense_msgs/msg/StreamInfo"](fps=30, encoding=encoding, is_recommended=True)
+    sink.write(f"{stream}/info", "realsense_msgs/msg/StreamInfo", 0, info)
+    camera_info = _camera_info(m, sdk_intrinsics(intr), stamp_ns=0, frame_id="", k_only=True)
+    sink.write(f"{stream}/info/camera_info", "sensor_msgs/msg/CameraInfo", 0, camera_info)
+
+
+def _write_sdk_bag_image(
+    sink: _Sink, topic: str, image: Any, t_ns: int, *, trailing: float | None
+) -> None:
+    raw = sink.m.serialize(image, "sensor_msgs/msg/Image")
+    if trailing is not None:  # SDK >= 2.49: float32 depth_units after Image.data, same definition
+        raw += struct.pack("<f", trailing)
+    sink.write_raw(topic, "sensor_msgs/msg/Image", t_ns, raw)
+
+
+def _write_sdk_bag(sink: _Sink, frames: Iterator[DepthFrame], *, trailing: bool) -> int:
     first = next(frames, None)
     if first is None:
         raise OutputError("no frames to write")
-    _register(m.store, "realsense_msgs/msg/StreamInfo", STREAM_INFO_MSG)
-    t0 = 0
-    units = _sdk_units(first)
+    m = sink.m
+    register_msgdef(m.store, "realsense_msgs/msg/StreamInfo", STREAM_INFO_MSG)
     info = dict(_DEVICE_INFO, **({} if trailing else {"Library Version": "2.48.0"}))
-    sink.write(
-        "/file_version",
-        "std_msgs/msg/UInt32",
-        t0,
-        m.t["std_msgs/msg/UInt32"](data=SDK_FILE_VERSION),
-    )
+    version = m.types["std_msgs/msg/UInt32"](data=SDK_FILE_VERSION)
+    sink.write("/file_version", "std_msgs/msg/UInt32", 0, version)
     for key, value in info.items():
-        sink.write("/device_0/info", "diagnostic_msgs/msg/KeyValue", t0, m.key_value(key, value))
-    sink.write(
-        "/device_0/sensor_0/info",
-        "diagnostic_msgs/msg/KeyValue",
-        t0,
-        m.key_value("Name", "Stereo Module"),
-    )
-    sink.write(
-        f"{SDK_DEPTH}/info",
-        "realsense_msgs/msg/StreamInfo",
-        t0,
-        m.t["realsense_msgs/msg/StreamInfo"](fps=30, encoding="mono16", is_recommended=True),
-    )
-    sink.write(
-        f"{SDK_DEPTH}/info/camera_info",
-        "sensor_msgs/msg/CameraInfo",
-        t0,
-        m.camera_info(_sdk_model(first.intrinsics), 0, "", k_only=True),
-    )
+        sink.write("/device_0/info", "diagnostic_msgs/msg/KeyValue", 0, m.key_value(key, value))
+    _write_sdk_bag_stream(sink, _SDK_DEPTH_STREAM, first.intrinsics)
     option = "/device_0/sensor_0/option/Depth Units"
-    sink.write(
-        f"{option}/value", "std_msgs/msg/Float32", t0, m.t["std_msgs/msg/Float32"](data=units)
-    )
-    sink.write(
-        f"{option}/description",
-        "std_msgs/msg/String",
-        t0,
-        m.string("Number of meters represented by a single depth unit"),
-    )
-    sink.write(f"{SDK_DEPTH}/tf/0", "geometry_msgs/msg/Transform", t0, m.transform(np.eye(4)))
-    color_intr = first.color_intrinsics
-    color = first.color is not None and color_intr is not None
-    if color and color_intr is not None:
-        sink.write(
-            "/device_0/sensor_1/info",
-            "diagnostic_msgs/msg/KeyValue",
-            t0,
-            m.key_value("Name", "RGB Camera"),
-        )
-        sink.write(
-            f"{SDK_COLOR}/info",
-            "realsense_msgs/msg/StreamInfo",
-            t0,
-            m.t["realsense_msgs/msg/StreamInfo"](fps=30, encoding="rgb8", is_recommended=True),
-        )
-        sink.write(
-            f"{SDK_COLOR}/info/camera_info",
-            "sensor_msgs/msg/CameraInfo",
-            t0,
-            m.camera_info(_sdk_model(color_intr), 0, "", k_only=True),
-        )
+    units = m.types["std_msgs/msg/Float32"](data=_sdk_units(first))
+    sink.write(f"{option}/value", "std_msgs/msg/Float32", 0, units)
+    sink.write(f"{option}/description", "std_msgs/msg/String", 0, m.string(_DEPTH_UNITS_TEXT))
+    sink.write(f"{SDK_DEPTH}/tf/0", "geometry_msgs/msg/Transform", 0, m.transform(np.eye(4)))
+    color = first.color is not None and first.color_intrinsics is not None
+    if first.color is not None and first.color_intrinsics is not None:
+        _write_sdk_bag_stream(sink, _SDK_COLOR_STREAM, first.color_intrinsics)
         T = first.T_color_depth if first.T_color_depth is not None else np.eye(4)
         # librealsense stores the extrinsics reference (depth) -> stream (colour)
-        sink.write(
-            f"{SDK_COLOR}/tf/0", "geometry_msgs/msg/Transform", t0, m.transform(np.asarray(T))
-        )
+        sink.write(f"{SDK_COLOR}/tf/0", "geometry_msgs/msg/Transform", 0, m.transform(T))
     n = 0
     for f in chain([first], frames):
-        t = f.log_time_ns
-        scale = _sdk_units(f)
-        depth = m.image(_depth_raw(f.depth_m, scale), "mono16", f.stamp_ns, "0", f.index)
-        raw = sink.serialize(depth, "sensor_msgs/msg/Image")
-        if trailing:  # SDK >= 2.49: float32 depth_units after Image.data, definition unchanged
-            raw += struct.pack("<f", scale)
-        sink.write_raw(f"{SDK_DEPTH}/image/data", "sensor_msgs/msg/Image", t, raw)
+        t, scale = f.log_time_ns, _sdk_units(f)
+        depth = m.image(
+            _depth_raw(f.depth_m, scale),
+            encoding="mono16",
+            stamp_ns=f.stamp_ns,
+            frame_id="0",
+            seq=f.index,
+        )
+        _write_sdk_bag_image(
+            sink, f"{SDK_DEPTH}/image/data", depth, t, trailing=scale if trailing else None
+        )
         for key, value in (
             ("Frame Counter", str(f.index)),
             ("Time Of Arrival", str(f.stamp_ns // 1_000_000)),
         ):
-            sink.write(
-                f"{SDK_DEPTH}/image/metadata",
-                "diagnostic_msgs/msg/KeyValue",
-                t,
-                m.key_value(key, value),
-            )
+            kv = m.key_value(key, value)
+            sink.write(f"{SDK_DEPTH}/image/metadata", "diagnostic_msgs/msg/KeyValue", t, kv)
         if color and f.color is not None:
-            cimg = m.image(f.color, "rgb8", f.stamp_ns, "0", f.index)
-            craw = sink.serialize(cimg, "sensor_msgs/msg/Image")
-            if trailing:
-                craw += struct.pack("<f", 0.0)
-            sink.write_raw(f"{SDK_COLOR}/image/data", "sensor_msgs/msg/Image", t, craw)
-        _write_gt(sink, m, f, SDK_DEPTH, "0")
+            cimg = m.image(f.color, encoding="rgb8", stamp_ns=f.stamp_ns, frame_id="0", seq=f.index)
+            _write_sdk_bag_image(
+                sink, f"{SDK_COLOR}/image/data", cimg, t, trailing=0.0 if trailing else None
+            )
+        _write_gt(sink, f, SDK_DEPTH, "0")
         n += 1
     return n
 
 
-def _sdk_model(intr: Intrinsics) -> Intrinsics:
-    if intr.distortion_model in ("plumb_bob", "") and not any(intr.distortion):
-        # what the SDK calls an undistorted (rectified) stream
-        return Intrinsics(
-            intr.width, intr.height, intr.fx, intr.fy, intr.cx, intr.cy, "Brown Conrady", (0.0,) * 5
-        )
-    return intr
-
-
-def _sdk_camera_info_string(intr: Intrinsics) -> str:
-    coeffs = ",".join(repr(float(c)) for c in (intr.distortion or (0.0,) * 5))
-    model = "Brown Conrady" if intr.distortion_model in ("plumb_bob", "") else intr.distortion_model
-    return (
-        f"width={intr.width};height={intr.height};fx={intr.fx!r};ppx={intr.cx!r};"
-        f"fy={intr.fy!r};ppy={intr.cy!r};model={model};coeffs={coeffs}"
-    )
-
-
-def _sdk_extrinsics_string(T: NDArray[np.float64]) -> str:
-    rot = ",".join(f"{v:.6f}" for v in np.asarray(T)[:3, :3].T.ravel())  # column-major
-    trans = ",".join(f"{v:.6f}" for v in np.asarray(T)[:3, 3])
-    return f"rotation={rot};translation={trans}"
-
-
-def _write_sdk_db3(sink: _Sink, m: _Msgs, frames: Iterator[DepthFrame]) -> int:
+def _write_sdk_db3(sink: _Sink, frames: Iterator[DepthFrame]) -> int:
     first = next(frames, None)
     if first is None:
         raise OutputError("no frames to write")
-    t0 = 0
-    units = _sdk_units(first)
-    S = "std_msgs/msg/String"
-    sink.write(
-        "/file_version",
-        "std_msgs/msg/UInt32",
-        t0,
-        m.t["std_msgs/msg/UInt32"](data=SDK_FILE_VERSION),
-    )
+    m, S = sink.m, "std_msgs/msg/String"
+    version = m.types["std_msgs/msg/UInt32"](data=SDK_FILE_VERSION)
+    sink.write("/file_version", "std_msgs/msg/UInt32", 0, version)
     info = dict(_DEVICE_INFO, **{"Library Version": "2.58.0"})
-    sink.write("/device_0/info", S, t0, m.string(";".join(f"{k}={v}" for k, v in info.items())))
-    sink.write("/device_0/sensor_0/info", S, t0, m.string("Name=Stereo Module"))
-    sink.write(f"{SDK_DEPTH}/info", S, t0, m.string("encoding=Z16;fps=30"))
-    sink.write(
-        f"{SDK_DEPTH}/info/camera_info", S, t0, m.string(_sdk_camera_info_string(first.intrinsics))
-    )
+    sink.write("/device_0/info", S, 0, m.string(";".join(f"{k}={v}" for k, v in info.items())))
+    sink.write("/device_0/sensor_0/info", S, 0, m.string("Name=Stereo Module"))
+    sink.write(f"{SDK_DEPTH}/info", S, 0, m.string("encoding=Z16;fps=30"))
+    depth_info = m.string(sdk_intrinsics_string(first.intrinsics))
+    sink.write(f"{SDK_DEPTH}/info/camera_info", S, 0, depth_info)
     option = "/device_0/sensor_0/option/Depth_Units"
-    sink.write(f"{option}/value", S, t0, m.string(f"{units:.6f}"))
-    sink.write(
-        f"{option}/description",
-        S,
-        t0,
-        m.string("Number of meters represented by a single depth unit"),
-    )
-    sink.write(f"{SDK_DEPTH}/tf/0", S, t0, m.string(_sdk_extrinsics_string(np.eye(4))))
+    sink.write(f"{option}/value", S, 0, m.string(f"{_sdk_units(first):.6f}"))
+    sink.write(f"{option}/description", S, 0, m.string(_DEPTH_UNITS_TEXT))
+    sink.write(f"{SDK_DEPTH}/tf/0", S, 0, m.string(sdk_extrinsics_string(np.eye(4))))
     edges = [("ref_0", "Depth_0", np.eye(4))]
     color = first.color is not None and first.color_intrinsics is not None
-    if color:
-        assert first.color_intrinsics is not None
-        sink.write("/device_0/sensor_1/info", S, t0, m.string("Name=RGB Camera"))
-        sink.write(f"{SDK_COLOR}/info", S, t0, m.string("encoding=RGB8;fps=30"))
-        sink.write(
-            f"{SDK_COLOR}/info/camera_info",
-            S,
-            t0,
-            m.string(_sdk_camera_info_string(first.color_intrinsics)),
-        )
+    if first.color is not None and first.color_intrinsics is not None:
+        sink.write("/device_0/sensor_1/info", S, 0, m.string("Name=RGB Camera"))
+        sink.write(f"{SDK_COLOR}/info", S, 0, m.string("encoding=RGB8;fps=30"))
+        color_info = m.string(sdk_intrinsics_string(first.color_intrinsics))
+        sink.write(f"{SDK_COLOR}/info/camera_info", S, 0, color_info)
         T = np.asarray(first.T_color_depth if first.T_color_depth is not None else np.eye(4))
-        sink.write(f"{SDK_COLOR}/tf/0", S, t0, m.string(_sdk_extrinsics_string(T)))
+        sink.write(f"{SDK_COLOR}/tf/0", S, 0, m.string(sdk_extrinsics_string(T)))
         edges.append(("ref_0", "Color_0", _pose_inv(T)))
-    sink.write("/tf_static", "tf2_msgs/msg/TFMessage", t0, m.tf_message(edges, 0), latched=True)
+    tf = m.tf_message(edges, stamp_ns=0)
+    sink.write("/tf_static", "tf2_msgs/msg/TFMessage", 0, tf, latched=True)
     n = 0
     for f in chain([first], frames):
-        t = f.log_time_ns
-        scale = _sdk_units(f)
-        sink.write(
-            f"{SDK_DEPTH}/image/data",
-            "sensor_msgs/msg/Image",
-            t,
-            m.image(_depth_raw(f.depth_m, scale), "mono16", f.stamp_ns, "Depth_0"),
+        t, scale = f.log_time_ns, _sdk_units(f)
+        depth = m.image(
+            _depth_raw(f.depth_m, scale), encoding="mono16", stamp_ns=f.stamp_ns, frame_id="Depth_0"
         )
-        meta = f"Frame Counter={f.index};Time Of Arrival={f.stamp_ns // 1_000_000};Depth Units={scale:.6f};"
+        sink.write(f"{SDK_DEPTH}/image/data", "sensor_msgs/msg/Image", t, depth)
+        meta = (
+            f"Frame Counter={f.index};Time Of Arrival={f.stamp_ns // 1_000_000};"
+            f"Depth Units={scale:.6f};"
+        )
         sink.write(f"{SDK_DEPTH}/image/metadata", S, t, m.string(meta))
         if color and f.color is not None:
-            sink.write(
-                f"{SDK_COLOR}/image/data",
-                "sensor_msgs/msg/Image",
-                t,
-                m.image(f.color, "rgb8", f.stamp_ns, "Color_0"),
-            )
-        _write_gt(sink, m, f, SDK_DEPTH, "Depth_0")
+            cimg = m.image(f.color, encoding="rgb8", stamp_ns=f.stamp_ns, frame_id="Color_0")
+            sink.write(f"{SDK_COLOR}/image/data", "sensor_msgs/msg/Image", t, cimg)
+        _write_gt(sink, f, SDK_DEPTH, "Depth_0")
         n += 1
     return n
 
@@ -573,26 +431,22 @@ def write_recording(
     it = iter(_progress(frames, progress, f"writing {path.name}"))
     with atomic_output(path, force=force) as tmp:
         if suffix == ".bag":
-            store = ros1_store()
-            m = _Msgs(store, ros2=False)
             with Writer1(tmp) as w1:
-                sink = _Sink(w1, store, ros2=False)
+                sink = _Sink(w1, MessageBuilder(ros1_store(), ros2=False))
                 if layout is Layout.REALSENSE_ROS1:
-                    return_n = _write_realsense_ros(sink, m, it, ROS1_NS)
+                    return_n = _write_realsense_ros(sink, it, ROS1_NS)
                 else:
-                    return_n = _write_sdk_bag(sink, m, it, trailing=layout is Layout.SDK_BAG_249)
+                    return_n = _write_sdk_bag(sink, it, trailing=layout is Layout.SDK_BAG_249)
             return return_n
-        store = ros2_store()
-        m = _Msgs(store, ros2=True)
         plugin = StoragePlugin.MCAP if suffix == ".mcap" else StoragePlugin.SQLITE3
         folder = tmp if suffix == "" else tmp.with_name(tmp.name + ".rosbag2")
         try:
             with Writer2(folder, version=8, storage_plugin=plugin) as w2:
-                sink = _Sink(w2, store, ros2=True)
+                sink = _Sink(w2, MessageBuilder(ros2_store(), ros2=True))
                 if layout is Layout.REALSENSE_ROS2:
-                    return_n = _write_realsense_ros(sink, m, it, ROS2_NS)
+                    return_n = _write_realsense_ros(sink, it, ROS2_NS)
                 else:
-                    return_n = _write_sdk_db3(sink, m, it)
+                    return_n = _write_sdk_db3(sink, it)
             if suffix:
                 storage = next(folder.glob(f"*{suffix}"))
                 storage.rename(tmp)

@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 from afford_logs.errors import OutputError, RecordingError
 from afford_logs.io import mcap_in
 from afford_logs.io.afford_msgs import (
+    FRAME_MSGTYPE,
     FRAME_TOPIC,
     POINTS_TOPIC,
     FrameSummary,
@@ -33,20 +34,23 @@ from afford_logs.io.afford_msgs import (
     label_field_names,
     points_fields,
 )
+from afford_logs.io.images import image_arrays
+from afford_logs.io.pointcloud2 import POINTCLOUD2, cloud_array_from_msg, cloud_xyz, unpack_rgb
+from afford_logs.io.ros_msgs import (
+    CAMERA_INFO,
+    IMAGE,
+    TF_MESSAGE,
+    intrinsics_from_camera_info,
+    lookup_transform,
+    tf_edges,
+)
 from afford_logs.types import Intrinsics
 from afford_logs.viz import live
 from afford_logs.viz.log import GREY
 
 AFFORD_POINTS = POINTS_TOPIC
 AFFORD_FRAME = FRAME_TOPIC
-_DECODE = (
-    mcap_in.POINTCLOUD2,
-    mcap_in.IMAGE,
-    mcap_in.CAMERA_INFO,
-    mcap_in.TF_MESSAGE,
-    mcap_in.AFFORDANCE_FRAME,
-    "std_msgs/msg/Float32",
-)
+_DECODE = (POINTCLOUD2, IMAGE, CAMERA_INFO, TF_MESSAGE, FRAME_MSGTYPE, "std_msgs/msg/Float32")
 
 
 @dataclass
@@ -77,14 +81,13 @@ def _group_frames(
     current: _Group | None = None
     pending: list[mcap_in.McapMessage] = []
     for m in messages:
-        if m.msgtype == mcap_in.CAMERA_INFO and m.msg is not None:
-            scene.camera_infos[m.topic] = (
-                m.msg.header.frame_id.lstrip("/"),
-                mcap_in.camera_info_intrinsics(m.msg),
-            )
+        if m.msgtype == CAMERA_INFO and m.msg is not None:
+            intr = intrinsics_from_camera_info(m.msg)
+            if intr is not None:  # a CameraInfo without a focal length places no camera
+                scene.camera_infos[m.topic] = (m.msg.header.frame_id.lstrip("/"), intr)
             continue
-        if m.msgtype == mcap_in.TF_MESSAGE and m.msg is not None:
-            for parent, child, T in mcap_in.tf_edges(m.msg):
+        if m.msgtype == TF_MESSAGE and m.msg is not None:
+            for parent, child, T in tf_edges(m.msg):
                 scene.tf[(parent, child)] = T
             continue
         if m.msgtype == "std_msgs/msg/Float32" and "Depth" in m.topic and "Unit" in m.topic:
@@ -114,33 +117,6 @@ def _group_frames(
         yield current
 
 
-def _lookup(
-    tf: dict[tuple[str, str], NDArray[np.float64]], src: str, dst: str
-) -> NDArray[np.float64] | None:
-    """Return T_src_dst (maps points of frame ``dst`` into ``src``) through the tf graph, or None."""
-    if src == dst:
-        return np.eye(4)
-    edges: dict[str, list[tuple[str, NDArray[np.float64]]]] = {}
-    for (parent, child), T in tf.items():
-        edges.setdefault(parent, []).append((child, T))
-        edges.setdefault(child, []).append((parent, np.asarray(np.linalg.inv(T), np.float64)))
-    seen = {src}
-    frontier: list[tuple[str, NDArray[np.float64]]] = [(src, np.eye(4))]
-    while frontier:
-        nxt: list[tuple[str, NDArray[np.float64]]] = []
-        for frame, T_src_frame in frontier:
-            for other, T_frame_other in edges.get(frame, []):
-                if other in seen:
-                    continue
-                T_src_other = T_src_frame @ T_frame_other
-                if other == dst:
-                    return T_src_other
-                seen.add(other)
-                nxt.append((other, T_src_other))
-        frontier = nxt
-    return None
-
-
 def _camera_info_for(
     scene: _Scene, image_topic: str, frame_id: str
 ) -> tuple[str, Intrinsics] | None:
@@ -163,7 +139,7 @@ def _camera_info_for(
 
 def _pick_primary(channels: Sequence[mcap_in.ChannelInfo], src: Path) -> tuple[str, bool]:
     """Return the topic whose messages are the frames, and whether the file is an infer output."""
-    clouds = [c for c in channels if c.msgtype == mcap_in.POINTCLOUD2 and c.count > 0]
+    clouds = [c for c in channels if c.msgtype == POINTCLOUD2 and c.count > 0]
     if any(c.topic == AFFORD_POINTS for c in clouds):
         return AFFORD_POINTS, True
     if not clouds:
@@ -253,9 +229,7 @@ def view_recording(
     primary, is_infer = _pick_primary(channels, src)
     labels, label_fields = _labels(src, channels, is_infer=is_infer)
     raw_clouds = [
-        c.topic
-        for c in channels
-        if c.msgtype == mcap_in.POINTCLOUD2 and c.topic != primary and c.count > 0
+        c.topic for c in channels if c.msgtype == POINTCLOUD2 and c.topic != primary and c.count > 0
     ]
     n_total = next(c.count for c in channels if c.topic == primary)
     n_frames = min(n_total, max_frames) if max_frames is not None else n_total
@@ -451,7 +425,7 @@ def _log_group(
 ) -> None:
     """Log one frame: images and cameras, the raw cloud, and for infer outputs the predictions."""
     prim = group.primary
-    cloud = mcap_in.pointcloud2_array(prim.msg, topic=prim.topic)
+    cloud = cloud_array_from_msg(prim.msg, topic=prim.topic)
     world = prim.msg.header.frame_id.lstrip("/")
     kwargs: dict[str, Any] = {}
 
@@ -477,12 +451,12 @@ def _log_group(
     else:
         raw = prim
     if raw is not None:
-        rc = mcap_in.pointcloud2_array(raw.msg, topic=raw.topic)
-        pts = mcap_in.cloud_xyz(rc, topic=raw.topic)
+        rc = cloud_array_from_msg(raw.msg, topic=raw.topic)
+        pts = cloud_xyz(rc, topic=raw.topic)
         keep = np.isfinite(pts).all(axis=1)
         kwargs["points_cam"] = pts[keep]
         if "rgb" in (rc.dtype.names or ()):
-            rgb = mcap_in.unpack_rgb(rc["rgb"])[keep]
+            rgb = unpack_rgb(rc["rgb"])[keep]
             rgb[~rgb.any(axis=1)] = GREY  # packed 0: no colour known (outside the colour view)
             kwargs["points_rgb"] = rgb
 
@@ -493,10 +467,10 @@ def _log_group(
 def _log_images(logger: Any, group: _Group, *, scene: _Scene, world: str) -> None:
     """Log the frame's depth and colour images with their cameras (poses from tf)."""
     for topic, m in sorted(group.others.items()):
-        if m.msgtype != mcap_in.IMAGE or "afford_gt" in topic:
+        if m.msgtype != IMAGE or "afford_gt" in topic:
             continue
         scale = scene.depth_scales.get(topic, scene.depth_scale)
-        decoded = mcap_in.image_arrays(m.msg, topic=topic, depth_scale=scale)
+        decoded = image_arrays(m.msg, topic=topic, depth_scale=scale)
         if decoded is None:
             continue
         kind, arr = decoded
@@ -512,7 +486,8 @@ def _log_images(logger: Any, group: _Group, *, scene: _Scene, world: str) -> Non
         info = _camera_info_for(scene, topic, image_frame)
         # SDK bags put a number in the image header's frame_id; CameraInfo names the frame
         frame_id = info[0] if info is not None and info[0] else image_frame
-        T_world_cam = _lookup(scene.tf, world, frame_id)
+        edges = [(parent, child, T) for (parent, child), T in scene.tf.items()]
+        T_world_cam = lookup_transform(edges, target=world, source=frame_id)
         if kind == "depth":
             if info is None:
                 continue

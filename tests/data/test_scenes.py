@@ -14,14 +14,14 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
+from afford_logs.convert import convert_recording
 from afford_logs.data import scenes
 from afford_logs.data.scenes import SceneConfig, build_scene, render_frames, synth_recording
 from afford_logs.errors import AffordLogsError, OutputError
 from afford_logs.geometry.deproject import deproject, project
 from afford_logs.io.bags import open_recording
-from afford_logs.io.mcap_out import decode_pointcloud2
+from afford_logs.io.pointcloud2 import decode_pointcloud2
 from afford_logs.labels import NONE_ID, NUM_CLASSES
-from afford_logs.pipeline import convert_recording
 
 SMALL = {"width": 160, "height": 120}
 

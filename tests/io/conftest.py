@@ -26,6 +26,15 @@ T_COLOR_DEPTH[:3, :3] = (
 )
 
 
+def pose(yaw_deg: float, t: tuple[float, float, float]) -> np.ndarray:
+    """A 4x4 pose: a rotation of ``yaw_deg`` about z, then the translation ``t``."""
+    a = np.deg2rad(yaw_deg)
+    T = np.eye(4)
+    T[:2, :2] = [[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]]
+    T[:3, 3] = t
+    return T
+
+
 def intrinsics(w: int, h: int) -> Intrinsics:
     f = 390.0 * w / 640
     return Intrinsics(w, h, f, f * 1.001, (w - 1) / 2 + 1.3, (h - 1) / 2 - 0.7)
@@ -96,7 +105,7 @@ def make_frames(
 
 @pytest.fixture
 def scene() -> SimpleNamespace:
-    """The synthetic scene: ``make_frames(...)``, its plane, box and extrinsics."""
+    """The synthetic scene: ``make_frames(...)``, its plane, box and extrinsics; ``pose``."""
     return SimpleNamespace(
         make_frames=make_frames,
         plane_n=PLANE_N,
@@ -105,4 +114,5 @@ def scene() -> SimpleNamespace:
         T_color_depth=T_COLOR_DEPTH,
         intrinsics=intrinsics,
         scene_depth=scene_depth,
+        pose=pose,
     )

@@ -14,11 +14,11 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 from afford_logs.cli.main import main
+from afford_logs.convert import convert_recording
 from afford_logs.errors import LayoutError
 from afford_logs.io.bags import open_recording
-from afford_logs.io.mcap_out import decode_pointcloud2
+from afford_logs.io.pointcloud2 import decode_pointcloud2
 from afford_logs.io.writers import write_recording
-from afford_logs.pipeline import convert_recording
 
 LAYOUTS = [
     ("realsense-ros1", "rec.bag", "/camera/depth/points"),

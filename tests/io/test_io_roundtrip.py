@@ -7,6 +7,7 @@ import struct
 import click
 import numpy as np
 import pytest
+from click.testing import CliRunner
 from rosbags.rosbag1 import Reader as Reader1
 from rosbags.rosbag2 import Reader as Reader2
 from rosbags.typesys import Stores, get_typestore
@@ -150,7 +151,7 @@ def test_layout_override_and_depth_topic(tmp_path, scene):
         open_recording(path, layout="sdk-bag-2")
 
 
-def test_one_layout_list_behind_every_command() -> None:
+def test_one_layout_list_behind_every_command(tmp_path, scene) -> None:
     """Every --layout choice and writer comes from the Layout enum, afford-mcap read-only."""
     from afford_logs.cli.main import main
 
@@ -167,13 +168,18 @@ def test_one_layout_list_behind_every_command() -> None:
     assert Layout.parse("sdk-db3") is Layout.SDK_DB3
     assert [x for x in Layout if x.is_sdk] == [Layout.SDK_BAG, Layout.SDK_BAG_249, Layout.SDK_DB3]
     choices = {}
-    for path in (("convert",), ("info",), ("synth", "recording")):
+    for path in (("convert",), ("synth", "recording")):
         cmd, ctx = main, click.Context(main)
         for name in path:
             cmd = cmd.get_command(ctx, name)
         option = next(p for p in cmd.params if p.name == "layout")
         choices[path[-1]] = list(option.type.choices)
-    assert choices == {"convert": names, "info": names, "recording": names[:-1]}
+    assert choices == {"convert": names, "recording": names[:-1]}
+    # info takes any name and the library says which it knows
+    path = tmp_path / "rec.bag"
+    write_recording(path, layout=Layout.SDK_BAG, frames=scene.make_frames(1), progress=False)
+    result = CliRunner().invoke(main, ["info", str(path), "--layout", "sdk"])
+    assert result.exit_code != 0 and "choose one of realsense-ros1, realsense-ros2" in result.output
 
 
 def test_writer_rejects_bad_container(tmp_path, scene):

@@ -1,60 +1,32 @@
-"""A hand-made realsense-ros2 recording: 32FC1 depth, an aligned depth stream, bgr8 colour."""
+"""Hand-made realsense-ros recordings: 32FC1 depth, an aligned depth stream, bgr8 colour, tf."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 from mcap.reader import make_reader
+from rosbags.rosbag1 import Writer as Writer1
 from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Writer2
-from rosbags.typesys import Stores, get_typestore
 
+from afford_logs.convert import convert_recording
 from afford_logs.io.bags import open_recording
-from afford_logs.io.mcap_out import decode_pointcloud2
-from afford_logs.pipeline import convert_recording
+from afford_logs.io.pointcloud2 import decode_pointcloud2
+from afford_logs.io.ros import ros1_store, ros2_store
+from afford_logs.io.ros_msgs import MessageBuilder
+from afford_logs.types import Intrinsics
 
 NS = "/camera/camera"
 W, H = 12, 10
+IMAGE, CAMERA_INFO = "sensor_msgs/msg/Image", "sensor_msgs/msg/CameraInfo"
+
+
+def _intrinsics(f: float) -> Intrinsics:
+    return Intrinsics(W, H, f, f, 6.0, 5.0, distortion=(0.0,) * 5)
 
 
 def _write(path):
-    store = get_typestore(Stores.ROS2_HUMBLE)
-    t = store.types
-
-    def header(k, frame):
-        return t["std_msgs/msg/Header"](
-            stamp=t["builtin_interfaces/msg/Time"](sec=50, nanosec=k * 1000), frame_id=frame
-        )
-
-    def image(k, frame, arr, enc):
-        return t["sensor_msgs/msg/Image"](
-            header=header(k, frame),
-            height=H,
-            width=W,
-            encoding=enc,
-            is_bigendian=0,
-            step=arr.nbytes // H,
-            data=np.frombuffer(arr.tobytes(), np.uint8),
-        )
-
-    def info(k, frame, f):
-        roi = t["sensor_msgs/msg/RegionOfInterest"](
-            x_offset=0, y_offset=0, height=0, width=0, do_rectify=False
-        )
-        return t["sensor_msgs/msg/CameraInfo"](
-            header=header(k, frame),
-            height=H,
-            width=W,
-            distortion_model="plumb_bob",
-            d=np.zeros(5),
-            k=np.array([f, 0, 6, 0, f, 5, 0, 0, 1.0]),
-            r=np.eye(3).ravel(),
-            p=np.array([f, 0, 6, 0, 0, f, 5, 0, 0, 0, 1, 0.0]),
-            binning_x=0,
-            binning_y=0,
-            roi=roi,
-        )
-
+    m = MessageBuilder(ros2_store(), ros2=True)
     metres = np.full((H, W), 1.5, np.float32)
     metres[0, 0] = np.nan
     metres[0, 1] = 0.0
@@ -66,31 +38,32 @@ def _write(path):
 
         def put(topic, msgtype, k, msg):
             if topic not in conns:
-                conns[topic] = writer.add_connection(topic, msgtype, typestore=store)
-            writer.write(conns[topic], 1000 + k * 10**7, store.serialize_cdr(msg, msgtype))
+                conns[topic] = writer.add_connection(topic, msgtype, typestore=m.store)
+            writer.write(conns[topic], 1000 + k * 10**7, m.serialize(msg, msgtype))
 
         for k in range(2):
+            stamp = {"stamp_ns": 50 * 10**9 + k * 1000}
+            for stream, frame, arr, enc, f in (
+                ("depth", "d", metres, "32FC1", 8.0),
+                ("aligned_depth_to_color", "c", aligned, "16UC1", 12.0),
+            ):
+                image = m.image(arr, encoding=enc, frame_id=frame, **stamp)
+                put(
+                    f"{NS}/{stream}/image_{'rect_raw' if stream == 'depth' else 'raw'}",
+                    IMAGE,
+                    k,
+                    image,
+                )
+                info = m.camera_info(_intrinsics(f), frame_id=frame, **stamp)
+                put(f"{NS}/{stream}/camera_info", CAMERA_INFO, k, info)
             put(
-                f"{NS}/depth/image_rect_raw",
-                "sensor_msgs/msg/Image",
+                f"{NS}/color/image_raw",
+                IMAGE,
                 k,
-                image(k, "d", metres, "32FC1"),
+                m.image(bgr, encoding="bgr8", frame_id="c", **stamp),
             )
-            put(f"{NS}/depth/camera_info", "sensor_msgs/msg/CameraInfo", k, info(k, "d", 8.0))
-            put(
-                f"{NS}/aligned_depth_to_color/image_raw",
-                "sensor_msgs/msg/Image",
-                k,
-                image(k, "c", aligned, "16UC1"),
-            )
-            put(
-                f"{NS}/aligned_depth_to_color/camera_info",
-                "sensor_msgs/msg/CameraInfo",
-                k,
-                info(k, "c", 12.0),
-            )
-            put(f"{NS}/color/image_raw", "sensor_msgs/msg/Image", k, image(k, "c", bgr, "bgr8"))
-            put(f"{NS}/color/camera_info", "sensor_msgs/msg/CameraInfo", k, info(k, "c", 12.0))
+            info = m.camera_info(_intrinsics(12.0), frame_id="c", **stamp)
+            put(f"{NS}/color/camera_info", CAMERA_INFO, k, info)
 
 
 def test_two_depth_streams_32fc1_and_aligned(tmp_path):
@@ -126,117 +99,51 @@ def test_two_depth_streams_32fc1_and_aligned(tmp_path):
     assert ((rgb & 0xFF) == 200).all() and not (rgb >> 8 & 0xFFFF).any()
 
 
-def _pose(rot_z_deg: float, t: tuple[float, float, float]) -> np.ndarray:
-    a = np.deg2rad(rot_z_deg)
-    T = np.eye(4)
-    T[:2, :2] = [[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]]
-    T[:3, 3] = t
-    return T
-
-
-def test_extrinsics_from_a_tf_static_tree(tmp_path):
+def test_extrinsics_from_a_tf_static_tree(tmp_path, scene):
     """realsense-ros1 without extrinsics/depth_to_color: compose /tf_static like tf2 does."""
-    from rosbags.rosbag1 import Writer as Writer1
-    from rosbags.typesys import get_types_from_msg
-
-    from afford_logs.io.ros import matrix_to_quat
-
-    store = get_typestore(Stores.ROS1_NOETIC)
-    store.register(
-        get_types_from_msg("geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage")
-    )
-    t = store.types
+    m = MessageBuilder(ros1_store(), ros2=False)
     optical = np.array(
         [[0, 0, 1, 0], [-1, 0, 0, 0], [0, -1, 0, 0], [0, 0, 0, 1.0]]
     )  # x fwd -> z fwd
     edges = {
-        ("camera_link", "camera_depth_frame"): _pose(0, (0, 0, 0)),
+        ("camera_link", "camera_depth_frame"): scene.pose(0, (0, 0, 0)),
         ("camera_depth_frame", "camera_depth_optical_frame"): optical,
-        ("camera_link", "camera_color_frame"): _pose(1.5, (0.0, 0.015, 0.0003)),
+        ("camera_link", "camera_color_frame"): scene.pose(1.5, (0.0, 0.015, 0.0003)),
         ("camera_color_frame", "camera_color_optical_frame"): optical,
     }
-
-    def header(k, frame):
-        return t["std_msgs/msg/Header"](
-            seq=k, stamp=t["builtin_interfaces/msg/Time"](sec=1, nanosec=k), frame_id=frame
-        )
-
-    def tstamped(parent, child, T):
-        x, y, z, w = matrix_to_quat(T[:3, :3])
-        return t["geometry_msgs/msg/TransformStamped"](
-            header=header(0, parent),
-            child_frame_id=child,
-            transform=t["geometry_msgs/msg/Transform"](
-                translation=t["geometry_msgs/msg/Vector3"](x=T[0, 3], y=T[1, 3], z=T[2, 3]),
-                rotation=t["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w),
-            ),
-        )
-
-    def image(frame, arr, enc):
-        return t["sensor_msgs/msg/Image"](
-            header=header(0, frame),
-            height=H,
-            width=W,
-            encoding=enc,
-            is_bigendian=0,
-            step=arr.nbytes // H,
-            data=np.frombuffer(arr.tobytes(), np.uint8),
-        )
-
-    def info(frame):
-        roi = t["sensor_msgs/msg/RegionOfInterest"](
-            x_offset=0, y_offset=0, height=0, width=0, do_rectify=False
-        )
-        return t["sensor_msgs/msg/CameraInfo"](
-            header=header(0, frame),
-            height=H,
-            width=W,
-            distortion_model="plumb_bob",
-            D=np.zeros(5),
-            K=np.array([9.0, 0, 6, 0, 9, 5, 0, 0, 1]),
-            R=np.eye(3).ravel(),
-            P=np.zeros(12),
-            binning_x=0,
-            binning_y=0,
-            roi=roi,
-        )
-
+    tf = m.tf_message([(p, c, T) for (p, c), T in edges.items()], stamp_ns=10**9)
     path = tmp_path / "rs1.bag"
     with Writer1(path) as w:
 
         def put(topic, msgtype, msg):
-            conn = w.add_connection(topic, msgtype, typestore=store)
-            w.write(conn, 5, store.serialize_ros1(msg, msgtype))
+            conn = w.add_connection(topic, msgtype, typestore=m.store)
+            w.write(conn, 5, m.serialize(msg, msgtype))
 
-        tf = t["tf2_msgs/msg/TFMessage"](
-            transforms=[tstamped(p, c, T) for (p, c), T in edges.items()]
-        )
         put("/tf_static", "tf2_msgs/msg/TFMessage", tf)
-        put(
-            "/camera/depth/image_rect_raw",
-            "sensor_msgs/msg/Image",
-            image("camera_depth_optical_frame", np.full((H, W), 900, np.uint16), "16UC1"),
-        )
-        put(
-            "/camera/depth/camera_info",
-            "sensor_msgs/msg/CameraInfo",
-            info("camera_depth_optical_frame"),
-        )
-        put(
-            "/camera/color/image_raw",
-            "sensor_msgs/msg/Image",
-            image("camera_color_optical_frame", np.zeros((H, W, 3), np.uint8), "rgb8"),
-        )
-        put(
-            "/camera/color/camera_info",
-            "sensor_msgs/msg/CameraInfo",
-            info("camera_color_optical_frame"),
-        )
+        for stream, arr, enc in (
+            ("depth", np.full((H, W), 900, np.uint16), "16UC1"),
+            ("color", np.zeros((H, W, 3), np.uint8), "rgb8"),
+        ):
+            frame = f"camera_{stream}_optical_frame"
+            topic = "image_rect_raw" if stream == "depth" else "image_raw"
+            image = m.image(arr, encoding=enc, stamp_ns=10**9, frame_id=frame)
+            put(f"/camera/{stream}/{topic}", IMAGE, image)
+            # K only, P zero (as the SDK writes it): intrinsics still come from K
+            info = m.camera_info(_intrinsics(9.0), stamp_ns=10**9, frame_id=frame, k_only=True)
+            put(f"/camera/{stream}/camera_info", CAMERA_INFO, info)
     T_link_depth = edges[("camera_link", "camera_depth_frame")] @ optical
     T_link_color = edges[("camera_link", "camera_color_frame")] @ optical
     expected = np.linalg.inv(T_link_color) @ T_link_depth
     with open_recording(path) as rec:
         assert rec.layout == "realsense-ros1"
         frame = next(rec.depth_frames())
+        depth_frame, color_frame, T_depth_color = rec.color_edge()
     np.testing.assert_allclose(frame.T_color_depth, expected, atol=1e-9)
     assert frame.T_color_depth[0, 3] == pytest.approx(0.015, abs=1e-3)  # colour 15 mm to the left
+    assert frame.intrinsics.fx == 9.0
+    # the /tf_static edge convert writes: the colour camera's pose in the depth frame
+    assert (depth_frame, color_frame) == (
+        "camera_depth_optical_frame",
+        "camera_color_optical_frame",
+    )
+    np.testing.assert_allclose(T_depth_color, np.linalg.inv(expected), atol=1e-9)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
@@ -19,14 +20,9 @@ from afford_logs.io.afford_msgs import (
     label_field_names,
     summarize_labels,
 )
-from afford_logs.io.mcap_out import (
-    McapRos2Writer,
-    encode_camera_info,
-    encode_image,
-    encode_pointcloud2,
-    encode_tf_message,
-    metadata_json,
-)
+from afford_logs.io.mcap_out import McapRos2Writer
+from afford_logs.io.pointcloud2 import encode_pointcloud2
+from afford_logs.io.ros_msgs import encode_camera_info, encode_image, encode_tf_message
 from afford_logs.types import Intrinsics
 from afford_logs.viz import view_recording
 
@@ -109,7 +105,7 @@ def write_convert_like(path: Path, *, frames: int) -> Path:
         w.write_metadata(
             "afford-logs",
             {
-                "streams": metadata_json(
+                "streams": json.dumps(
                     [{"depth_topic": "/camera/depth/image_rect_raw", "depth_scale": 0.001}]
                 )
             },
@@ -401,11 +397,11 @@ def test_serve_binds_localhost_only(infer_mcap: Path) -> None:
 def test_view_output_of_the_real_convert_pipeline(
     tmp_path: Path, layout: str, points_only: bool
 ) -> None:
-    """A recording written by io.writers, converted by pipeline.convert_recording, then viewed."""
+    """A recording written by io.writers, converted by convert.convert_recording, then viewed."""
     from viz_rrd_helpers import blueprint_views, read_rrd
 
+    from afford_logs.convert import convert_recording
     from afford_logs.io.writers import write_recording
-    from afford_logs.pipeline import convert_recording
     from afford_logs.types import DepthFrame
 
     T_color_depth = np.linalg.inv(T_DEPTH_COLOR)
