@@ -47,6 +47,7 @@ from afford_logs.io.ros_msgs import (
 from afford_logs.types import Intrinsics
 from afford_logs.viz import live
 from afford_logs.viz.log import GREY
+from afford_logs.viz.rerun_binary import rerun_executable
 
 AFFORD_POINTS = POINTS_TOPIC
 AFFORD_FRAME = FRAME_TOPIC
@@ -161,42 +162,6 @@ def _first_frame(src: Path, channels: Sequence[mcap_in.ChannelInfo]) -> FrameSum
     return None
 
 
-def _labels(
-    src: Path, channels: Sequence[mcap_in.ChannelInfo], *, is_infer: bool
-) -> tuple[list[str], list[str]]:
-    """Return the query labels of an infer output and their PointCloud2 field names
-    (``["none"]`` for a convert output)."""
-    first = _first_frame(src, channels) if is_infer else None
-    if is_infer and (first is None or not first.labels):
-        raise RecordingError(
-            f"{src} has {AFFORD_POINTS} but no {AFFORD_FRAME} with labels; "
-            "was it written by afford-logs infer?"
-        )
-    labels = list(first.labels) if first is not None else ["none"]
-    label_fields = (
-        list(first.label_fields)
-        if first is not None and len(first.label_fields) == len(labels)
-        else label_field_names(labels)
-    )
-    return labels, label_fields
-
-
-def _rerun_cli() -> list[str]:
-    """The rerun executable of this environment (the binary, not the ``python -m`` wrapper,
-    so that stopping it stops the server)."""
-    import shutil
-
-    import rerun_cli
-
-    binary = Path(rerun_cli.__file__).parent / ("rerun.exe" if os.name == "nt" else "rerun")
-    if binary.is_file():
-        return [str(binary)]
-    found = shutil.which("rerun")
-    if found is None:
-        raise OutputError("the rerun executable was not found; reinstall rerun-sdk")
-    return [found]
-
-
 def view_recording(
     *,
     src: str | Path,
@@ -225,15 +190,7 @@ def view_recording(
     _check_options(
         src=src, save=save, spawn=spawn, serve=serve, connect=connect, max_frames=max_frames
     )
-    channels = mcap_in.list_channels(src)
-    primary, is_infer = _pick_primary(channels, src)
-    labels, label_fields = _labels(src, channels, is_infer=is_infer)
-    raw_clouds = [
-        c.topic for c in channels if c.msgtype == POINTCLOUD2 and c.topic != primary and c.count > 0
-    ]
-    n_total = next(c.count for c in channels if c.topic == primary)
-    n_frames = min(n_total, max_frames) if max_frames is not None else n_total
-
+    plan = _plan(src, max_frames=max_frames)
     t_start = time.perf_counter()
     with contextlib.ExitStack() as outer:
         rrd: Path | None
@@ -242,52 +199,19 @@ def view_recording(
             rrd = tmpdir / f"{src.stem}.rrd"
         else:
             rrd = Path(save) if save is not None else None
-        with contextlib.ExitStack() as stack:
-            logger = stack.enter_context(
-                RerunLogger(
-                    labels,
-                    rrd,
-                    recording_name=src.name,
-                    force=force,
-                    spawn=spawn,
-                    connect=connect,
-                )
-            )
-            metadata = mcap_in.read_metadata(src)
-            scene = _Scene(
-                depth_scales=mcap_in.depth_scales(metadata),
-                info_topics=mcap_in.camera_info_topics(metadata),
-            )
-            bar = stack.enter_context(_progress(total=n_frames, enabled=progress))
-            groups = _group_frames(
-                mcap_in.read_messages(src, decode=_DECODE), primary=primary, scene=scene
-            )
-            stack.callback(groups.close)
-            frames = 0
-            for index, group in enumerate(groups):
-                if index >= n_frames:
-                    break
-                _log_group(
-                    logger,
-                    group,
-                    index=index,
-                    scene=scene,
-                    labels=labels,
-                    label_fields=label_fields,
-                    is_infer=is_infer,
-                    raw_clouds=raw_clouds,
-                )
-                frames += 1
-                bar.update(1)
+        logger = RerunLogger(
+            plan.labels, rrd, recording_name=src.name, force=force, spawn=spawn, connect=connect
+        )
+        with logger:
+            frames = _log_frames(logger, src, plan, progress=progress)
         if logger.stream_error:
             raise OutputError(f"view: {logger.stream_error}")
-        seconds = time.perf_counter() - t_start
         summary: dict[str, Any] = {
             "frames": frames,
-            "labels": labels if is_infer else [],
-            "primary": primary,
-            "kind": "infer" if is_infer else "convert",
-            "seconds": seconds,
+            "labels": plan.labels if plan.is_infer else [],
+            "primary": plan.primary,
+            "kind": "infer" if plan.is_infer else "convert",
+            "seconds": time.perf_counter() - t_start,
             "rrd": str(save) if save is not None else None,
             "viewer": logger.url,
         }
@@ -295,6 +219,64 @@ def view_recording(
             assert rrd is not None
             _serve(rrd, web_port=web_port, grpc_port=grpc_port, on_serve=on_serve)
     return summary
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """What the channels of an output say about how to show it."""
+
+    primary: str  # the topic whose messages are the frames
+    is_infer: bool
+    labels: list[str]
+    label_fields: list[str]  # the PointCloud2 field of each label's score
+    raw_clouds: list[str]  # other clouds (the scene around the objects)
+    frames: int  # frames to show
+
+
+def _plan(src: Path, *, max_frames: int | None) -> _Plan:
+    channels = mcap_in.list_channels(src)
+    primary, is_infer = _pick_primary(channels, src)
+    first = _first_frame(src, channels) if is_infer else None
+    if is_infer and (first is None or not first.labels):
+        raise RecordingError(
+            f"{src} has {AFFORD_POINTS} but no {AFFORD_FRAME} with labels; "
+            "was it written by afford-logs infer?"
+        )
+    labels = list(first.labels) if first is not None else ["none"]
+    label_fields = (
+        list(first.label_fields)
+        if first is not None and len(first.label_fields) == len(labels)
+        else label_field_names(labels)
+    )
+    raw_clouds = [
+        c.topic for c in channels if c.msgtype == POINTCLOUD2 and c.topic != primary and c.count > 0
+    ]
+    n_total = next(c.count for c in channels if c.topic == primary)
+    n_frames = min(n_total, max_frames) if max_frames is not None else n_total
+    return _Plan(primary, is_infer, labels, label_fields, raw_clouds, n_frames)
+
+
+def _log_frames(logger: Any, src: Path, plan: _Plan, *, progress: bool) -> int:
+    """Log the first ``plan.frames`` frames of ``src``; return how many were logged."""
+    metadata = mcap_in.read_metadata(src)
+    scene = _Scene(
+        depth_scales=mcap_in.depth_scales(metadata),
+        info_topics=mcap_in.camera_info_topics(metadata),
+    )
+    frames = 0
+    with contextlib.ExitStack() as stack:
+        bar = stack.enter_context(_progress(total=plan.frames, enabled=progress))
+        groups = _group_frames(
+            mcap_in.read_messages(src, decode=_DECODE), primary=plan.primary, scene=scene
+        )
+        stack.callback(groups.close)
+        for index, group in enumerate(groups):
+            if index >= plan.frames:
+                break
+            _log_group(logger, group, index=index, scene=scene, plan=plan)
+            frames += 1
+            bar.update(1)
+    return frames
 
 
 def _check_options(
@@ -324,7 +306,7 @@ def _serve(
     """Host ``rrd`` in the web viewer on 127.0.0.1 until interrupted (the rerun CLI does it)."""
     # Written to a temporary folder by the caller; the server keeps it open while it runs.
     cmd = [
-        *_rerun_cli(),
+        *rerun_executable(),
         "--serve-web",
         "--bind",
         "127.0.0.1",
@@ -412,32 +394,22 @@ def _progress(*, total: int, enabled: bool) -> Any:
     return tqdm(total=total, unit="frame", desc="view", disable=not enabled, file=sys.stderr)
 
 
-def _log_group(
-    logger: Any,
-    group: _Group,
-    *,
-    index: int,
-    scene: _Scene,
-    labels: Sequence[str],
-    label_fields: Sequence[str],
-    is_infer: bool,
-    raw_clouds: Sequence[str],
-) -> None:
+def _log_group(logger: Any, group: _Group, *, index: int, scene: _Scene, plan: _Plan) -> None:
     """Log one frame: images and cameras, the raw cloud, and for infer outputs the predictions."""
     prim = group.primary
     cloud = cloud_array_from_msg(prim.msg, topic=prim.topic)
     world = prim.msg.header.frame_id.lstrip("/")
     kwargs: dict[str, Any] = {}
 
-    raw = next((group.others[t] for t in raw_clouds if t in group.others), None)
-    if is_infer:
-        arrays = points_fields(cloud, label_fields)
+    raw = next((group.others[t] for t in plan.raw_clouds if t in group.others), None)
+    if plan.is_infer:
+        arrays = points_fields(cloud, plan.label_fields)
         xyz, oid = arrays["points"], arrays["object_id"]
         obj = oid > 0
         kwargs.update(
             object_points=xyz[obj],
             object_ids=oid[obj],
-            affordance_ids=np.clip(arrays["affordance_id"][obj], 0, len(labels) - 1),
+            affordance_ids=np.clip(arrays["affordance_id"][obj], 0, len(plan.labels) - 1),
             scores=arrays["scores"][obj],
         )
         if raw is None and not obj.all():
