@@ -13,7 +13,15 @@ from afford_logs.errors import (
     RecordingError,
 )
 from afford_logs.labels import AFFORDANCES, HELD_OUT, SYNONYMS
-from afford_logs.types import DepthFrame, GroundTruth, Intrinsics, ObjectCrop, Prediction
+from afford_logs.types import (
+    DepthFrame,
+    FramePrediction,
+    GroundTruth,
+    Intrinsics,
+    ObjectCrop,
+    ObjectPrediction,
+    Prediction,
+)
 
 __version__ = "0.1.0"
 
@@ -26,11 +34,13 @@ __all__ = [
     "ConfigError",
     "DatasetError",
     "DepthFrame",
+    "FramePrediction",
     "GroundTruth",
     "Intrinsics",
     "LabelError",
     "LayoutError",
     "ObjectCrop",
+    "ObjectPrediction",
     "OutputError",
     "Prediction",
     "RecordingError",

@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 
 from afford_logs.errors import RecordingError
 from afford_logs.labels import AFFORDANCES, NUM_CLASSES, SYNONYMS
+from afford_logs.types import FramePrediction
 
 
 def label_to_class(label: str) -> int:
@@ -41,18 +42,16 @@ def label_to_class(label: str) -> int:
     return -1
 
 
-def _read_predictions(path: Path) -> dict[int, tuple[Any, dict[str, NDArray[Any]]]]:
-    """Return stamp_ns -> (FrameSummary, point arrays) of every /afford/frame in ``path``."""
+def _read_predictions(path: Path) -> dict[int, FramePrediction]:
+    """Return stamp_ns -> FramePrediction of every /afford/frame in ``path`` (with its points)."""
     from afford_logs.io.afford_msgs import (
         FRAME_MSGTYPE,
         FRAME_TOPIC,
         POINTS_MSGTYPE,
         POINTS_TOPIC,
-        frame_from_msg,
-        points_fields,
+        decode_prediction,
     )
     from afford_logs.io.mcap_in import read_messages
-    from afford_logs.io.pointcloud2 import cloud_array_from_msg
     from afford_logs.io.ros_msgs import header_stamp_ns
 
     frames: dict[int, Any] = {}
@@ -60,23 +59,19 @@ def _read_predictions(path: Path) -> dict[int, tuple[Any, dict[str, NDArray[Any]
     for m in read_messages(
         path, decode={FRAME_MSGTYPE, POINTS_MSGTYPE}, topics=[FRAME_TOPIC, POINTS_TOPIC]
     ):
-        if m.topic == FRAME_TOPIC:
-            summary = frame_from_msg(m.msg)
-            frames[summary.stamp_ns] = summary
-        else:
-            clouds[header_stamp_ns(m.msg.header)] = cloud_array_from_msg(m.msg, topic=POINTS_TOPIC)
+        (frames if m.topic == FRAME_TOPIC else clouds)[header_stamp_ns(m.msg.header)] = m
     if not frames:
         raise RecordingError(
             f"{path} has no {FRAME_TOPIC} messages: pass an output of `afford-logs infer`"
         )
     out = {}
-    for stamp, summary in frames.items():
+    for stamp, frame in frames.items():
         if stamp not in clouds:
             raise RecordingError(f"{path}: {FRAME_TOPIC} at stamp {stamp} has no {POINTS_TOPIC}")
-        arrays = points_fields(clouds[stamp], summary.label_fields)
-        if "pixel_index" not in arrays:
+        pred = decode_prediction(clouds[stamp].msg, frame.msg, log_time_ns=frame.log_time_ns)
+        if pred.pixel_index is None:
             raise RecordingError(f"{path}: {POINTS_TOPIC} has no pixel_index field")
-        out[stamp] = (summary, arrays)
+        out[stamp] = pred
     return out
 
 
@@ -108,9 +103,9 @@ def evaluate_recording(
                     f"{path} carries no ground-truth images for {frame.topic}: eval-recording "
                     "needs the infer output of a synthetic recording (afford-logs synth recording)"
                 )
-            summary, pts = preds[frame.stamp_ns]
-            if summary.labels != labels:
-                labels = summary.labels
+            pred = preds[frame.stamp_ns]
+            if pred.labels != labels:
+                labels = pred.labels
                 classes = np.array([label_to_class(lab) for lab in labels], np.int64)
             frames += 1
             depth = frame.depth_m.reshape(-1)
@@ -119,17 +114,18 @@ def evaluate_recording(
             gt_aff = gt.affordance_ids.reshape(-1).astype(np.int64)
             gt_sizes = np.bincount(gt_obj)
             gt_ids = [k for k in range(1, len(gt_sizes)) if gt_sizes[k] >= min_gt_points]
-            pairs = _match(
-                pts["object_id"], pts["pixel_index"], gt_obj, gt_sizes, gt_ids, iou_threshold
-            )
-            pred_ids = np.unique(pts["object_id"])
+            assert pred.pixel_index is not None  # checked by _read_predictions
+            pix_all = pred.pixel_index
+            pairs = _match(pred.object_ids, pix_all, gt_obj, gt_sizes, gt_ids, iou_threshold)
+            pred_ids = np.unique(pred.object_ids)
             tp += len(pairs)
             fp += len(pred_ids) - len(pairs)
             fn += len(gt_ids) - len(pairs)
             for pred_id, gt_id in pairs:
-                pix = pts["pixel_index"][pts["object_id"] == pred_id]
+                mine = pred.object_ids == pred_id
+                pix = pix_all[mine]
                 both = gt_obj[pix] == gt_id
-                pred_cls = classes[pts["affordance_id"][pts["object_id"] == pred_id][both]]
+                pred_cls = classes[pred.affordance_ids[mine][both]]
                 pred_cls = np.where(pred_cls < 0, NUM_CLASSES, pred_cls)
                 flat = gt_aff[pix[both]] * (NUM_CLASSES + 1) + pred_cls
                 confusion += np.bincount(flat, minlength=confusion.size).reshape(confusion.shape)

@@ -17,12 +17,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from afford_logs.atomic import atomic_output
 from afford_logs.errors import OutputError, RecordingError
 from afford_logs.geometry.localize import LocalizeConfig
 from afford_logs.geometry.sample import NUM_POINTS
 from afford_logs.labels import NONE_ID
+from afford_logs.types import DepthFrame, ObjectCrop
 
 SPLITS = ("train", "val", "test")
 
@@ -50,13 +52,38 @@ def export_recording(
     from afford_logs.geometry.crops import FrameCropper
     from afford_logs.io.bags import open_recording
 
-    if split not in SPLITS:
-        raise OutputError(f"split {split!r} is not one of {', '.join(SPLITS)}")
     if stride < 1:
         raise RecordingError(f"--stride must be >= 1, got {stride}")
     if max_frames is not None and max_frames < 1:
         raise RecordingError(f"--max-frames must be >= 1, got {max_frames}")
-    src, out = Path(src), Path(out_dir)
+    src = Path(src)
+    out, pkl, index_path = _output_paths(Path(out_dir), split=split, force=force)
+    cropper = FrameCropper(localize=localize, num_points=num_points)
+    dataset = _Dataset(src=src)
+    with open_recording(src) as rec:
+        frames = islice(rec.depth_frames(stride=stride), max_frames)
+        for frame in tqdm(frames, unit="frame", desc="export", disable=not progress, leave=False):
+            _, pixel_index, crops = cropper.crops(frame)
+            dataset.add_frame(frame, crops, pixel_index)
+    if dataset.frames == 0:
+        raise RecordingError(f"{src} has no depth frames to export")
+    out.mkdir(parents=True, exist_ok=True)
+    write_split(pkl, list(dataset.records.values()))
+    with atomic_output(index_path, force=True) as tmp:
+        tmp.write_text(json.dumps({"recording": src.name, "views": dataset.index}))
+    return {
+        "frames": dataset.frames,
+        "objects": len(dataset.records),
+        "views": len(dataset.index),
+        "pkl": str(pkl),
+        "index": str(index_path),
+    }
+
+
+def _output_paths(out: Path, *, split: str, force: bool) -> tuple[Path, Path, Path]:
+    """Return (folder, pickle, index) of an export; OutputError when they may not be written."""
+    if split not in SPLITS:
+        raise OutputError(f"split {split!r} is not one of {', '.join(SPLITS)}")
     if out.exists() and not out.is_dir():
         raise OutputError(f"{out} exists and is not a folder")
     pkl = out / f"partial_view_{split}_data.pkl"
@@ -64,62 +91,52 @@ def export_recording(
     for p in (pkl, index_path):
         if p.exists() and not force:
             raise OutputError(f"{p} exists: pass --force to overwrite it")
-    cropper = FrameCropper(localize=localize, num_points=num_points)
-    records: dict[int, dict[str, Any]] = {}
-    index: list[dict[str, Any]] = []
-    frames = 0
-    with open_recording(src) as rec:
-        for frame in tqdm(
-            islice(rec.depth_frames(stride=stride), max_frames),
-            unit="frame",
-            desc="export",
-            disable=not progress,
-            leave=False,
-        ):
-            frames += 1
-            _, pixel_index, crops = cropper.crops(frame)
-            for crop in crops:
-                view = f"f{frame.index:06d}"
-                shape_id = f"{src.stem}/obj{crop.id}"
-                rec_entry = records.setdefault(
-                    crop.id,
-                    {
-                        "shape_id": shape_id,
-                        "semantic class": "unknown",
-                        "affordance": [],
-                        "partial": {},
-                    },
-                )
-                rec_entry["partial"][view] = {
-                    "coordinate": crop.normalised.astype(np.float32),
-                    "label": np.full(num_points, NONE_ID, np.uint8),
+    return out, pkl, index_path
+
+
+class _Dataset:
+    """The records (one per tracked object, a view per frame) and index of an export."""
+
+    def __init__(self, *, src: Path) -> None:
+        self.src = src
+        self.records: dict[int, dict[str, Any]] = {}
+        self.index: list[dict[str, Any]] = []
+        self.frames = 0
+
+    def add_frame(
+        self, frame: DepthFrame, crops: list[ObjectCrop], pixel_index: NDArray[np.int64]
+    ) -> None:
+        """Add a view of each object cropped from ``frame`` (``pixel_index`` of its points)."""
+        self.frames += 1
+        view = f"f{frame.index:06d}"
+        for crop in crops:
+            shape_id = f"{self.src.stem}/obj{crop.id}"
+            record = self.records.setdefault(
+                crop.id,
+                {
+                    "shape_id": shape_id,
+                    "semantic class": "unknown",
+                    "affordance": [],
+                    "partial": {},
+                },
+            )
+            record["partial"][view] = {
+                "coordinate": crop.normalised.astype(np.float32),
+                "label": np.full(len(crop.sample), NONE_ID, np.uint8),
+            }
+            self.index.append(
+                {
+                    "shape_id": shape_id,
+                    "view": view,
+                    "recording": self.src.name,
+                    "frame_index": frame.index,
+                    "stamp_ns": frame.stamp_ns,
+                    "log_time_ns": frame.log_time_ns,
+                    "frame_id": frame.frame_id,
+                    "object_id": crop.id,
+                    "point_count": len(crop.rows),
+                    "centroid": [float(v) for v in crop.centroid],
+                    "scale": float(crop.scale),
+                    "pixel_index": pixel_index[crop.rows[crop.sample]].tolist(),
                 }
-                index.append(
-                    {
-                        "shape_id": shape_id,
-                        "view": view,
-                        "recording": src.name,
-                        "frame_index": frame.index,
-                        "stamp_ns": frame.stamp_ns,
-                        "log_time_ns": frame.log_time_ns,
-                        "frame_id": frame.frame_id,
-                        "object_id": crop.id,
-                        "point_count": len(crop.rows),
-                        "centroid": [float(v) for v in crop.centroid],
-                        "scale": float(crop.scale),
-                        "pixel_index": pixel_index[crop.rows[crop.sample]].tolist(),
-                    }
-                )
-    if frames == 0:
-        raise RecordingError(f"{src} has no depth frames to export")
-    out.mkdir(parents=True, exist_ok=True)
-    write_split(pkl, list(records.values()))
-    with atomic_output(index_path, force=True) as tmp:
-        tmp.write_text(json.dumps({"recording": src.name, "views": index}))
-    return {
-        "frames": frames,
-        "objects": len(records),
-        "views": len(index),
-        "pkl": str(pkl),
-        "index": str(index_path),
-    }
+            )

@@ -13,12 +13,14 @@ message, so memory stays flat however long the recording is.
 
 from __future__ import annotations
 
+import contextlib
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from collections import Counter
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, replace
 from itertools import islice
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -26,27 +28,12 @@ from numpy.typing import NDArray
 from afford_logs.errors import OutputError, RecordingError
 from afford_logs.geometry.crops import FrameCropper
 from afford_logs.geometry.localize import LocalizeConfig
-from afford_logs.geometry.sample import NUM_POINTS
 from afford_logs.labels import parse_labels
-from afford_logs.types import DepthFrame
+from afford_logs.summary import summarize_object
+from afford_logs.types import STAGES, DepthFrame, FramePrediction, Prediction
 
-STAGES: tuple[str, ...] = ("deproject", "localize", "sample", "model", "write")
-
-
-@dataclass
-class FrameResult:
-    """Everything infer computed for one depth frame (arrays over the object points)."""
-
-    frame: DepthFrame
-    labels: tuple[str, ...]
-    points_cam: NDArray[np.float32]  # (N, 3) all valid points of the frame
-    object_points: NDArray[np.float32]  # (M, 3) points of all objects, object after object
-    object_ids: NDArray[np.uint16]  # (M,)
-    affordance_ids: NDArray[np.uint8]  # (M,) index into labels
-    scores: NDArray[np.float32]  # (M, L)
-    pixel_index: NDArray[np.int64]  # (M,) flat index into the depth image
-    objects: list[Any] = field(default_factory=list)  # afford_msgs.ObjectSummary per object
-    timings_ms: dict[str, float] = field(default_factory=dict)
+if TYPE_CHECKING:
+    from afford_logs.model.predictor import Predictor
 
 
 @dataclass
@@ -92,100 +79,159 @@ class InferSummary:
         }
 
 
-class FramePipeline:
-    """The per-frame work of infer: crop the objects, one batched forward pass, map back."""
+def predict_frame(
+    frame: DepthFrame, *, cropper: FrameCropper, predictor: Predictor, labels: Sequence[str]
+) -> FramePrediction:
+    """Crop the objects of one frame, predict them in one batched pass, summarise each.
+
+    ``timings_ms`` of the result has the deproject, localize, sample and model stages.
+    """
+    timings: dict[str, float] = {}
+    _, pixel_index, crops = cropper.crops(frame, timings)
+    preds = predictor.predict_crops(crops, labels, timings=timings)
+    return _frame_prediction(frame, tuple(labels), preds, pixel_index, timings)
+
+
+def _frame_prediction(
+    frame: DepthFrame,
+    labels: tuple[str, ...],
+    preds: Sequence[Prediction],
+    pixel_index: NDArray[np.int64],
+    timings: dict[str, float],
+) -> FramePrediction:
+    """Gather a frame's per-object predictions into one (points object after object)."""
+    objects = tuple(
+        summarize_object(
+            object_id=p.crop.id,
+            points=p.crop.points,
+            scores=p.scores,
+            label_ids=p.label_ids,
+            labels=labels,
+            sample_count=p.crop.sample_count,
+        )
+        for p in preds
+    )
+
+    def cat(parts: list[np.ndarray], empty: np.ndarray) -> np.ndarray:
+        return np.concatenate(parts) if parts else empty
+
+    scores = cat([p.scores for p in preds], np.zeros((0, len(labels)), np.float32))
+    return FramePrediction(
+        frame_index=frame.index,
+        stamp_ns=frame.stamp_ns,
+        log_time_ns=frame.log_time_ns,
+        frame_id=frame.frame_id,
+        labels=labels,
+        objects=objects,
+        points=cat([p.crop.points for p in preds], np.zeros((0, 3), np.float32)),
+        object_ids=cat([np.full(len(p.crop.rows), p.crop.id) for p in preds], np.zeros(0, int)),
+        affordance_ids=scores.argmax(axis=1),
+        scores=scores,
+        pixel_index=cat([pixel_index[p.crop.rows] for p in preds], np.zeros(0, np.int64)),
+        timings_ms={k: timings[k] for k in STAGES if k in timings},
+    )
+
+
+class _Run:
+    """One infer run: predict each frame, write its two messages, log it, keep the tallies."""
 
     def __init__(
         self,
         *,
-        predictor: Any,
-        labels: Sequence[str],
-        localize: LocalizeConfig | None = None,
-        num_points: int = NUM_POINTS,
+        writer: Any,
+        predictor: Predictor,
+        labels: tuple[str, ...],
+        localize: LocalizeConfig | None,
+        logger: Any,
+        on_frame: Callable[[FramePrediction], None] | None,
+        bar: Any,
     ) -> None:
+        self.writer = writer
         self.predictor = predictor
-        self.labels = tuple(labels)
-        self.cropper = FrameCropper(localize=localize, num_points=num_points)
+        self.labels = labels
+        self.cropper = FrameCropper(localize=localize, num_points=predictor.num_points)
+        self.logger = logger
+        self.on_frame = on_frame
+        self.bar = bar
+        # only counts: a long recording must not pile up frames
+        self.objects_per_frame: list[int] = []
+        self.stage_ms: dict[str, list[float]] = {s: [] for s in STAGES}
+        self.dominant: dict[int, list[tuple[str, float]]] = {}
+        self.messages_in = self.messages_out = 0
 
-    def run(self, frame: DepthFrame) -> FrameResult:
-        """Process one frame: crops, one batched forward pass, predictions on every point."""
-        from afford_logs.io.afford_msgs import ObjectSummary, summarize_labels
+    def replay(self, messages: Iterator[Any], frames: Iterator[DepthFrame]) -> None:
+        """Copy every input message, each frame's predictions after the messages before it."""
+        from afford_logs.io.afford_msgs import FRAME_TOPIC, POINTS_TOPIC
 
-        timings: dict[str, float] = {}
-        points, pixel_index, crops = self.cropper.crops(frame, timings)
-        n_labels = len(self.labels)
-        preds = self.predictor.predict_crops(crops, self.labels, timings=timings)
-        objects = []
-        for pred in preds:
-            crop, pts = pred.crop, pred.crop.points
-            fraction, max_score, dominant, share = summarize_labels(
-                self.labels, pred.label_ids, pred.scores
-            )
-            objects.append(
-                ObjectSummary(
-                    id=crop.id,
-                    centroid=pts.mean(axis=0),
-                    box_min=pts.min(axis=0),
-                    box_max=pts.max(axis=0),
-                    point_count=len(crop.rows),
-                    sample_count=crop.sample_count,
-                    label_fraction=fraction,
-                    label_max_score=max_score,
-                    dominant_label=dominant,
-                    dominant_fraction=share,
-                )
-            )
-        scores_all = (
-            np.concatenate([p.scores for p in preds])
-            if preds
-            else np.zeros((0, n_labels), np.float32)
+        pending = next(frames, None)
+        for msg in messages:
+            if msg.topic in (POINTS_TOPIC, FRAME_TOPIC):
+                continue  # an earlier infer's output: replaced by this run's
+            # Frames go out after every message up to their own log time.
+            while pending is not None and pending.log_time_ns < msg.log_time_ns:
+                self.process(pending)
+                pending = next(frames, None)
+            self.writer.write_message(msg)
+            self.messages_in += 1
+            self.messages_out += 1
+        while pending is not None:
+            self.process(pending)
+            pending = next(frames, None)
+
+    def process(self, frame: DepthFrame) -> None:
+        """Predict one frame, write /afford/points and /afford/frame, log and count it."""
+        from afford_logs.io import afford_msgs as msgs
+
+        pred = predict_frame(
+            frame, cropper=self.cropper, predictor=self.predictor, labels=self.labels
         )
-        return FrameResult(
-            frame=frame,
+        t0 = time.perf_counter()
+        for topic, msgtype, cdr in (
+            (msgs.POINTS_TOPIC, msgs.POINTS_MSGTYPE, msgs.encode_points(pred)),
+            (msgs.FRAME_TOPIC, msgs.FRAME_MSGTYPE, msgs.encode_frame(pred)),
+        ):
+            self.writer.write(topic=topic, msgtype=msgtype, cdr=cdr, log_time_ns=pred.log_time_ns)
+        self.messages_out += 2
+        # writing is timed after /afford/frame is encoded: the summary and Rerun have it
+        pred = replace(
+            pred, timings_ms={**pred.timings_ms, "write": (time.perf_counter() - t0) * 1e3}
+        )
+        if self.logger is not None:
+            self.logger.start_frame(index=frame.index, log_time_ns=frame.log_time_ns)
+            self.logger.log_depth_frame(frame)
+            self.logger.log_prediction(pred)
+        for s in STAGES:
+            self.stage_ms[s].append(pred.timings_ms.get(s, 0.0))
+        for o in pred.objects:
+            self.dominant.setdefault(o.id, []).append((o.dominant_label, o.dominant_fraction))
+        self.objects_per_frame.append(len(pred.objects))
+        if self.on_frame is not None:
+            self.on_frame(pred)
+        self.bar.update(1)
+
+    def summary(
+        self, *, src: Path, dst: Path, rrd: Path | None, viewer: str | None, wall_s: float
+    ) -> InferSummary:
+        """What the run did (see :class:`InferSummary`)."""
+        dominant = {}
+        for oid, items in self.dominant.items():
+            best = Counter(n for n, _ in items).most_common(1)[0][0]  # ties: the first seen
+            share = float(np.mean([s for n, s in items if n == best]))
+            dominant[oid] = (best, share, len(items))
+        return InferSummary(
+            src=src,
+            dst=dst,
+            rrd=rrd,
             labels=self.labels,
-            points_cam=points,
-            object_points=np.concatenate([c.points for c in crops])
-            if crops
-            else np.zeros((0, 3), np.float32),
-            object_ids=np.concatenate([np.full(len(c.rows), c.id, np.uint16) for c in crops])
-            if crops
-            else np.zeros(0, np.uint16),
-            affordance_ids=scores_all.argmax(axis=1).astype(np.uint8),
-            scores=scores_all,
-            pixel_index=np.concatenate([pixel_index[c.rows] for c in crops])
-            if crops
-            else np.zeros(0, np.int64),
-            objects=objects,
-            timings_ms=timings,
+            frames=len(self.objects_per_frame),
+            objects_per_frame=self.objects_per_frame,
+            median_ms={s: float(np.median(v)) if v else 0.0 for s, v in self.stage_ms.items()},
+            dominant=dominant,
+            messages_in=self.messages_in,
+            messages_out=self.messages_out,
+            wall_s=wall_s,
+            viewer=viewer,
         )
-
-
-def _encode(result: FrameResult, label_fields: Sequence[str]) -> tuple[bytes, bytes]:
-    from afford_logs.io.afford_msgs import FrameSummary, encode_frame, encode_points, timings_dict
-
-    f = result.frame
-    points_cdr = encode_points(
-        points=result.object_points,
-        object_id=result.object_ids,
-        affordance_id=result.affordance_ids,
-        scores=result.scores,
-        label_fields=label_fields,
-        pixel_index=result.pixel_index,
-        frame_id=f.frame_id,
-        stamp_ns=f.stamp_ns,
-    )
-    frame_cdr = encode_frame(
-        FrameSummary(
-            stamp_ns=f.stamp_ns,
-            frame_id=f.frame_id,
-            frame_index=f.index,
-            labels=result.labels,
-            label_fields=tuple(label_fields),
-            objects=tuple(result.objects),
-            timings_ms=timings_dict(result.timings_ms),
-        )
-    )
-    return points_cdr, frame_cdr
 
 
 def _progress(enabled: bool, total: int | None) -> Any:
@@ -204,6 +250,19 @@ def _frame_total(rec: Any, stride: int, max_frames: int | None) -> int | None:
     return min(total, max_frames) if max_frames is not None else total
 
 
+def _check_arguments(
+    *, dst: Path, rrd: str | Path | None, stride: int, max_frames: int | None
+) -> None:
+    if stride < 1:
+        raise RecordingError(f"--stride must be >= 1, got {stride}")
+    if max_frames is not None and max_frames < 1:
+        raise RecordingError(f"--max-frames must be >= 1, got {max_frames}")
+    if dst.suffix.lower() != ".mcap":
+        raise OutputError(f"output {dst} must end in .mcap")
+    if rrd is not None and Path(rrd).resolve() == dst.resolve():
+        raise OutputError(f"--rrd {rrd} is the same file as the MCAP output")
+
+
 def infer_recording(
     *,
     src: str | Path,
@@ -219,7 +278,7 @@ def infer_recording(
     force: bool = False,
     progress: bool = True,
     localize: LocalizeConfig | None = None,
-    on_frame: Callable[[FrameResult], None] | None = None,
+    on_frame: Callable[[FramePrediction], None] | None = None,
 ) -> InferSummary:
     """Run localization and the affordance model over a recording and write the output MCAP.
 
@@ -227,141 +286,60 @@ def infer_recording(
     takes the shipped checkpoint. ``stride`` keeps every n-th depth frame, ``max_frames`` stops
     after that many processed frames (every input message is still carried over). ``rrd`` also
     writes a Rerun recording; ``connect`` (a viewer's address, "" for Rerun's default) or
-    ``spawn`` (a new native viewer) streams the frames live as they are computed. Raises LabelError, CheckpointError, RecordingError / LayoutError,
-    OutputError (output exists without ``force``, or is the input).
+    ``spawn`` (a new native viewer) streams the frames live as they are computed.
+    ``on_frame`` gets each frame's :class:`FramePrediction`. Raises LabelError,
+    CheckpointError, RecordingError / LayoutError, OutputError (output exists without
+    ``force``, or is the input).
     """
     from afford_logs.atomic import atomic_output
-    from afford_logs.io.afford_msgs import (
-        FRAME_MSGTYPE,
-        FRAME_TOPIC,
-        POINTS_MSGTYPE,
-        POINTS_TOPIC,
-        frame_msgdef,
-        label_field_names,
-    )
+    from afford_logs.io import afford_msgs as msgs
     from afford_logs.io.bags import open_recording
     from afford_logs.io.mcap_out import METADATA_NAME, POINTCLOUD2_MSGDEF, McapRos2Writer
     from afford_logs.model.predictor import load_predictor
 
     src, dst = Path(src), Path(dst)
     query = tuple(parse_labels(labels if isinstance(labels, str) else list(labels)))
-    if stride < 1:
-        raise RecordingError(f"--stride must be >= 1, got {stride}")
-    if max_frames is not None and max_frames < 1:
-        raise RecordingError(f"--max-frames must be >= 1, got {max_frames}")
-    if dst.suffix.lower() != ".mcap":
-        raise OutputError(f"output {dst} must end in .mcap")
-    if rrd is not None and Path(rrd).resolve() == dst.resolve():
-        raise OutputError(f"--rrd {rrd} is the same file as the MCAP output")
-    label_fields = label_field_names(query)
+    _check_arguments(dst=dst, rrd=rrd, stride=stride, max_frames=max_frames)
     _check_live(connect=connect, spawn=spawn)  # before the model loads: fail fast
     started = time.perf_counter()
     predictor = load_predictor(model, device=device)
-    pipeline = FramePipeline(
-        predictor=predictor, labels=query, localize=localize, num_points=predictor.num_points
-    )
-
-    objects_per_frame: list[int] = []  # only counts: a long recording must not pile up frames
-    stage_ms: dict[str, list[float]] = {s: [] for s in STAGES}
-    dominant: dict[int, list[tuple[str, float]]] = {}
-    messages_in = messages_out = 0
     with (
         open_recording(src) as rec_frames,
         open_recording(src, layout=rec_frames.layout) as rec_msgs,
         atomic_output(dst, force=force, inputs=[src]) as tmp,
+        _open_rrd(rrd, query, force=force, src=src, connect=connect, spawn=spawn) as logger,
     ):
-        logger = _open_rrd(rrd, query, force=force, src=src, connect=connect, spawn=spawn)
-        try:
-            with tmp.open("wb") as stream, McapRos2Writer(stream) as writer:
-                writer.write_metadata(METADATA_NAME, rec_frames.afford_metadata())
-                writer.add_schema_text(FRAME_MSGTYPE, frame_msgdef())
-                writer.add_schema_text(POINTS_MSGTYPE, POINTCLOUD2_MSGDEF)
-                frames = islice(rec_frames.depth_frames(stride=stride), max_frames)
-                pending = next(frames, None)
-                bar = _progress(progress, _frame_total(rec_frames, stride, max_frames))
-
-                def process(frame: DepthFrame) -> None:
-                    nonlocal messages_out
-                    result = pipeline.run(frame)
-                    t0 = time.perf_counter()
-                    points_cdr, frame_cdr = _encode(result, label_fields)
-                    t_log = frame.log_time_ns
-                    writer.write(
-                        topic=POINTS_TOPIC,
-                        msgtype=POINTS_MSGTYPE,
-                        cdr=points_cdr,
-                        log_time_ns=t_log,
-                    )
-                    writer.write(
-                        topic=FRAME_TOPIC, msgtype=FRAME_MSGTYPE, cdr=frame_cdr, log_time_ns=t_log
-                    )
-                    messages_out += 2
-                    result.timings_ms["write"] = (time.perf_counter() - t0) * 1e3
-                    if logger is not None:
-                        _log_rrd(logger, result)
-                    for s in STAGES:
-                        stage_ms[s].append(result.timings_ms.get(s, 0.0))
-                    for o in result.objects:
-                        dominant.setdefault(o.id, []).append(
-                            (o.dominant_label, o.dominant_fraction)
-                        )
-                    objects_per_frame.append(len(result.objects))
-                    if on_frame is not None:
-                        on_frame(result)
-                    bar.update(1)
-
-                for msg in rec_msgs.messages():
-                    if msg.topic in (POINTS_TOPIC, FRAME_TOPIC):
-                        continue  # an earlier infer's output: replaced by this run's
-                    # Frames go out after every message up to their own log time.
-                    while pending is not None and pending.log_time_ns < msg.log_time_ns:
-                        process(pending)
-                        pending = next(frames, None)
-                    writer.write_message(msg)
-                    messages_in += 1
-                    messages_out += 1
-                while pending is not None:
-                    process(pending)
-                    pending = next(frames, None)
-                bar.close()
-            if not objects_per_frame:
-                raise RecordingError(
-                    f"{src} has no depth frames to run on (depth topic "
-                    f"{rec_frames.depth_topics[0] if rec_frames.depth_topics else '?'})"
+        with tmp.open("wb") as stream, McapRos2Writer(stream) as writer:
+            writer.write_metadata(METADATA_NAME, rec_frames.afford_metadata())
+            writer.add_schema_text(msgs.FRAME_MSGTYPE, msgs.frame_msgdef())
+            writer.add_schema_text(msgs.POINTS_MSGTYPE, POINTCLOUD2_MSGDEF)
+            with _progress(progress, _frame_total(rec_frames, stride, max_frames)) as bar:
+                run = _Run(
+                    writer=writer,
+                    predictor=predictor,
+                    labels=query,
+                    localize=localize,
+                    logger=logger,
+                    on_frame=on_frame,
+                    bar=bar,
                 )
-        except BaseException:
-            if logger is not None:
-                logger.abort()
-            raise
-        if logger is not None:
-            logger.close()
+                frames = islice(rec_frames.depth_frames(stride=stride), max_frames)
+                run.replay(rec_msgs.messages(), frames)
+        if not run.objects_per_frame:
+            raise RecordingError(
+                f"{src} has no depth frames to run on (depth topic "
+                f"{rec_frames.depth_topics[0] if rec_frames.depth_topics else '?'})"
+            )
     if logger is not None and logger.stream_error:  # the MCAP and .rrd are in place
         raise OutputError(f"wrote {dst}, but {logger.stream_error}")
-
-    return InferSummary(
+    rrd_path = Path(rrd) if rrd is not None else None
+    return run.summary(
         src=src,
         dst=dst,
-        rrd=Path(rrd) if rrd is not None else None,
-        labels=query,
-        frames=len(objects_per_frame),
-        objects_per_frame=objects_per_frame,
-        median_ms={s: float(np.median(v)) if v else 0.0 for s, v in stage_ms.items()},
-        dominant=_dominant(dominant),
-        messages_in=messages_in,
-        messages_out=messages_out,
-        wall_s=time.perf_counter() - started,
+        rrd=rrd_path,
         viewer=logger.url if logger is not None else None,
+        wall_s=time.perf_counter() - started,
     )
-
-
-def _dominant(seen: dict[int, list[tuple[str, float]]]) -> dict[int, tuple[str, float, int]]:
-    out = {}
-    for oid, items in seen.items():
-        names = [n for n, _ in items]
-        best = max(set(names), key=names.count)
-        share = float(np.mean([s for n, s in items if n == best]))
-        out[oid] = (best, share, len(items))
-    return out
 
 
 def _check_live(*, connect: str | None, spawn: bool) -> None:
@@ -379,27 +357,15 @@ def _open_rrd(
     src: Path,
     connect: str | None = None,
     spawn: bool = False,
-) -> Any:
-    """Return a RerunLogger writing ``rrd`` and/or streaming live, or None when neither."""
+) -> contextlib.AbstractContextManager[Any]:
+    """The RerunLogger writing ``rrd`` and/or streaming live (closed on success, aborted on
+    error), or a no-op context when there is neither."""
     if rrd is None and connect is None and not spawn:
-        return None
+        return contextlib.nullcontext()
     from afford_logs.viz.logger import RerunLogger
 
     if rrd is not None and Path(rrd).resolve() == src.resolve():
         raise OutputError(f"--rrd {rrd} is the input recording; choose another path")
     return RerunLogger(
         labels, rrd, force=force, recording_name=src.stem, connect=connect, spawn=spawn
-    )
-
-
-def _log_rrd(logger: Any, result: FrameResult) -> None:
-    boxes = {int(o.id): (o.box_min, o.box_max) for o in result.objects}
-    logger.log_frame(
-        result.frame,
-        object_points=result.object_points,
-        object_ids=result.object_ids,
-        affordance_ids=result.affordance_ids,
-        scores=result.scores,
-        boxes=boxes,
-        timings_ms=result.timings_ms,
     )

@@ -1,12 +1,14 @@
 """Shared value types, dependency-free but numpy: the records passed between subpackages.
 
 Data flows recording -> io (DepthFrame) -> geometry (ObjectCrop) -> model (Prediction) ->
-io.mcap_out / viz. Every type is a frozen dataclass; arrays are not copied on construction.
+infer (FramePrediction) -> io.afford_msgs / viz, and back from an output MCAP into the same
+FramePrediction for ``eval-recording`` and ``view``. Every type is a frozen dataclass; arrays
+are not copied on construction.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -109,3 +111,73 @@ class Prediction:
     crop: ObjectCrop
     scores: NDArray[np.float32]
     label_ids: NDArray[np.int64]
+
+
+STAGES: tuple[str, ...] = ("deproject", "localize", "sample", "model", "write")
+"""The per-frame stages of ``infer``, in order: the keys of :attr:`FramePrediction.timings_ms`.
+
+``sample`` holds FPS, normalisation and mapping back; ``write`` (encoding and writing the
+frame's own messages) comes after the frame's ``/afford/frame`` is encoded, so only the run
+summary and the Rerun recording have it.
+"""
+
+
+@dataclass(frozen=True, eq=False)
+class ObjectPrediction:
+    """What one frame says about one object: where it is and how its points are labelled.
+
+    ``centroid``, ``box_min``, ``box_max`` (3,) float32: mean and axis-aligned box of all the
+    object's points (camera optical frame). ``label_fraction`` (L,) float32: share of the points
+    whose arg-max is each label; ``label_max_score`` (L,) float32: the highest probability of
+    each label on any point. ``dominant_label``: the label with the largest share among those
+    other than ``none`` (``none`` when no point prefers another), ``dominant_fraction`` its share.
+    """
+
+    id: int
+    centroid: NDArray[np.float32]
+    box_min: NDArray[np.float32]
+    box_max: NDArray[np.float32]
+    point_count: int
+    sample_count: int
+    label_fraction: NDArray[np.float32]
+    label_max_score: NDArray[np.float32]
+    dominant_label: str
+    dominant_fraction: float
+
+
+@dataclass(frozen=True, eq=False)
+class FramePrediction:
+    """One depth frame's objects and per-point predictions (``/afford/frame`` + ``/afford/points``).
+
+    ``stamp_ns`` and ``frame_id`` are the depth image's header, ``log_time_ns`` the depth
+    message's log time (both channels are written at it), ``frame_index`` the frame's index in
+    the recording. Per point, object after object: ``points`` (M, 3) float32 camera optical
+    frame, ``object_ids`` (M,) int64, ``affordance_ids`` (M,) int64 into ``labels``, ``scores``
+    (M, L) float32 over ``labels`` (each row sums to 1), ``pixel_index`` (M,) int64 flat index
+    into the depth image (None when unknown). ``objects`` in the order found (largest first);
+    ``timings_ms`` stage -> milliseconds in :data:`STAGES` order.
+    """
+
+    frame_index: int
+    stamp_ns: int
+    log_time_ns: int
+    frame_id: str
+    labels: tuple[str, ...]
+    objects: tuple[ObjectPrediction, ...]
+    points: NDArray[np.float32]
+    object_ids: NDArray[np.int64]
+    affordance_ids: NDArray[np.int64]
+    scores: NDArray[np.float32]
+    pixel_index: NDArray[np.int64] | None = None
+    timings_ms: dict[str, float] = field(default_factory=dict)
+
+    def select(self, keep: NDArray[np.bool_]) -> FramePrediction:
+        """Return the same frame with only the points where ``keep`` (M,) is true."""
+        return replace(
+            self,
+            points=self.points[keep],
+            object_ids=self.object_ids[keep],
+            affordance_ids=self.affordance_ids[keep],
+            scores=self.scores[keep],
+            pixel_index=self.pixel_index[keep] if self.pixel_index is not None else None,
+        )

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from frame_predictions import make_prediction
 
 from afford_logs.errors import (
     AffordLogsError,
@@ -23,8 +24,9 @@ from afford_logs.errors import (
     OutputError,
     RecordingError,
 )
-from afford_logs.infer import FrameResult, infer_recording
+from afford_logs.infer import infer_recording
 from afford_logs.io import afford_msgs
+from afford_logs.types import FramePrediction
 
 REPO = Path(__file__).resolve().parents[1]
 SCHEMAS = REPO / "schemas" / "afford_logs" / "msg"
@@ -63,8 +65,8 @@ def scene_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.fixture(scope="module")
-def scene_out(scene_bag: Path, tiny_model: Path) -> tuple[Path, Any, list[FrameResult]]:
-    results: list[FrameResult] = []
+def scene_out(scene_bag: Path, tiny_model: Path) -> tuple[Path, Any, list[FramePrediction]]:
+    results: list[FramePrediction] = []
     out = scene_bag.with_name("scene-afford.mcap")
     summary = infer_recording(
         src=scene_bag,
@@ -108,6 +110,91 @@ def test_schema_files_parse_with_rosbags() -> None:
 def test_label_field_names_are_unique_and_safe() -> None:
     names = afford_msgs.label_field_names(["wrap grasp", "score", "x", "wrap-grasp", "none"])
     assert names == ["wrap_grasp", "score_score", "x_score", "wrap_grasp_score", "none"]
+
+
+def _prediction(labels: tuple[str, ...], *, seed: int = 0) -> FramePrediction:
+    """A FramePrediction made by hand: two objects, every field set."""
+    rng = np.random.default_rng(seed)
+    return make_prediction(
+        points=rng.normal(size=(50, 3)).astype(np.float32),
+        object_ids=np.repeat([4, 9], [30, 20]),
+        scores=rng.dirichlet(np.ones(len(labels)), 50).astype(np.float32),
+        labels=labels,
+        frame_index=17,
+        stamp_ns=1_700_000_000_123_456_789,
+        log_time_ns=1_700_000_000_200_000_000,
+        pixel_index=rng.permutation(640 * 480)[:50],
+        timings_ms={"deproject": 1.5, "localize": 20.25, "sample": 3.0, "model": 40.0},
+    )
+
+
+def test_frame_prediction_round_trip_through_mcap(tmp_path: Path) -> None:
+    """encode -> MCAP bytes on disk -> read and decode gives the same FramePrediction."""
+    from afford_logs.io.mcap_in import read_messages
+    from afford_logs.io.mcap_out import POINTCLOUD2_MSGDEF, McapRos2Writer
+
+    labels = ("grasp", "wrap grasp", "x", "none")  # a blank and a clash with a point field
+    want = _prediction(labels)
+    path = tmp_path / "pred.mcap"
+    with path.open("wb") as f, McapRos2Writer(f) as w:
+        w.add_schema_text(afford_msgs.FRAME_MSGTYPE, afford_msgs.frame_msgdef())
+        w.add_schema_text(afford_msgs.POINTS_MSGTYPE, POINTCLOUD2_MSGDEF)
+        for topic, msgtype, cdr in (
+            ("/afford/points", afford_msgs.POINTS_MSGTYPE, afford_msgs.encode_points(want)),
+            ("/afford/frame", afford_msgs.FRAME_MSGTYPE, afford_msgs.encode_frame(want)),
+        ):
+            w.write(topic=topic, msgtype=msgtype, cdr=cdr, log_time_ns=want.log_time_ns)
+    msgs = {
+        m.topic: m
+        for m in read_messages(path, decode={afford_msgs.FRAME_MSGTYPE, afford_msgs.POINTS_MSGTYPE})
+    }
+    assert msgs["/afford/frame"].msg.label_fields == ["grasp", "wrap_grasp", "x_score", "none"]
+    got = afford_msgs.decode_prediction(
+        msgs["/afford/points"].msg,
+        msgs["/afford/frame"].msg,
+        log_time_ns=msgs["/afford/frame"].log_time_ns,
+    )
+    for name in ("frame_index", "stamp_ns", "log_time_ns", "frame_id", "labels", "timings_ms"):
+        assert getattr(got, name) == getattr(want, name), name
+    for name in ("points", "object_ids", "affordance_ids", "scores", "pixel_index"):
+        np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
+    assert len(got.objects) == 2
+    for g, w_obj in zip(got.objects, want.objects, strict=True):
+        for name in ("id", "point_count", "sample_count", "dominant_label"):
+            assert getattr(g, name) == getattr(w_obj, name), name
+        assert g.dominant_fraction == pytest.approx(w_obj.dominant_fraction)
+        for name in ("centroid", "box_min", "box_max", "label_fraction", "label_max_score"):
+            np.testing.assert_array_equal(getattr(g, name), getattr(w_obj, name), err_msg=name)
+    # a cloud without its frame message: the points, read with the labels given
+    alone = afford_msgs.decode_prediction(
+        msgs["/afford/points"].msg, None, labels=labels, label_fields=()
+    )
+    assert alone.objects == () and alone.stamp_ns == want.stamp_ns
+    np.testing.assert_array_equal(alone.scores, want.scores)
+
+
+def test_object_summary_and_dominant_label() -> None:
+    from afford_logs.summary import dominant_labels, summarize_object
+
+    labels = ("grasp", "take a seat", "none")
+    ids, dom, share = dominant_labels(
+        labels, object_ids=np.array([5, 5, 5, 2, 2]), label_ids=np.array([2, 2, 1, 2, 2])
+    )
+    assert ids.tolist() == [2, 5]
+    assert dom.tolist() == [2, 1]  # object 2: only none; object 5: take a seat beats none
+    assert share.tolist() == pytest.approx([1.0, 1 / 3])
+    pts = np.array([[0, 0, 1], [1, 2, 3], [2, 1, 2]], np.float32)
+    scores = np.array([[0.2, 0.1, 0.7], [0.1, 0.6, 0.3], [0.1, 0.2, 0.7]], np.float32)
+    o = summarize_object(
+        object_id=5, points=pts, scores=scores, label_ids=scores.argmax(axis=1), labels=labels,
+        sample_count=3,
+    )  # fmt: skip
+    assert (o.id, o.point_count, o.sample_count) == (5, 3, 3)
+    assert o.dominant_label == "take a seat" and o.dominant_fraction == pytest.approx(1 / 3)
+    np.testing.assert_allclose(o.label_fraction, [0, 1 / 3, 2 / 3])
+    np.testing.assert_allclose(o.label_max_score, [0.2, 0.6, 0.7])
+    assert o.box_min.tolist() == [0, 0, 1] and o.box_max.tolist() == [2, 2, 3]
+    np.testing.assert_allclose(o.centroid, [1, 1, 2])
 
 
 # ---------------------------------------------------------------- output content
@@ -186,7 +273,7 @@ def test_afford_channels_decode_with_mcap_ros2(scene_bag: Path, scene_out: Any) 
             assert np.isclose(o.box_min.z, pts["z"].min()) and np.isclose(
                 o.box_max.z, pts["z"].max()
             )
-        assert len(cloud) == len(result.object_points)
+        assert len(cloud) == len(result.points)
 
 
 def test_synthetic_recording_localization_acceptance(scene_out: Any) -> None:
@@ -221,7 +308,7 @@ def test_tracker_ids_and_stage_timings_in_summary(scene_out: Any) -> None:
 def test_real_recording_finds_the_backpack_in_both_frames(
     real_bag: Path, tiny_model: Path, tmp_path: Path
 ) -> None:
-    results: list[FrameResult] = []
+    results: list[FramePrediction] = []
     summary = infer_recording(
         src=real_bag,
         dst=tmp_path / "real.mcap",
@@ -236,7 +323,7 @@ def test_real_recording_finds_the_backpack_in_both_frames(
     for r in results:
         plausible = []
         for o in r.objects:
-            pts = r.object_points[r.object_ids == o.id]
+            pts = r.points[r.object_ids == o.id]
             extent = float((o.box_max - o.box_min).max())
             if 0.5 <= float(np.median(pts[:, 2])) <= 1.5 and 0.3 <= extent <= 1.2:
                 plausible.append(o.point_count)
@@ -308,8 +395,9 @@ def test_frames_without_valid_depth_get_zero_objects(tmp_path: Path, tiny_model:
     assert counts[1] == 0 and counts[0] > 0 and counts[2] > 0
     got = _raw_by_topic(tmp_path / "o.mcap")
     assert len(got["/afford/frame"]) == 3
-    frame1 = afford_msgs.decode_frame(got["/afford/frame"][1])
-    assert frame1.objects == () and frame1.frame_index == 1
+    store = afford_msgs.afford_typestore()
+    frame1 = store.deserialize_cdr(got["/afford/frame"][1], afford_msgs.FRAME_MSGTYPE)
+    assert list(frame1.objects) == [] and frame1.frame_index == 1
 
 
 def test_output_rules(scene_bag: Path, tiny_model: Path, tmp_path: Path) -> None:
@@ -393,7 +481,7 @@ def test_infer_predict_and_export_see_the_same_object(
     assert len(first.objects) == 3
     for obj in first.objects:
         mine = first.object_ids == obj.id
-        points = first.object_points[mine]
+        points = first.points[mine]
         np.save(tmp_path / "obj.npy", points)
         predict_cloud_file(
             src=tmp_path / "obj.npy", out=tmp_path / "obj.npz", labels=labels, model=tiny_model,
@@ -406,7 +494,7 @@ def test_infer_predict_and_export_see_the_same_object(
         view = next(v for v in index if v["object_id"] == obj.id)
         coord = records[view["shape_id"]]["partial"][view["view"]]["coordinate"]
         probs = predictor.predict(coord[None], labels, fps_sorted=True)[0]
-        at_pixel = np.full(first.frame.depth_m.size, -1)
+        at_pixel = np.full(int(first.pixel_index.max()) + 1, -1)
         at_pixel[first.pixel_index[mine]] = first.affordance_ids[mine]
         assert (probs.argmax(axis=1) == at_pixel[view["pixel_index"]]).all()
         assert view["point_count"] == obj.point_count

@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from afford_logs.geometry.localize import CentroidTracker, LocalizeConfig
-from afford_logs.geometry.sample import NUM_POINTS, farthest_point_sample, nearest_index
+from afford_logs.geometry.sample import NUM_POINTS, farthest_point_sample, propagate_to_points
 from afford_logs.types import DepthFrame, ObjectCrop
 
 
@@ -53,10 +53,7 @@ def crop_object(
 
 def map_to_points(crop: ObjectCrop, values: NDArray) -> NDArray:
     """Give every point of ``crop`` (K,) the ``values`` (S, ...) of its nearest sampled point."""
-    vals = np.asarray(values)
-    if len(vals) != len(crop.sample):
-        raise ValueError(f"values has {len(vals)} rows, the crop has {len(crop.sample)} samples")
-    return vals[nearest_index(crop.points, crop.points[crop.sample])]
+    return propagate_to_points(crop.points, crop.points[crop.sample], values)
 
 
 class FrameCropper:

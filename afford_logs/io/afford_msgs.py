@@ -1,4 +1,8 @@
-"""Encoding of the channels afford-logs infer adds: ``/afford/frame`` and ``/afford/points``.
+"""The channels afford-logs infer adds, ``/afford/frame`` and ``/afford/points``, as bytes.
+
+One frame's prediction is one :class:`afford_logs.types.FramePrediction`: :func:`encode_points`
+and :func:`encode_frame` turn it into the CDR of the two messages, :func:`decode_prediction`
+turns the two decoded messages back into it (``eval-recording`` and ``view`` read it so).
 
 The message definitions are the ``.msg`` files under ``schemas/afford_logs/msg/`` at the top of
 the repository (the published, canonical copies, next to ``schemas/README.md``). They are also
@@ -12,8 +16,7 @@ dependencies, in the format Foxglove, Rerun and mcap_ros2 read.
 from __future__ import annotations
 
 import re
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from collections.abc import Sequence
 from functools import cache
 from typing import Any
 
@@ -22,6 +25,7 @@ from numpy.typing import NDArray
 
 from afford_logs.io.ros import ros2_msgdef, ros2_store
 from afford_logs.io.ros_msgs import header_stamp_ns, split_ns
+from afford_logs.types import FramePrediction, ObjectPrediction
 
 FRAME_TOPIC = "/afford/frame"
 POINTS_TOPIC = "/afford/points"
@@ -98,35 +102,6 @@ float32 ms
 _SEPARATOR = "=" * 80
 
 
-@dataclass(frozen=True, eq=False)
-class ObjectSummary:
-    """What ``/afford/frame`` says about one object (arrays are per query label)."""
-
-    id: int
-    centroid: NDArray[np.float32]  # (3,)
-    box_min: NDArray[np.float32]  # (3,)
-    box_max: NDArray[np.float32]  # (3,)
-    point_count: int
-    sample_count: int
-    label_fraction: NDArray[np.float32]  # (L,)
-    label_max_score: NDArray[np.float32]  # (L,)
-    dominant_label: str
-    dominant_fraction: float
-
-
-@dataclass(frozen=True, eq=False)
-class FrameSummary:
-    """The content of one ``afford_logs/msg/AffordanceFrame``."""
-
-    stamp_ns: int
-    frame_id: str
-    frame_index: int
-    labels: tuple[str, ...]
-    label_fields: tuple[str, ...]
-    objects: tuple[ObjectSummary, ...]
-    timings_ms: dict[str, float]
-
-
 def _dependency_block(msgtype: str, text: str) -> str:
     pkg, _, name = msgtype.split("/")
     return f"{_SEPARATOR}\nMSG: {pkg}/{name}\n{text}"
@@ -184,160 +159,126 @@ def label_field_names(labels: Sequence[str]) -> list[str]:
     return out
 
 
-def encode_frame(frame: FrameSummary) -> bytes:
-    """Return the ROS 2 CDR bytes of an ``afford_logs/msg/AffordanceFrame``."""
+def _object_fields(obj: Any, *, point: Any) -> dict[str, Any]:
+    """The fields of an AffordanceObject, from a message or an ObjectPrediction (same names).
+
+    ``point`` converts a centroid or box corner to the other side's type; one list of fields
+    serves encoding and decoding.
+    """
+    return {
+        "id": int(obj.id),
+        "centroid": point(obj.centroid),
+        "box_min": point(obj.box_min),
+        "box_max": point(obj.box_max),
+        "point_count": int(obj.point_count),
+        "sample_count": int(obj.sample_count),
+        "label_fraction": np.asarray(obj.label_fraction, np.float32),
+        "label_max_score": np.asarray(obj.label_max_score, np.float32),
+        "dominant_label": str(obj.dominant_label),
+        "dominant_fraction": float(obj.dominant_fraction),
+    }
+
+
+def encode_frame(prediction: FramePrediction) -> bytes:
+    """Return the ROS 2 CDR bytes of the ``/afford/frame`` AffordanceFrame of a prediction."""
     store = afford_typestore()
     t = store.types
-    sec, nanosec = split_ns(frame.stamp_ns)
+    sec, nanosec = split_ns(prediction.stamp_ns)
     stamp = t["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec)
 
     def point(v: NDArray[np.float32]) -> Any:
         return t["geometry_msgs/msg/Point"](x=float(v[0]), y=float(v[1]), z=float(v[2]))
 
-    objects = [
-        t[OBJECT_MSGTYPE](
-            id=int(o.id),
-            centroid=point(o.centroid),
-            box_min=point(o.box_min),
-            box_max=point(o.box_max),
-            point_count=int(o.point_count),
-            sample_count=int(o.sample_count),
-            label_fraction=np.asarray(o.label_fraction, np.float32),
-            label_max_score=np.asarray(o.label_max_score, np.float32),
-            dominant_label=o.dominant_label,
-            dominant_fraction=float(o.dominant_fraction),
-        )
-        for o in frame.objects
-    ]
     msg = t[FRAME_MSGTYPE](
-        header=t["std_msgs/msg/Header"](stamp=stamp, frame_id=frame.frame_id),
-        frame_index=int(frame.frame_index),
-        labels=list(frame.labels),
-        label_fields=list(frame.label_fields),
-        objects=objects,
-        timings=[t[TIMING_MSGTYPE](name=k, ms=float(v)) for k, v in frame.timings_ms.items()],
+        header=t["std_msgs/msg/Header"](stamp=stamp, frame_id=prediction.frame_id),
+        frame_index=int(prediction.frame_index),
+        labels=list(prediction.labels),
+        label_fields=label_field_names(prediction.labels),
+        objects=[t[OBJECT_MSGTYPE](**_object_fields(o, point=point)) for o in prediction.objects],
+        timings=[t[TIMING_MSGTYPE](name=k, ms=float(v)) for k, v in prediction.timings_ms.items()],
     )
     return bytes(store.serialize_cdr(msg, FRAME_MSGTYPE))
 
 
-def frame_from_msg(msg: Any) -> FrameSummary:
-    """Turn a decoded AffordanceFrame (rosbags or mcap_ros2 object) into a :class:`FrameSummary`."""
+def encode_points(prediction: FramePrediction) -> bytes:
+    """Return the CDR of the ``/afford/points`` PointCloud2 of a prediction (M points).
+
+    Fields: x, y, z (float32), object_id (uint16), affordance_id (uint8, into the frame's
+    labels), score (float32, the probability of that label), one float32 per label, and
+    pixel_index (uint32, row * width + col in the depth image) when known.
+    """
+    from afford_logs.io.pointcloud2 import encode_pointcloud2
+
+    n = len(prediction.points)
+    scores = np.asarray(prediction.scores, np.float32).reshape(n, len(prediction.labels))
+    aff = np.asarray(prediction.affordance_ids, np.int64)
+    fields: dict[str, NDArray[Any]] = {
+        "object_id": np.asarray(prediction.object_ids, np.uint16),
+        "affordance_id": aff.astype(np.uint8),
+        "score": scores[np.arange(n), aff] if n else np.zeros(0, np.float32),
+    }
+    for k, name in enumerate(label_field_names(prediction.labels)):
+        fields[name] = np.ascontiguousarray(scores[:, k])
+    if prediction.pixel_index is not None:
+        fields[PIXEL_FIELD] = np.asarray(prediction.pixel_index, np.uint32)
+    return encode_pointcloud2(
+        points=prediction.points,
+        fields=fields,
+        frame_id=prediction.frame_id,
+        stamp_ns=prediction.stamp_ns,
+    )
+
+
+def decode_prediction(
+    points_msg: Any,
+    frame_msg: Any | None,
+    *,
+    log_time_ns: int = 0,
+    labels: Sequence[str] = (),
+    label_fields: Sequence[str] = (),
+) -> FramePrediction:
+    """Join a decoded ``/afford/points`` PointCloud2 and its ``/afford/frame`` into one prediction.
+
+    Both are decoded messages (rosbags or mcap_ros2 objects) of the same frame; ``log_time_ns``
+    is their MCAP log time. Without ``frame_msg`` (a cloud whose frame message is missing) the
+    prediction has no objects and no timings, its header is the cloud's, and ``labels`` and
+    ``label_fields`` say how to read the scores. RecordingError when fields are missing.
+    """
+    from afford_logs.errors import RecordingError
+    from afford_logs.io.pointcloud2 import cloud_array_from_msg
+
+    cloud = cloud_array_from_msg(points_msg, topic=POINTS_TOPIC)
+    header = (frame_msg if frame_msg is not None else points_msg).header
+    if frame_msg is not None:
+        labels, label_fields = tuple(frame_msg.labels), tuple(frame_msg.label_fields)
+    if len(label_fields) != len(labels):  # a frame that does not name them: the usual names
+        label_fields = label_field_names(labels)
+    names = cloud.dtype.names or ()
+    missing = [n for n in (*POINT_FIELDS, *label_fields) if n not in names]
+    if missing:
+        raise RecordingError(
+            f"{POINTS_TOPIC} lacks fields {missing}: not written by afford-logs infer"
+        )
 
     def vec(p: Any) -> NDArray[np.float32]:
         return np.array([p.x, p.y, p.z], np.float32)
 
-    objects = tuple(
-        ObjectSummary(
-            id=int(o.id),
-            centroid=vec(o.centroid),
-            box_min=vec(o.box_min),
-            box_max=vec(o.box_max),
-            point_count=int(o.point_count),
-            sample_count=int(o.sample_count),
-            label_fraction=np.asarray(o.label_fraction, np.float32),
-            label_max_score=np.asarray(o.label_max_score, np.float32),
-            dominant_label=str(o.dominant_label),
-            dominant_fraction=float(o.dominant_fraction),
-        )
-        for o in msg.objects
-    )
-    return FrameSummary(
-        stamp_ns=header_stamp_ns(msg.header),
-        frame_id=str(msg.header.frame_id),
-        frame_index=int(msg.frame_index),
-        labels=tuple(str(x) for x in msg.labels),
-        label_fields=tuple(str(x) for x in msg.label_fields),
-        objects=objects,
-        timings_ms={str(s.name): float(s.ms) for s in msg.timings},
-    )
-
-
-def decode_frame(cdr: bytes | memoryview) -> FrameSummary:
-    """Decode the CDR bytes of an AffordanceFrame."""
-    return frame_from_msg(afford_typestore().deserialize_cdr(cdr, FRAME_MSGTYPE))
-
-
-def encode_points(
-    *,
-    points: NDArray[np.float32],
-    object_id: NDArray[np.uint16],
-    affordance_id: NDArray[np.uint8],
-    scores: NDArray[np.float32],
-    label_fields: Sequence[str],
-    pixel_index: NDArray[np.int64],
-    frame_id: str,
-    stamp_ns: int,
-) -> bytes:
-    """Return the CDR of ``/afford/points`` (N points; ``scores`` (N, L) per label).
-
-    Fields: x, y, z (float32), object_id (uint16), affordance_id (uint8, into the frame's
-    labels), score (float32, the probability of that label), one float32 per label, and
-    pixel_index (uint32, row * width + col in the depth image).
-    """
-    from afford_logs.io.pointcloud2 import encode_pointcloud2
-
-    n = len(points)
-    scores = np.asarray(scores, np.float32).reshape(n, len(label_fields))
-    aff = np.asarray(affordance_id, np.uint8)
-    fields: dict[str, NDArray[Any]] = {
-        "object_id": np.asarray(object_id, np.uint16),
-        "affordance_id": aff,
-        "score": scores[np.arange(n), aff.astype(np.int64)] if n else np.zeros(0, np.float32),
-    }
-    for k, name in enumerate(label_fields):
-        fields[name] = np.ascontiguousarray(scores[:, k])
-    fields[PIXEL_FIELD] = np.asarray(pixel_index, np.uint32)
-    return encode_pointcloud2(points=points, fields=fields, frame_id=frame_id, stamp_ns=stamp_ns)
-
-
-def points_fields(cloud: NDArray[Any], label_fields: Sequence[str]) -> dict[str, NDArray[Any]]:
-    """Split a decoded /afford/points structured array into plain arrays (scores (N, L))."""
-    names = cloud.dtype.names or ()
-    missing = [n for n in (*POINT_FIELDS, *label_fields) if n not in names]
-    if missing:
-        from afford_logs.errors import RecordingError
-
-        raise RecordingError(
-            f"{POINTS_TOPIC} lacks fields {missing}: not written by afford-logs infer"
-        )
-    out: dict[str, NDArray[Any]] = {
-        "points": np.stack([cloud["x"], cloud["y"], cloud["z"]], axis=1).astype(np.float32),
-        "object_id": cloud["object_id"].astype(np.int64),
-        "affordance_id": cloud["affordance_id"].astype(np.int64),
-        "score": cloud["score"].astype(np.float32),
-        "scores": np.stack([cloud[n] for n in label_fields], axis=1).astype(np.float32)
+    objects = () if frame_msg is None else frame_msg.objects
+    return FramePrediction(
+        frame_index=int(frame_msg.frame_index) if frame_msg is not None else -1,
+        stamp_ns=header_stamp_ns(header),
+        log_time_ns=int(log_time_ns),
+        frame_id=str(header.frame_id),
+        labels=tuple(str(x) for x in labels),
+        objects=tuple(ObjectPrediction(**_object_fields(o, point=vec)) for o in objects),
+        points=np.stack([cloud["x"], cloud["y"], cloud["z"]], axis=1).astype(np.float32),
+        object_ids=cloud["object_id"].astype(np.int64),
+        affordance_ids=cloud["affordance_id"].astype(np.int64),
+        scores=np.stack([cloud[n] for n in label_fields], axis=1).astype(np.float32)
         if label_fields
         else np.zeros((len(cloud), 0), np.float32),
-    }
-    if PIXEL_FIELD in names:
-        out["pixel_index"] = cloud[PIXEL_FIELD].astype(np.int64)
-    return out
-
-
-def summarize_labels(
-    labels: Sequence[str], label_ids: NDArray[np.int64], scores: NDArray[np.float32]
-) -> tuple[NDArray[np.float32], NDArray[np.float32], str, float]:
-    """Return (label_fraction (L,), label_max_score (L,), dominant_label, dominant_fraction).
-
-    The dominant label is the one with the largest share of points among the labels other than
-    "none"; "none" when no point prefers another label.
-    """
-    n_labels = len(labels)
-    count = max(len(label_ids), 1)
-    fraction = (np.bincount(label_ids, minlength=n_labels)[:n_labels] / count).astype(np.float32)
-    max_score = (
-        scores.max(axis=0).astype(np.float32) if len(scores) else np.zeros(n_labels, np.float32)
+        pixel_index=cloud[PIXEL_FIELD].astype(np.int64) if PIXEL_FIELD in names else None,
+        timings_ms={}
+        if frame_msg is None
+        else {str(s.name): float(s.ms) for s in frame_msg.timings},
     )
-    real = [i for i, name in enumerate(labels) if name.lower() != "none"]
-    best = max(real, key=lambda i: fraction[i]) if real else n_labels - 1
-    if fraction[best] <= 0:
-        none = [i for i, name in enumerate(labels) if name.lower() == "none"]
-        best = none[0] if none else best
-    return fraction, max_score, labels[best], float(fraction[best])
-
-
-def timings_dict(stages: Mapping[str, float]) -> dict[str, float]:
-    """Return stage -> ms in the fixed stage order (unknown stages last)."""
-    order = ("deproject", "localize", "sample", "model", "write")
-    keys = [k for k in order if k in stages] + [k for k in stages if k not in order]
-    return {k: float(stages[k]) for k in keys}

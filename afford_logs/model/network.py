@@ -149,15 +149,27 @@ def build_from_checkpoint(obj: dict[str, Any], *, source: str = "checkpoint") ->
     return net
 
 
+def load_network(
+    path: str | Path, *, kind: str, wrong_kind: str
+) -> tuple[nn.Module, dict[str, Any]]:
+    """Read a checkpoint of ``kind`` and build its network; return (network, checkpoint dict).
+
+    A checkpoint of another kind raises ``CheckpointError("<path> is a <kind> checkpoint"
+    + wrong_kind)``, so ``wrong_kind`` says what to pass instead.
+    """
+    obj = read_checkpoint(path)
+    if obj["kind"] != kind:
+        raise CheckpointError(f"{path} is a {obj['kind']} checkpoint{wrong_kind}")
+    return build_from_checkpoint(obj, source=str(path)), obj
+
+
 def load_teacher(path: str | Path, *, device: str = "cpu") -> TeacherNet:
     """Load a frozen teacher (eval mode, no gradients) from a `train teacher` checkpoint."""
-    obj = read_checkpoint(path)
-    if obj["kind"] != "teacher":
-        raise CheckpointError(
-            f"{path} is a {obj['kind']} checkpoint, not a teacher: "
-            "train one with `afford-logs train teacher`"
-        )
-    net = build_from_checkpoint(obj, source=str(path))
+    net, _ = load_network(
+        path,
+        kind="teacher",
+        wrong_kind=", not a teacher: train one with `afford-logs train teacher`",
+    )
     assert isinstance(net, TeacherNet)
     net.to(device).eval()
     for p in net.parameters():
@@ -170,6 +182,7 @@ __all__ = [
     "ModelConfig",
     "TeacherConfig",
     "build_from_checkpoint",
+    "load_network",
     "load_teacher",
     "read_checkpoint",
     "save_checkpoint",

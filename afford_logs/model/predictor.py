@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 from afford_logs.errors import CheckpointError, LabelError
 from afford_logs.geometry.crops import crop_object, map_to_points
 from afford_logs.geometry.sample import NUM_POINTS
-from afford_logs.model.network import AffordanceNet, build_from_checkpoint, read_checkpoint
+from afford_logs.model.network import AffordanceNet, load_network
 from afford_logs.model.sampling import FPS_PREFIX, fps_order_batch
 from afford_logs.model.text import get_text_encoder
 from afford_logs.types import ObjectCrop, Prediction
@@ -55,8 +55,6 @@ class Predictor:
         self.device = device
         self.labels_trained: tuple[str, ...] = tuple(checkpoint["labels"])
         self.text_encoder: str = str(checkpoint.get("text_encoder") or "minilm")
-        self.meta: dict[str, Any] = dict(checkpoint.get("meta") or {})
-        self.config: dict[str, Any] = dict(checkpoint["config"])
         self._clip_checkpoint = clip_checkpoint or checkpoint.get("text_checkpoint")
         self._source = source
         self._cache: dict[str, torch.Tensor] = {}
@@ -168,13 +166,11 @@ def load_predictor(
                 f"no default model shipped yet ({DEFAULT_CHECKPOINT} is missing from "
                 "afford_logs/weights/): pass a checkpoint written by `afford-logs train` with --model"
             )
-    obj = read_checkpoint(path)
-    if obj["kind"] != "affordance":
-        raise CheckpointError(
-            f"{path} is a {obj['kind']} checkpoint; predictions need one from "
-            "`afford-logs train student` or `train baseline`"
-        )
-    net = build_from_checkpoint(obj, source=str(path))
+    net, obj = load_network(
+        path,
+        kind="affordance",
+        wrong_kind="; predictions need one from `afford-logs train student` or `train baseline`",
+    )
     assert isinstance(net, AffordanceNet)
     if device.startswith("cuda") and not torch.cuda.is_available():
         raise CheckpointError(

@@ -227,36 +227,6 @@ def log_object_count(rec: rr.RecordingStream, *, count: int, entity: str = "stat
     rec.log(entity, rr.Scalars(float(count)))
 
 
-def object_summary(
-    *,
-    object_ids: NDArray[np.integer],
-    affordance_ids: NDArray[np.integer],
-    labels: Sequence[str],
-) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
-    """Return per object (sorted ids): ids (K,), dominant label (K,), its share of points (K,).
-
-    The dominant label is the most frequent one other than ``none`` (as in ``/afford/frame``);
-    ``none`` only when no point prefers another label. One bincount over (object, label) pairs.
-    """
-    num_labels = len(labels)
-    oid = np.asarray(object_ids, dtype=np.int64)
-    aid = np.asarray(affordance_ids, dtype=np.int64)
-    ids, inv = np.unique(oid, return_inverse=True)
-    if ids.size == 0:
-        empty = np.zeros(0, np.int64)
-        return empty, empty, np.zeros(0, np.float64)
-    counts = np.bincount(
-        inv * num_labels + np.clip(aid, 0, num_labels - 1), minlength=ids.size * num_labels
-    ).reshape(ids.size, num_labels)
-    is_none = np.array([label.strip().lower() == "none" for label in labels])
-    real = np.where(is_none[None, :], -1, counts)
-    dom = real.argmax(axis=1)
-    if is_none.any():
-        dom = np.where(real.max(axis=1) > 0, dom, int(np.flatnonzero(is_none)[0]))
-    share = counts[np.arange(ids.size), dom] / np.maximum(counts.sum(axis=1), 1)
-    return ids, dom, share
-
-
 def object_boxes(
     *, points_cam: NDArray[np.float32], object_ids: NDArray[np.integer], ids: NDArray[np.int64]
 ) -> tuple[NDArray[np.float32], NDArray[np.float32]]:

@@ -7,16 +7,16 @@ from __future__ import annotations
 
 import contextlib
 import uuid
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from pathlib import Path
-from types import TracebackType
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from afford_logs.errors import AffordLogsError, OutputError
-from afford_logs.types import DepthFrame, Intrinsics
+from afford_logs.summary import dominant_labels
+from afford_logs.types import DepthFrame, FramePrediction, Intrinsics
 from afford_logs.viz import live
 
 if TYPE_CHECKING:
@@ -26,7 +26,10 @@ APPLICATION_ID = "afford-logs"
 
 
 class RerunLogger:
-    """Write a Rerun recording of a run: static camera and class table, then one call per frame.
+    """Write a Rerun recording of a run: static camera and class table, then frame by frame.
+
+    Per frame: :meth:`start_frame`, then what the frame has: :meth:`log_depth_frame` (or
+    :meth:`log_depth` / :meth:`log_color`), :meth:`log_cloud`, :meth:`log_prediction`.
 
     ``labels`` are the query labels of the run (``none`` included) in the order that
     ``affordance_ids`` index. ``path`` is the ``.rrd`` to write: it is written under a temporary
@@ -102,65 +105,73 @@ class RerunLogger:
 
     # ------------------------------------------------------------------ frames
 
-    def log_frame(
-        self,
-        frame: DepthFrame | None,
-        *,
-        frame_index: int | None = None,
-        log_time_ns: int | None = None,
-        points_cam: NDArray[np.float32] | None = None,
-        object_points: NDArray[np.float32] | None = None,
-        object_ids: NDArray[np.integer] | None = None,
-        affordance_ids: NDArray[np.integer] | None = None,
-        scores: NDArray[np.float32] | None = None,
-        boxes: Mapping[int, tuple[NDArray[Any], NDArray[Any]]] | None = None,
-        timings_ms: Mapping[str, float] | None = None,
-        points_rgb: NDArray[np.uint8] | None = None,
-    ) -> None:
-        """Log one frame; every argument after ``frame`` is optional, pass what you have.
+    def start_frame(self, *, index: int, log_time_ns: int) -> None:
+        """Start a frame: what is logged next is at this frame index and log time."""
+        if self._frames == 1:
+            self._send_blueprint()
+        self._log.set_frame_time(self.rec, frame_index=index, log_time_ns=log_time_ns)
+        self._frames += 1
 
-        ``frame`` supplies the depth and colour images and the cameras; ``points_cam`` (N, 3)
-        is the whole cloud (grey, or ``points_rgb`` (N, 3) uint8); ``object_points`` (M, 3) with
-        ``object_ids`` (M,), ``affordance_ids`` (M,) (index into the labels) and ``scores``
-        (M, L) are the predictions; ``boxes`` maps object id -> (min (3,), max (3,)), computed
-        from the points when None.
+    def log_depth_frame(self, frame: DepthFrame) -> None:
+        """Log a depth frame's depth image, and its colour image when it has one."""
+        self.log_depth(frame.depth_m, intrinsics=frame.intrinsics)
+        if frame.color is not None:
+            self.log_color(
+                frame.color, intrinsics=frame.color_intrinsics, T_color_depth=frame.T_color_depth
+            )
+
+    def log_cloud(
+        self, points_cam: NDArray[np.float32], *, rgb: NDArray[np.uint8] | None = None
+    ) -> None:
+        """Log the frame's whole cloud (N, 3): grey, or its colours ``rgb`` (N, 3) uint8."""
+        self._log.log_cloud(self.rec, points_cam=points_cam, rgb=rgb)
+        self._cloud_logged = True
+
+    def log_prediction(self, prediction: FramePrediction) -> None:
+        """Log a frame's predictions: object points by label, one box per object, the score
+        colourings of every label, the object count and the stage timings.
+
+        The prediction's ``affordance_ids`` and ``scores`` index this logger's labels. Boxes are
+        the objects' own when the prediction lists every object, else computed from the points.
         """
         log = self._log
         rec = self.rec
-        if frame_index is None:
-            if frame is None:
-                raise AffordLogsError("log_frame needs frame_index when frame is None")
-            frame_index = frame.index
-        if log_time_ns is None:
-            if frame is None:
-                raise AffordLogsError("log_frame needs log_time_ns when frame is None")
-            log_time_ns = frame.log_time_ns
-        if self._frames == 1:
-            self._send_blueprint()
-        log.set_frame_time(rec, frame_index=frame_index, log_time_ns=log_time_ns)
-        self._frames += 1
-
-        if frame is not None:
-            self.log_depth(frame.depth_m, intrinsics=frame.intrinsics)
-            if frame.color is not None:
-                self.log_color(
-                    frame.color,
-                    intrinsics=frame.color_intrinsics,
-                    T_color_depth=frame.T_color_depth,
-                )
-        if points_cam is not None:
-            log.log_cloud(rec, points_cam=points_cam, rgb=points_rgb)
-            self._cloud_logged = True
-        if object_points is not None:
-            self._log_objects(
-                object_points=object_points,
-                object_ids=object_ids,
-                affordance_ids=affordance_ids,
-                scores=scores,
-                boxes=boxes,
+        L = len(self.labels)
+        pts = np.asarray(prediction.points, dtype=np.float32).reshape(-1, 3)
+        m = len(pts)
+        scores = np.asarray(prediction.scores, dtype=np.float32)
+        if scores.shape != (m, L):
+            raise AffordLogsError(
+                f"scores have shape {scores.shape}, expected ({m}, {L}) for {L} labels"
             )
-        if timings_ms:
-            log.log_timings(rec, timings_ms=timings_ms)
+        aid = np.asarray(prediction.affordance_ids, dtype=np.int64)
+        if aid.shape != (m,):
+            raise AffordLogsError(f"affordance_ids have shape {aid.shape}, expected ({m},)")
+        if m and (aid.min() < 0 or aid.max() >= L):
+            raise AffordLogsError(f"affordance_ids outside 0..{L - 1} (the {L} labels)")
+        oid = np.asarray(prediction.object_ids, np.int64)
+        log.log_object_points(rec, points_cam=pts, affordance_ids=aid)
+        ids, dom, share = dominant_labels(self.labels, object_ids=oid, label_ids=aid)
+        boxes = {o.id: (o.box_min, o.box_max) for o in prediction.objects}
+        if all(int(i) in boxes for i in ids):
+            lo = np.array([boxes[int(i)][0] for i in ids], np.float32).reshape(-1, 3)
+            hi = np.array([boxes[int(i)][1] for i in ids], np.float32).reshape(-1, 3)
+        else:
+            lo, hi = log.object_boxes(points_cam=pts, object_ids=oid, ids=ids)
+        log.log_boxes(
+            rec,
+            object_ids=ids,
+            box_min=lo,
+            box_max=hi,
+            dominant_ids=dom,
+            dominant_share=share,
+            labels=self.labels,
+        )
+        log.log_object_count(rec, count=int(ids.size))
+        log.log_scores(rec, points_cam=pts, scores=scores, labels=self.labels)
+        self._scores_logged = True
+        if prediction.timings_ms:
+            log.log_timings(rec, timings_ms=prediction.timings_ms)
             self._timings_logged = True
 
     def log_camera(
@@ -228,57 +239,6 @@ class RerunLogger:
             )
         )
 
-    def _log_objects(
-        self,
-        *,
-        object_points: NDArray[np.float32],
-        object_ids: NDArray[np.integer] | None,
-        affordance_ids: NDArray[np.integer] | None,
-        scores: NDArray[np.float32] | None,
-        boxes: Mapping[int, tuple[NDArray[Any], NDArray[Any]]] | None,
-    ) -> None:
-        log = self._log
-        rec = self.rec
-        L = len(self.labels)
-        pts = np.asarray(object_points, dtype=np.float32).reshape(-1, 3)
-        m = len(pts)
-        if scores is not None:
-            scores = np.asarray(scores, dtype=np.float32)
-            if scores.shape != (m, L):
-                raise AffordLogsError(
-                    f"scores have shape {scores.shape}, expected ({m}, {L}) for {L} labels"
-                )
-        if affordance_ids is None:
-            if scores is None:
-                raise AffordLogsError("log_frame needs affordance_ids or scores with object_points")
-            affordance_ids = scores.argmax(axis=1)
-        aid = np.asarray(affordance_ids, dtype=np.int64)
-        if aid.shape != (m,):
-            raise AffordLogsError(f"affordance_ids have shape {aid.shape}, expected ({m},)")
-        if m and (aid.min() < 0 or aid.max() >= L):
-            raise AffordLogsError(f"affordance_ids outside 0..{L - 1} (the {L} labels)")
-        oid = np.ones(m, np.int64) if object_ids is None else np.asarray(object_ids, np.int64)
-        log.log_object_points(rec, points_cam=pts, affordance_ids=aid)
-        ids, dom, share = log.object_summary(object_ids=oid, affordance_ids=aid, labels=self.labels)
-        if boxes is not None and all(int(i) in boxes for i in ids):
-            lo = np.array([boxes[int(i)][0] for i in ids], np.float32).reshape(-1, 3)
-            hi = np.array([boxes[int(i)][1] for i in ids], np.float32).reshape(-1, 3)
-        else:
-            lo, hi = log.object_boxes(points_cam=pts, object_ids=oid, ids=ids)
-        log.log_boxes(
-            rec,
-            object_ids=ids,
-            box_min=lo,
-            box_max=hi,
-            dominant_ids=dom,
-            dominant_share=share,
-            labels=self.labels,
-        )
-        log.log_object_count(rec, count=int(ids.size))
-        if scores is not None:
-            log.log_scores(rec, points_cam=pts, scores=scores, labels=self.labels)
-            self._scores_logged = True
-
     # ------------------------------------------------------------------ lifecycle
 
     @property
@@ -311,12 +271,8 @@ class RerunLogger:
     def __enter__(self) -> RerunLogger:
         return self
 
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
+    def __exit__(self, exc_type: type[BaseException] | None, *exc_info: object) -> None:
+        """Close on success; abort (no ``.rrd`` appears) on an error."""
         if exc_type is None:
             self.close()
         else:

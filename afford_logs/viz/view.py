@@ -29,10 +29,8 @@ from afford_logs.io.afford_msgs import (
     FRAME_MSGTYPE,
     FRAME_TOPIC,
     POINTS_TOPIC,
-    FrameSummary,
-    frame_from_msg,
+    decode_prediction,
     label_field_names,
-    points_fields,
 )
 from afford_logs.io.images import image_arrays
 from afford_logs.io.pointcloud2 import POINTCLOUD2, cloud_array_from_msg, cloud_xyz, unpack_rgb
@@ -153,12 +151,12 @@ def _pick_primary(channels: Sequence[mcap_in.ChannelInfo], src: Path) -> tuple[s
     return (points or clouds)[0].topic, False
 
 
-def _first_frame(src: Path, channels: Sequence[mcap_in.ChannelInfo]) -> FrameSummary | None:
-    """Return the first /afford/frame of an infer output (it names the labels), or None."""
+def _first_frame(src: Path, channels: Sequence[mcap_in.ChannelInfo]) -> Any | None:
+    """Return the first /afford/frame message of an infer output (it names the labels)."""
     if not any(c.topic == AFFORD_FRAME and c.count > 0 for c in channels):
         return None
     for m in mcap_in.read_messages(src, decode=_DECODE, topics=[AFFORD_FRAME]):
-        return frame_from_msg(m.msg)
+        return m.msg
     return None
 
 
@@ -397,42 +395,36 @@ def _progress(*, total: int, enabled: bool) -> Any:
 def _log_group(logger: Any, group: _Group, *, index: int, scene: _Scene, plan: _Plan) -> None:
     """Log one frame: images and cameras, the raw cloud, and for infer outputs the predictions."""
     prim = group.primary
-    cloud = cloud_array_from_msg(prim.msg, topic=prim.topic)
     world = prim.msg.header.frame_id.lstrip("/")
-    kwargs: dict[str, Any] = {}
-
+    logger.start_frame(index=index, log_time_ns=prim.log_time_ns)
     raw = next((group.others[t] for t in plan.raw_clouds if t in group.others), None)
+    objects = None
     if plan.is_infer:
-        arrays = points_fields(cloud, plan.label_fields)
-        xyz, oid = arrays["points"], arrays["object_id"]
-        obj = oid > 0
-        kwargs.update(
-            object_points=xyz[obj],
-            object_ids=oid[obj],
-            affordance_ids=np.clip(arrays["affordance_id"][obj], 0, len(plan.labels) - 1),
-            scores=arrays["scores"][obj],
-        )
-        if raw is None and not obj.all():
-            kwargs["points_cam"] = xyz[~obj]  # background points carried in /afford/points
         frame_msg = group.others.get(AFFORD_FRAME)
-        if frame_msg is not None:
-            frame = frame_from_msg(frame_msg.msg)
-            kwargs["boxes"] = {o.id: (o.box_min, o.box_max) for o in frame.objects}
-            if frame.timings_ms:
-                kwargs["timings_ms"] = frame.timings_ms
+        pred = decode_prediction(
+            prim.msg,
+            frame_msg.msg if frame_msg is not None else None,
+            log_time_ns=prim.log_time_ns,
+            labels=plan.labels,
+            label_fields=plan.label_fields,
+        )
+        obj = pred.object_ids > 0
+        objects = pred.select(obj)
+        if raw is None and not obj.all():
+            logger.log_cloud(pred.points[~obj])  # background points carried in /afford/points
     else:
         raw = prim
     if raw is not None:
         rc = cloud_array_from_msg(raw.msg, topic=raw.topic)
         pts = cloud_xyz(rc, topic=raw.topic)
         keep = np.isfinite(pts).all(axis=1)
-        kwargs["points_cam"] = pts[keep]
+        rgb = None
         if "rgb" in (rc.dtype.names or ()):
             rgb = unpack_rgb(rc["rgb"])[keep]
             rgb[~rgb.any(axis=1)] = GREY  # packed 0: no colour known (outside the colour view)
-            kwargs["points_rgb"] = rgb
-
-    logger.log_frame(None, frame_index=index, log_time_ns=prim.log_time_ns, **kwargs)
+        logger.log_cloud(pts[keep], rgb=rgb)
+    if objects is not None:
+        logger.log_prediction(objects)
     _log_images(logger, group, scene=scene, world=world)
 
 

@@ -57,12 +57,13 @@ def infer_output(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[s
     """A 2-frame synthetic recording through ``infer`` (shipped model); returns the MCAP and the
     share of each label among the last frame's object points (the frame the viewer shows)."""
     from afford_logs.data.scenes import synth_recording
-    from afford_logs.infer import FrameResult, infer_recording
+    from afford_logs.infer import infer_recording
+    from afford_logs.types import FramePrediction
 
     d = tmp_path_factory.mktemp("e2e")
     bag = d / "scene.bag"
     synth_recording(bag, layout="realsense-ros1", frames=2, objects=3, seed=1, progress=False)
-    results: list[FrameResult] = []
+    results: list[FramePrediction] = []
     out = d / "scene-afford.mcap"
     infer_recording(
         src=bag, dst=out, labels=", ".join(LABELS), progress=False, on_frame=results.append

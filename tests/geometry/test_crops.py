@@ -66,7 +66,7 @@ def test_map_back_gives_every_point_the_value_of_its_nearest_sample() -> None:
     assert (labels[:400] == brute).all()
     scores = np.random.default_rng(4).random((256, 5)).astype(np.float32)
     assert map_to_points(crop, scores).shape == (20_000, 5)
-    with pytest.raises(ValueError, match="samples"):
+    with pytest.raises(ValueError, match="rows"):
         map_to_points(crop, values[:10])
 
 

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from frame_predictions import make_prediction
 from test_viz_view import write_infer_like
 from viz_rrd_helpers import read_rrd
 
@@ -218,17 +219,16 @@ def test_spawn_streams_to_the_viewer_on_its_port(
 
     monkeypatch.setenv("DISPLAY", ":0")  # the viewer runs already: spawn opens no window
     points = np.random.default_rng(0).normal(size=(50, 3)).astype(np.float32)
+    scores = np.tile(np.float32([0.9, 0.1]), (len(points), 1))
+    pred = make_prediction(
+        points=points, object_ids=np.ones(len(points), int), scores=scores, labels=["grasp", "none"]
+    )
     with receiver(tmp_path / "viewer-copy.rrd") as viewer:
         with RerunLogger(["grasp", "none"], None, spawn=True, spawn_port=viewer.port) as logger:
             assert logger.url == f"rerun+http://127.0.0.1:{viewer.port}/proxy"
             for i in range(3):
-                logger.log_frame(
-                    None,
-                    frame_index=i,
-                    log_time_ns=i * 10**8,
-                    object_points=points,
-                    affordance_ids=np.zeros(len(points), np.int64),
-                )
+                logger.start_frame(index=i, log_time_ns=i * 10**8)
+                logger.log_prediction(pred)
         copy = viewer.stop()
     assert copy["/world/objects/points"]["frames"] == [0, 1, 2]
 

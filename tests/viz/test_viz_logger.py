@@ -1,16 +1,18 @@
-"""RerunLogger and the log_* helpers on plain arrays, read back with Rerun's chunk reader."""
+"""RerunLogger and the log_* helpers, read back with Rerun's chunk reader."""
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
 import pytest
+from frame_predictions import make_prediction
 from viz_rrd_helpers import read_rrd
 
 from afford_logs.errors import AffordLogsError, OutputError
 from afford_logs.labels import color_of
-from afford_logs.types import DepthFrame, Intrinsics
+from afford_logs.types import DepthFrame, FramePrediction, Intrinsics, ObjectPrediction
 from afford_logs.viz import RerunLogger
 
 LABELS = ("grasp", "take a seat", "none")
@@ -34,7 +36,15 @@ def _frame(i: int, *, color: bool = True) -> DepthFrame:
     )
 
 
-def _objects(rng: np.random.Generator) -> dict[str, np.ndarray]:
+def _prediction(
+    points: np.ndarray, object_ids: np.ndarray, scores: np.ndarray, **kw: object
+) -> FramePrediction:
+    return make_prediction(
+        points=points, object_ids=object_ids, scores=scores, labels=LABELS, frame_id="cam", **kw
+    )
+
+
+def _objects(rng: np.random.Generator) -> FramePrediction:
     pts = rng.normal(size=(300, 3)).astype(np.float32)
     oid = np.repeat([3, 7], 150)
     scores = np.full((300, 3), 0.1, np.float32)
@@ -42,7 +52,8 @@ def _objects(rng: np.random.Generator) -> dict[str, np.ndarray]:
     scores[150:250, 2] = 0.8  # object 7: mostly none, then "take a seat"
     scores[250:, 1] = 0.8
     scores /= scores.sum(axis=1, keepdims=True)
-    return {"object_points": pts, "object_ids": oid, "scores": scores}
+    pred = _prediction(pts, oid, scores, timings_ms={"localize": 4.0, "model": 30.0})
+    return dataclasses.replace(pred, objects=())  # no object list: boxes from the points
 
 
 def test_logger_writes_frames_cameras_and_labels(tmp_path: Path) -> None:
@@ -50,14 +61,11 @@ def test_logger_writes_frames_cameras_and_labels(tmp_path: Path) -> None:
     out = tmp_path / "run.rrd"
     with RerunLogger(LABELS, out) as rlog:
         for i in range(3):
-            o = _objects(rng)
-            rlog.log_frame(
-                _frame(i),
-                points_cam=rng.normal(size=(500, 3)).astype(np.float32),
-                affordance_ids=o["scores"].argmax(axis=1),
-                timings_ms={"localize": 4.0, "model": 30.0},
-                **o,
-            )
+            frame = _frame(i)
+            rlog.start_frame(index=frame.index, log_time_ns=frame.log_time_ns)
+            rlog.log_depth_frame(frame)
+            rlog.log_cloud(rng.normal(size=(500, 3)).astype(np.float32))
+            rlog.log_prediction(_objects(rng))
         assert not out.exists()  # written under a temporary name until close
     assert out.is_file() and rlog.frames == 3
     rrd = read_rrd(out)
@@ -87,6 +95,7 @@ def test_logger_writes_frames_cameras_and_labels(tmp_path: Path) -> None:
     red = grasp >> 24
     assert red[:150].mean() > red[150:].mean() + 50
     assert rrd["/stats/objects"]["Scalars:scalars"][0] == [2.0]
+    assert rrd["/timings/model"]["Scalars:scalars"][0] == [30.0]
 
 
 def test_logger_without_colour_calibration_and_boxes_given(tmp_path: Path) -> None:
@@ -102,68 +111,69 @@ def test_logger_without_colour_calibration_and_boxes_given(tmp_path: Path) -> No
         color=np.zeros((24, 32, 3), np.uint8),
     )
     pts = np.zeros((4, 3), np.float32)
+    scores = np.tile(np.float32([0.1, 0.1, 0.8]), (4, 1))
+    box = ObjectPrediction(
+        id=1,
+        centroid=np.zeros(3, np.float32),
+        box_min=np.float32([-1, -1, -1]),
+        box_max=np.float32([1, 2, 3]),
+        point_count=4,
+        sample_count=4,
+        label_fraction=np.float32([0, 0, 1]),
+        label_max_score=np.float32([0.1, 0.1, 0.8]),
+        dominant_label="none",
+        dominant_fraction=1.0,
+    )
     with RerunLogger(LABELS, out, recording_name="plain") as rlog:
-        rlog.log_frame(
-            frame,
-            object_points=pts,
-            object_ids=np.array([1, 1, 1, 1]),
-            affordance_ids=np.array([2, 2, 2, 2]),
-            boxes={1: (np.array([-1, -1, -1]), np.array([1, 2, 3]))},
-        )
+        rlog.start_frame(index=0, log_time_ns=0)
+        rlog.log_depth_frame(frame)
+        pred = _prediction(pts, np.ones(4, int), scores)
+        rlog.log_prediction(dataclasses.replace(pred, objects=(box,)))
     rrd = read_rrd(out)
     assert rrd["/images/color"]["frames"] == [0]
     assert "/world/camera/color" not in rrd
     assert rrd["/world/objects/boxes"]["Boxes3D:labels"][0] == ["#1 none 100%"]
     assert rrd["/world/objects/boxes"]["Boxes3D:half_sizes"][0] == [[1.0, 1.5, 2.0]]
-    assert "/world/scores/grasp" not in rrd  # no scores given, no score colouring
+    assert "/timings/model" not in rrd  # no timings given, no time series
 
 
-def test_logger_errors_leave_no_output(tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    ("scores", "affordance_ids", "match"),
+    [
+        (np.zeros((5, 2), np.float32), np.zeros(5, int), "scores have shape"),
+        (np.zeros((5, 3), np.float32), np.array([0, 3, 0, 0, 0]), "outside"),
+        (np.zeros((5, 3), np.float32), np.zeros(4, int), "affordance_ids have shape"),
+    ],
+)
+def test_bad_predictions_leave_no_output(
+    tmp_path: Path, scores: np.ndarray, affordance_ids: np.ndarray, match: str
+) -> None:
     out = tmp_path / "bad.rrd"
-    with pytest.raises(AffordLogsError, match="scores have shape"):
+    pred = _prediction(np.zeros((5, 3), np.float32), np.ones(5, int), np.zeros((5, 3)))
+    pred = dataclasses.replace(pred, scores=scores, affordance_ids=affordance_ids)
+    with pytest.raises(AffordLogsError, match=match):
         with RerunLogger(LABELS, out) as rlog:
-            rlog.log_frame(
-                None,
-                frame_index=0,
-                log_time_ns=0,
-                object_points=np.zeros((5, 3), np.float32),
-                scores=np.zeros((5, 2), np.float32),
-            )
+            rlog.start_frame(index=0, log_time_ns=0)
+            rlog.log_prediction(pred)
     assert not out.exists() and list(tmp_path.iterdir()) == []
-    with pytest.raises(AffordLogsError, match="outside"):
-        with RerunLogger(LABELS, out) as rlog:
-            rlog.log_frame(
-                None,
-                frame_index=0,
-                log_time_ns=0,
-                object_points=np.zeros((2, 3), np.float32),
-                affordance_ids=np.array([0, 3]),
-            )
-    with pytest.raises(AffordLogsError, match="frame_index"):
-        with RerunLogger(LABELS, out) as rlog:
-            rlog.log_frame(None, points_cam=np.zeros((1, 3), np.float32))
-    assert list(tmp_path.iterdir()) == []
+
+
+def test_logger_output_rules(tmp_path: Path) -> None:
+    out = tmp_path / "old.rrd"
     out.write_bytes(b"old")
     with pytest.raises(OutputError, match="exists"):
         RerunLogger(LABELS, out)
     with RerunLogger(LABELS, out, force=True) as rlog:
-        rlog.log_frame(None, frame_index=0, log_time_ns=0, points_cam=np.zeros((1, 3), np.float32))
+        rlog.start_frame(index=0, log_time_ns=0)
+        rlog.log_cloud(np.zeros((1, 3), np.float32))
     assert out.read_bytes() != b"old"
     with pytest.raises(OutputError, match=".rrd"):
         RerunLogger(LABELS, tmp_path / "x.mcap")
 
 
-def test_object_summary_and_score_colors() -> None:
-    from afford_logs.viz.log import object_boxes, object_summary, score_colors
+def test_object_boxes_and_score_colors() -> None:
+    from afford_logs.viz.log import object_boxes, score_colors
 
-    ids, dom, share = object_summary(
-        object_ids=np.array([5, 5, 5, 2, 2]),
-        affordance_ids=np.array([2, 2, 1, 2, 2]),
-        labels=LABELS,
-    )
-    assert ids.tolist() == [2, 5]
-    assert dom.tolist() == [2, 1]  # object 2: only none; object 5: take a seat beats none
-    assert share.tolist() == pytest.approx([1.0, 1 / 3])
     lo, hi = object_boxes(
         points_cam=np.array([[0, 0, 0], [1, 2, 3], [5, 5, 5]], np.float32),
         object_ids=np.array([2, 2, 5]),

@@ -8,17 +8,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from frame_predictions import make_prediction
 
 from afford_logs.errors import OutputError, RecordingError
 from afford_logs.io.afford_msgs import (
     FRAME_MSGTYPE,
-    FrameSummary,
-    ObjectSummary,
     encode_frame,
     encode_points,
     frame_msgdef,
-    label_field_names,
-    summarize_labels,
 )
 from afford_logs.io.mcap_out import McapRos2Writer
 from afford_logs.io.pointcloud2 import encode_pointcloud2
@@ -115,7 +112,6 @@ def write_convert_like(path: Path, *, frames: int) -> Path:
 
 def write_infer_like(path: Path, *, frames: int, labels: list[str] = LABELS) -> Path:
     """An MCAP with the channels `infer` writes: the inputs + /afford/points + /afford/frame."""
-    fields = label_field_names(labels)
     rng = np.random.default_rng(0)
     with path.open("wb") as f, McapRos2Writer(f) as w:
         _write_tf(w)
@@ -129,53 +125,28 @@ def write_infer_like(path: Path, *, frames: int, labels: list[str] = LABELS) -> 
             scores = rng.dirichlet(np.ones(len(labels)), len(pts)).astype(np.float32)
             scores[obj, 0] += 1.0  # mostly "grasp" on objects
             scores /= scores.sum(axis=1, keepdims=True)
-            aid = scores.argmax(axis=1).astype(np.uint8)
-            objects = []
-            for k in (1, 2):
-                m = oid == k
-                frac, mx, dom, share = summarize_labels(labels, aid[m].astype(np.int64), scores[m])
-                objects.append(
-                    ObjectSummary(
-                        id=k,
-                        centroid=pts[m].mean(axis=0),
-                        box_min=pts[m].min(axis=0),
-                        box_max=pts[m].max(axis=0),
-                        point_count=int(m.sum()),
-                        sample_count=int(m.sum()),
-                        label_fraction=frac,
-                        label_max_score=mx,
-                        dominant_label=dom,
-                        dominant_fraction=share,
-                    )
-                )
+            pred = make_prediction(
+                points=pts[obj],
+                object_ids=oid[obj],
+                scores=scores[obj],
+                labels=labels,
+                frame_index=i,
+                stamp_ns=t,
+                log_time_ns=t,
+                frame_id=DEPTH_FRAME,
+                pixel_index=pix[obj],
+                timings_ms={"localize": 5.0 + i, "model": 20.0},
+            )
             w.write(
                 topic="/afford/points",
                 msgtype="sensor_msgs/msg/PointCloud2",
-                cdr=encode_points(
-                    points=pts[obj],
-                    object_id=oid[obj],
-                    affordance_id=aid[obj],
-                    scores=scores[obj],
-                    label_fields=fields,
-                    pixel_index=pix[obj],
-                    frame_id=DEPTH_FRAME,
-                    stamp_ns=t,
-                ),
+                cdr=encode_points(pred),
                 log_time_ns=t,
-            )
-            summary = FrameSummary(
-                stamp_ns=t,
-                frame_id=DEPTH_FRAME,
-                frame_index=i,
-                labels=tuple(labels),
-                label_fields=tuple(fields),
-                objects=tuple(objects),
-                timings_ms={"localize": 5.0 + i, "model": 20.0},
             )
             w.write(
                 topic="/afford/frame",
                 msgtype=FRAME_MSGTYPE,
-                cdr=encode_frame(summary),
+                cdr=encode_frame(pred),
                 log_time_ns=t,
                 msgdef=frame_msgdef(),
             )
