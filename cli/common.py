@@ -1,10 +1,15 @@
-"""Helpers shared by the click commands: error mapping and option types."""
+"""Helpers shared by the click commands: error mapping and the options several commands take.
+
+Each option that more than one command has is declared once here, with one type and one
+default; a command passes its own ``help`` where the option does something particular there
+(``--force`` names what it replaces, ``--stride`` what happens to the skipped frames).
+"""
 
 from __future__ import annotations
 
 import functools
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
 
 import click
@@ -12,6 +17,7 @@ import click
 from afford_logs.errors import AffordLogsError
 
 F = TypeVar("F", bound=Callable[..., Any])
+Decorator = Callable[[F], F]
 
 
 def handle_errors(func: F) -> F:
@@ -29,6 +35,117 @@ def handle_errors(func: F) -> F:
             sys.exit(130)
 
     return wrapper  # type: ignore[return-value]
+
+
+def choice_option(
+    name: str, choices: Sequence[str], *, default: str | None, help: str | None = None
+) -> Decorator:
+    """An option taking one of ``choices``; its default, when it has one, shown in --help."""
+    return click.option(
+        name,
+        type=click.Choice(list(choices)),
+        default=default,
+        show_default=default is not None,
+        help=help,
+    )
+
+
+def count_option(name: str, *, default: int, low: int = 1, help: str | None = None) -> Decorator:
+    """An integer option of at least ``low``, its default shown in --help."""
+    return click.option(
+        name, default=default, show_default=True, type=click.IntRange(min=low), help=help
+    )
+
+
+def file_option(*decls: str, help: str, required: bool = False) -> Decorator:
+    """A path option naming a file (an existing folder is refused), None when not given."""
+    return click.option(
+        *decls, required=required, type=click.Path(dir_okay=False, path_type=str), help=help
+    )
+
+
+def output_option(help: str) -> Decorator:
+    """``-o/--output``: the output file, required."""
+    return click.option("-o", "--output", required=True, type=click.Path(path_type=str), help=help)
+
+
+def data_option(help: str) -> Decorator:
+    """``--data``: a dataset folder with the OpenAD pkl splits, required."""
+    return click.option(
+        "--data", required=True, type=click.Path(file_okay=False, path_type=str), help=help
+    )
+
+
+def force_option(help: str) -> Decorator:
+    """``--force``: replace an output that exists; ``help`` says which."""
+    return click.option("--force", is_flag=True, help=help)
+
+
+def json_option(help: str) -> Decorator:
+    """``--json`` (as ``as_json``): print the result as JSON instead of a table."""
+    return click.option("--json", "as_json", is_flag=True, help=help)
+
+
+quiet_option: Decorator = click.option("--quiet", is_flag=True, help="No progress bar.")
+"""``--quiet``: no progress bar."""
+
+
+def stride_option(help: str) -> Decorator:
+    """``--stride N``: every N-th depth frame; ``help`` says what happens to the others."""
+    return count_option("--stride", default=1, help=help)
+
+
+def max_frames_option(help: str) -> Decorator:
+    """``--max-frames N``: stop after N frames (None: all)."""
+    return click.option("--max-frames", default=None, type=click.IntRange(min=1), help=help)
+
+
+def seed_option(help: str | None = None) -> Decorator:
+    """``--seed``: an integer seed, 0 by default."""
+    return click.option("--seed", default=0, show_default=True, type=int, help=help)
+
+
+def device_option(help: str | None = None, *, choices: Sequence[str] | None = None) -> Decorator:
+    """``--device``: where the model runs (cpu by default); ``choices`` to close the set."""
+    return click.option(
+        "--device",
+        default="cpu",
+        show_default=True,
+        type=click.Choice(list(choices)) if choices else None,
+        help=help,
+    )
+
+
+def model_option(help: str) -> Decorator:
+    """``--model CKPT``: a checkpoint of ``afford-logs train`` (None: the shipped model)."""
+    return file_option("--model", help=help)
+
+
+def labels_option(help: str, *, default: str | None = None) -> Decorator:
+    """``--labels``: free-text labels, comma separated; required when there is no default."""
+    return click.option(
+        "--labels",
+        required=default is None,
+        default=default,
+        show_default=default is not None,
+        help=help,
+    )
+
+
+clip_checkpoint_option: Decorator = file_option(
+    "--clip-checkpoint", help="CLIP checkpoint, for clip models queried with uncached labels."
+)
+"""``--clip-checkpoint``: the local CLIP file a clip model needs for labels it has not cached."""
+
+
+def layout_option(help: str, *, choices: Sequence[str], default: str | None = None) -> Decorator:
+    """``--layout``: a recording layout by name."""
+    return choice_option("--layout", choices, default=default, help=help)
+
+
+def depth_topic_option(help: str) -> Decorator:
+    """``--depth-topic``: one depth topic of the recording (None: every one, or the first)."""
+    return click.option("--depth-topic", default=None, help=help)
 
 
 def connect_option(func: F) -> F:

@@ -3,65 +3,43 @@
 from __future__ import annotations
 
 import json
+from typing import Any
 
 import click
 
-from afford_logs.cli.common import handle_errors
+from afford_logs.cli.common import (
+    choice_option,
+    clip_checkpoint_option,
+    data_option,
+    device_option,
+    handle_errors,
+    json_option,
+)
+from afford_logs.data.datasets import AFFORDANCE_TASKS, SPLITS
 
 
 @click.command("eval")
 @click.argument("checkpoint", type=click.Path(dir_okay=False, path_type=str))
-@click.option(
-    "--data",
-    "data",
-    required=True,
-    type=click.Path(file_okay=False, path_type=str),
-    help="Dataset folder with the OpenAD pkl splits.",
-)
-@click.option(
-    "--split", type=click.Choice(["train", "val", "test"]), default="test", show_default=True
-)
+@data_option("Dataset folder with the OpenAD pkl splits.")
+@choice_option("--split", SPLITS, default="test")
 @click.option(
     "--labels",
-    "labels",
     default="seen",
     show_default=True,
     help="Query labels: seen (class names), synonyms (OpenAD's zero-shot words), "
     "held-out (names + IoU of the held-out classes) or a file of 19 labels.",
 )
-@click.option("--task", type=click.Choice(["full", "partial"]), default="full", show_default=True)
-@click.option("--device", default="cpu", show_default=True)
-@click.option(
-    "--clip-checkpoint",
-    type=click.Path(dir_okay=False, path_type=str),
-    default=None,
-    help="CLIP checkpoint, for clip models queried with uncached labels.",
-)
-@click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
+@choice_option("--task", AFFORDANCE_TASKS, default="full")
+@device_option()
+@clip_checkpoint_option
+@json_option("Print the report as JSON.")
 @handle_errors
-def eval_cmd(
-    checkpoint: str,
-    data: str,
-    split: str,
-    labels: str,
-    task: str,
-    device: str,
-    clip_checkpoint: str | None,
-    as_json: bool,
-) -> None:
+def eval_cmd(as_json: bool, **options: Any) -> None:
     """Evaluate CHECKPOINT on a split of --data: per-point argmax, counts over the split,
     IoU per class, mIoU over all 19 classes (none included), Acc and mAcc, as OpenAD does.
     A teacher checkpoint is evaluated on the part task.
     """
     from afford_logs.evaluate import evaluate_checkpoint, format_report
 
-    report = evaluate_checkpoint(
-        checkpoint=checkpoint,
-        data=data,
-        split=split,
-        labels=labels,
-        task=task,
-        device=device,
-        clip_checkpoint=clip_checkpoint,
-    )
+    report = evaluate_checkpoint(**options)  # the options are its keyword arguments, by name
     click.echo(json.dumps(report, indent=2) if as_json else format_report(report))

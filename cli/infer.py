@@ -2,11 +2,23 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import click
 
-from afford_logs.cli.common import connect_option, handle_errors
+from afford_logs.cli.common import (
+    connect_option,
+    device_option,
+    file_option,
+    force_option,
+    handle_errors,
+    labels_option,
+    max_frames_option,
+    model_option,
+    output_option,
+    quiet_option,
+    stride_option,
+)
 
 if TYPE_CHECKING:
     from afford_logs.infer import InferSummary
@@ -36,73 +48,25 @@ def format_summary(s: InferSummary) -> str:
 
 @click.command("infer")
 @click.argument("recording", type=click.Path(path_type=str))
-@click.option(
-    "-o",
-    "--output",
-    required=True,
-    type=click.Path(path_type=str),
-    help="Output .mcap: every input message plus /afford/points and /afford/frame.",
+@output_option("Output .mcap: every input message plus /afford/points and /afford/frame.")
+@labels_option(
+    'Free-text affordance labels, comma separated, e.g. "grasp, pour, cut"; none is added.'
 )
-@click.option(
-    "--labels",
-    required=True,
-    help='Free-text affordance labels, comma separated, e.g. "grasp, pour, cut"; none is added.',
-)
-@click.option(
-    "--model",
-    default=None,
-    type=click.Path(path_type=str),
-    help="Checkpoint from `afford-logs train` (default: the shipped model).",
-)
-@click.option(
-    "--device",
-    default="cpu",
-    show_default=True,
-    type=click.Choice(["cpu", "cuda"]),
-    help="Where the model runs.",
-)
-@click.option(
-    "--stride",
-    default=1,
-    show_default=True,
-    type=click.IntRange(min=1),
-    help="Run on every N-th depth frame (all messages are still carried over).",
-)
-@click.option(
-    "--max-frames",
-    default=None,
-    type=click.IntRange(min=1),
-    help="Stop after this many processed frames.",
-)
-@click.option(
-    "--rrd",
-    default=None,
-    type=click.Path(path_type=str),
-    help="Also write a Rerun recording (.rrd) of the run.",
-)
+@model_option("Checkpoint from `afford-logs train` (default: the shipped model).")
+@device_option("Where the model runs.", choices=("cpu", "cuda"))
+@stride_option("Run on every N-th depth frame (all messages are still carried over).")
+@max_frames_option("Stop after this many processed frames.")
+@file_option("--rrd", help="Also write a Rerun recording (.rrd) of the run.")
 @connect_option
 @click.option(
     "--spawn",
     is_flag=True,
     help="Open a native Rerun viewer and stream into it as it goes (needs a display).",
 )
-@click.option("--force", is_flag=True, help="Overwrite OUTPUT (and --rrd) if they exist.")
-@click.option("--quiet", is_flag=True, help="No progress bar.")
+@force_option("Overwrite OUTPUT (and --rrd) if they exist.")
+@quiet_option
 @handle_errors
-def infer(
-    recording: str,
-    output: str,
-    labels: str,
-    model: str | None,
-    device: str,
-    stride: int,
-    max_frames: int | None,
-    rrd: str | None,
-    connect: str | None,
-    spawn: bool,
-    force: bool,
-    quiet: bool,
-) -> None:
+def infer(recording: str, output: str, quiet: bool, **options: Any) -> None:
     """Find the objects in each depth frame of RECORDING and predict, for every point, which
     of the LABELS it affords; write the predictions into an MCAP next to every input message.
 
@@ -118,18 +82,6 @@ def infer(
     """
     from afford_logs.infer import infer_recording
 
-    summary = infer_recording(
-        src=recording,
-        dst=output,
-        labels=labels,
-        model=model,
-        device=device,
-        stride=stride,
-        max_frames=max_frames,
-        rrd=rrd,
-        connect=connect,
-        spawn=spawn,
-        force=force,
-        progress=not quiet,
-    )
+    # the other options are infer_recording's keyword arguments, by name
+    summary = infer_recording(src=recording, dst=output, progress=not quiet, **options)
     click.echo(format_summary(summary))

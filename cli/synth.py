@@ -7,8 +7,15 @@ from typing import Any
 
 import click
 
-from afford_logs.cli.common import handle_errors
+from afford_logs.cli.common import (
+    choice_option,
+    count_option,
+    force_option,
+    handle_errors,
+    seed_option,
+)
 from afford_logs.cli.synth_recording import recording
+from afford_logs.data.datasets import GENERATE_TASKS
 
 
 def format_label_table(summary: dict[str, Any]) -> str:
@@ -47,61 +54,25 @@ def synth() -> None:
 
 @synth.command("dataset")
 @click.argument("out_dir", type=click.Path(file_okay=False, path_type=Path))
-@click.option(
-    "--shapes",
-    default=1000,
-    show_default=True,
-    type=click.IntRange(min=1),
-    help="Number of shapes; shape i is category i mod C.",
-)
-@click.option(
-    "--seed",
-    default=0,
-    show_default=True,
-    type=int,
-    help="Dataset seed; shape i is generated from (seed, i).",
-)
-@click.option(
+@count_option("--shapes", default=1000, help="Number of shapes; shape i is category i mod C.")
+@seed_option("Dataset seed; shape i is generated from (seed, i).")
+@choice_option(
     "--task",
-    type=click.Choice(["affordance", "parts"]),
+    GENERATE_TASKS,
     default="affordance",
-    show_default=True,
     help="affordance: full_shape_* and partial_view_* files (OpenAD schema); "
     "parts: part_* files and part_names.json for teacher pre-training.",
 )
-@click.option(
-    "--points",
-    default=2048,
-    show_default=True,
-    type=click.IntRange(min=16),
-    help="Points per cloud.",
-)
-@click.option(
-    "--views",
-    default=4,
-    show_default=True,
-    type=click.IntRange(min=1),
-    help="Partial views per shape (affordance task).",
-)
-@click.option(
+@count_option("--points", default=2048, low=16, help="Points per cloud.")
+@count_option("--views", default=4, help="Partial views per shape (affordance task).")
+@count_option(
     "--workers",
     default=1,
-    show_default=True,
-    type=click.IntRange(min=1),
     help="Processes generating shapes (the result does not depend on it).",
 )
-@click.option("--force", is_flag=True, help="Replace dataset files already in OUT_DIR.")
+@force_option("Replace dataset files already in OUT_DIR.")
 @handle_errors
-def dataset(
-    out_dir: Path,
-    shapes: int,
-    seed: int,
-    task: str,
-    points: int,
-    views: int,
-    workers: int,
-    force: bool,
-) -> None:
+def dataset(out_dir: Path, task: str, force: bool, **options: Any) -> None:
     """Write a synthetic affordance dataset of procedural shapes into OUT_DIR.
 
     Splits are train/val/test 70/10/20, stratified by category. Labels are the 19 OpenAD
@@ -113,27 +84,18 @@ def dataset(
     existing = [n for n in dataset_files(task) if (out_dir / n).exists()]
     if existing and not force:
         raise OutputError(f"{out_dir / existing[0]}: exists; pass --force to replace the dataset")
-    summary = generate_dataset(
-        out_dir,
-        shapes=shapes,
-        seed=seed,
-        task=task,
-        points=points,
-        views=views,
-        workers=workers,
-        progress=True,
-    )
+    # the other options are generate_dataset's keyword arguments, by name
+    summary = generate_dataset(out_dir, task=task, progress=True, **options)
     click.echo(format_label_table(summary))
 
 
 @synth.command("preview")
 @click.argument("out_png", type=click.Path(dir_okay=False, path_type=Path))
-@click.option("--seed", default=0, show_default=True, type=int, help="Seed of the shapes drawn.")
-@click.option(
+@seed_option("Seed of the shapes drawn.")
+@count_option(
     "--points",
     default=16000,
-    show_default=True,
-    type=click.IntRange(min=100),
+    low=100,
     help="Surface samples per shape before hidden-point removal (without --model).",
 )
 @click.option(
@@ -148,14 +110,13 @@ def dataset(
     help="Draw ground truth next to this checkpoint's prediction for each shape "
     "('default': the shipped model). The model sees 2048-point full-shape samples.",
 )
-@click.option(
+@choice_option(
     "--labels",
-    type=click.Choice(["seen", "synonyms"]),
+    ["seen", "synonyms"],
     default="seen",
-    show_default=True,
     help="Query words with --model: the 19 class names, or OpenAD's synonyms.",
 )
-@click.option("--force", is_flag=True, help="Replace OUT_PNG if it exists.")
+@force_option("Replace OUT_PNG if it exists.")
 @handle_errors
 def preview(
     out_png: Path,

@@ -6,7 +6,13 @@ import re
 
 import click
 
-from afford_logs.cli.common import handle_errors
+from afford_logs.cli.common import (
+    count_option,
+    force_option,
+    handle_errors,
+    layout_option,
+    seed_option,
+)
 from afford_logs.data.scenes import synth_recording
 from afford_logs.io.layouts import WRITABLE_LAYOUTS
 
@@ -20,17 +26,13 @@ def _parse_size(ctx: click.Context, param: click.Parameter, value: str) -> tuple
 
 @click.command("recording")
 @click.argument("out", type=click.Path(dir_okay=True, writable=True))
-@click.option(
-    "--layout",
-    type=click.Choice([layout.value for layout in WRITABLE_LAYOUTS]),
-    default="realsense-ros1",
-    show_default=True,
-    help="Topic layout to write, as the real tool would (realsense-ros ROS 1 / ROS 2, "
+@layout_option(
+    "Topic layout to write, as the real tool would (realsense-ros ROS 1 / ROS 2, "
     "SDK v3 bag before / since 2.49, SDK 2.58 .db3).",
+    choices=[layout.value for layout in WRITABLE_LAYOUTS],
+    default="realsense-ros1",
 )
-@click.option(
-    "--frames", type=click.IntRange(1), default=90, show_default=True, help="Frames at 30 fps."
-)
+@count_option("--frames", default=90, help="Frames at 30 fps.")
 @click.option(
     "--objects",
     type=click.IntRange(1, 12),
@@ -38,9 +40,7 @@ def _parse_size(ctx: click.Context, param: click.Parameter, value: str) -> tuple
     show_default=True,
     help="Shapes on the table.",
 )
-@click.option(
-    "--seed", type=int, default=0, show_default=True, help="Scene, camera path and noise."
-)
+@seed_option("Scene, camera path and noise.")
 @click.option(
     "--noise/--no-noise", default=True, show_default=True, help="D435-like depth noise and holes."
 )
@@ -51,7 +51,7 @@ def _parse_size(ctx: click.Context, param: click.Parameter, value: str) -> tuple
     callback=_parse_size,
     help="Depth and colour resolution WIDTHxHEIGHT (intrinsics scale with it).",
 )
-@click.option("--force", is_flag=True, help="Overwrite OUT if it exists.")
+@force_option("Overwrite OUT if it exists.")
 @handle_errors
 def recording(
     out: str,

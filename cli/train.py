@@ -6,27 +6,26 @@ from typing import Any
 
 import click
 
-from afford_logs.cli.common import handle_errors
+from afford_logs.cli.common import (
+    choice_option,
+    count_option,
+    data_option,
+    device_option,
+    file_option,
+    handle_errors,
+    seed_option,
+)
+from afford_logs.data.datasets import AFFORDANCE_TASKS
 
 
 @click.command("train")
 @click.argument("mode", type=click.Choice(["teacher", "student", "baseline"]))
-@click.option(
-    "--data",
-    "data",
-    required=True,
-    type=click.Path(file_okay=False, path_type=str),
-    help="Dataset folder with the OpenAD pkl splits (afford-logs synth dataset).",
+@data_option("Dataset folder with the OpenAD pkl splits (afford-logs synth dataset).")
+@file_option(
+    "--out", required=True, help="Checkpoint to write (rewritten whenever the val mIoU improves)."
 )
-@click.option(
-    "--out",
-    "out",
-    required=True,
-    type=click.Path(dir_okay=False, path_type=str),
-    help="Checkpoint to write (rewritten whenever the val mIoU improves).",
-)
-@click.option("--epochs", default=60, show_default=True, type=click.IntRange(min=1))
-@click.option("--batch", default=16, show_default=True, type=click.IntRange(min=2))
+@count_option("--epochs", default=60)
+@count_option("--batch", default=16, low=2)
 @click.option(
     "--lr",
     default=1e-3,
@@ -34,24 +33,22 @@ from afford_logs.cli.common import handle_errors
     type=float,
     help="Adam learning rate (weight decay 1e-4, x0.5 every 20 epochs).",
 )
-@click.option(
+@choice_option(
     "--task",
-    type=click.Choice(["full", "partial"]),
+    AFFORDANCE_TASKS,
     default="full",
-    show_default=True,
     help="Full shapes or partial views (teacher: always the part task).",
 )
-@click.option(
+@choice_option(
     "--backbone",
-    type=click.Choice(["student", "openad_pn2", "openkd_student"]),
+    ["student", "openad_pn2", "openkd_student"],
     default=None,
     help="Point backbone [student; baseline: openad_pn2].",
 )
-@click.option(
+@choice_option(
     "--head",
-    type=click.Choice(["cosine", "tpc"]),
+    ["cosine", "tpc"],
     default="cosine",
-    show_default=True,
     help="OpenAD cosine head or OpenKD text-point correlation.",
 )
 @click.option("--tpc/--no-tpc", "tpc", default=None, help="Shorthand for --head tpc / cosine.")
@@ -61,40 +58,25 @@ from afford_logs.cli.common import handle_errors
     default=None,
     help="Knowledge distillation from --teacher [on when --teacher is given].",
 )
-@click.option(
-    "--teacher",
-    type=click.Path(dir_okay=False, path_type=str),
-    default=None,
-    help="Teacher checkpoint from `afford-logs train teacher`.",
-)
-@click.option(
+@file_option("--teacher", help="Teacher checkpoint from `afford-logs train teacher`.")
+@choice_option(
     "--text-encoder",
-    type=click.Choice(["minilm", "clip"]),
+    ["minilm", "clip"],
     default="minilm",
-    show_default=True,
     help="Frozen text encoder; the point features take its width.",
 )
-@click.option(
-    "--clip-checkpoint",
-    type=click.Path(dir_okay=False, path_type=str),
-    default=None,
-    help="Local open_clip ViT-B-32 checkpoint (for --text-encoder clip).",
+@file_option(
+    "--clip-checkpoint", help="Local open_clip ViT-B-32 checkpoint (for --text-encoder clip)."
 )
-@click.option("--device", default="cpu", show_default=True, help="cpu or cuda.")
-@click.option("--seed", default=0, show_default=True, type=int)
+@device_option("cpu or cuda.")
+@seed_option()
 @click.option(
     "--max-steps",
     default=None,
     type=click.IntRange(min=1),
     help="Stop after this many optimiser steps (smoke runs).",
 )
-@click.option(
-    "--log",
-    "log",
-    type=click.Path(dir_okay=False, path_type=str),
-    default=None,
-    help="JSON-lines log: one line of metrics and wall time per epoch.",
-)
+@file_option("--log", help="JSON-lines log: one line of metrics and wall time per epoch.")
 @handle_errors
 def train(
     data: str,

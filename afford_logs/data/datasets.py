@@ -46,6 +46,8 @@ from afford_logs.labels import AFFORDANCES, NONE_ID
 SPLITS: tuple[str, ...] = ("train", "val", "test")
 SPLIT_FRACTIONS: tuple[float, float, float] = (0.7, 0.1, 0.2)
 TASKS: tuple[str, ...] = ("full", "partial", "parts")
+AFFORDANCE_TASKS: tuple[str, ...] = ("full", "partial")
+"""The tasks of an affordance model (``parts`` is the teacher's)."""
 FILE_PATTERNS: dict[str, str] = {
     "full": "full_shape_{split}_data.pkl",
     "partial": "partial_view_{split}_data.pkl",
