@@ -137,56 +137,38 @@ def evaluate_checkpoint(
 
     path = Path(checkpoint) if checkpoint is not None else default_checkpoint_path()
     obj = read_checkpoint(path)
-    report: dict[str, Any] = {"checkpoint": path.name, "split": split}
+    predict: Callable[[NDArray[np.float32]], NDArray[np.float32]]
     if obj["kind"] == "teacher":
-        import torch
-
-        arrays = load_split(data, split=split, task="parts")
-        net = build_from_checkpoint(obj, source=str(path)).to(device).eval()
-        names = list(arrays.class_names)
-
-        def predict_parts(pts: NDArray[np.float32]) -> NDArray[np.float32]:
-            with torch.inference_mode():
-                log_probs, _ = net(torch.from_numpy(np.ascontiguousarray(pts)).to(device))
-            return log_probs.float().cpu().numpy()
-
-        conf = evaluate_arrays(
-            predict_parts,
-            arrays.points,
-            arrays.labels,
-            num_classes=len(names),
-            batch=batch,
-            progress=progress,
-        )
-        report.update(
-            task="parts",
-            label_set="parts",
-            labels=names,
-            classes=names,
-            shapes=len(arrays.points),
-            **metrics_from_confusion(conf),
-        )
-        return report
-
-    set_name, query = resolve_label_set(labels)
-    arrays = load_split(data, split=split, task=task)
-    predictor = load_predictor(path, device=device, clip_checkpoint=clip_checkpoint)
+        task = set_name = "parts"
+        arrays = load_split(data, split=split, task=task)
+        classes = query = list(arrays.class_names)
+        predict = _part_scores(build_from_checkpoint(obj, source=str(path)), device=device)
+    else:
+        set_name, query = resolve_label_set(labels)
+        arrays = load_split(data, split=split, task=task)
+        classes = list(AFFORDANCES)
+        predictor = load_predictor(path, device=device, clip_checkpoint=clip_checkpoint)
+        predict = lambda p: predictor.predict(p, query)  # noqa: E731
     conf = evaluate_arrays(
-        lambda p: predictor.predict(p, query),
+        predict,
         arrays.points,
         arrays.labels,
-        num_classes=len(AFFORDANCES),
+        num_classes=len(classes),
         batch=batch,
         progress=progress,
     )
-    report.update(
-        task=task,
-        label_set=set_name,
-        labels=query,
-        classes=list(AFFORDANCES),
-        shapes=len(arrays.points),
+    report: dict[str, Any] = {
+        "checkpoint": path.name,
+        "split": split,
+        "task": task,
+        "label_set": set_name,
+        "labels": query,
+        "classes": classes,
+        "shapes": len(arrays.points),
         **metrics_from_confusion(conf),
-    )
+    }
+    if obj["kind"] == "teacher":
+        return report
     report["confusion"] = conf.tolist()
     held = [report["iou"][i] for i in HELD_OUT_IDS]
     report["held_out"] = {
@@ -196,6 +178,20 @@ def evaluate_checkpoint(
         "acc": [report["acc"][i] for i in HELD_OUT_IDS],
     }
     return report
+
+
+def _part_scores(net: Any, *, device: str) -> Callable[[NDArray[np.float32]], NDArray[np.float32]]:
+    """Return (b, N, 3) -> (b, N, parts) log-probabilities of a teacher network."""
+    import torch
+
+    net = net.to(device).eval()
+
+    def predict(points: NDArray[np.float32]) -> NDArray[np.float32]:
+        with torch.inference_mode():
+            log_probs, _ = net(torch.from_numpy(np.ascontiguousarray(points)).to(device))
+        return log_probs.float().cpu().numpy()
+
+    return predict
 
 
 def format_report(report: dict[str, Any]) -> str:

@@ -179,8 +179,7 @@ class Trainer:
     """One training run in named steps: :meth:`build_data`, :meth:`build_model`,
     :meth:`train_epoch`, :meth:`validate`, :meth:`save_checkpoint`; :meth:`fit` runs them.
 
-    ``teacher`` is the teacher checkpoint (KD), ``clip_checkpoint`` the local CLIP file (for
-    ``text_encoder="clip"``); the checkpoint goes to ``out``, one JSON line per epoch to ``log``.
+    Takes :func:`train`'s arguments, every one spelled out (``train`` has the defaults).
     """
 
     def __init__(
@@ -189,10 +188,10 @@ class Trainer:
         *,
         data: str | Path,
         out: str | Path,
-        teacher: str | Path | None = None,
-        clip_checkpoint: str | Path | None = None,
-        log: str | Path | None = None,
-        progress: bool = True,
+        teacher: str | Path | None,
+        clip_checkpoint: str | Path | None,
+        log: str | Path | None,
+        progress: bool,
     ) -> None:
         self.cfg = check_config(cfg, teacher=teacher)
         self.data_dir, self.out, self.teacher = Path(data), out, teacher

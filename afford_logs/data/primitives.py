@@ -8,12 +8,13 @@ collects the pieces of one object together with the part each triangle belongs t
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 Mesh = tuple[NDArray[np.float64], NDArray[np.int32]]
+ORIGIN = (0.0, 0.0, 0.0)
 
 
 # ---------------------------------------------------------------- transforms
@@ -70,7 +71,7 @@ def _o3d_arrays(mesh: object) -> Mesh:
 # ---------------------------------------------------------------- open3d solids
 
 
-def box(size: ArrayLike, center: ArrayLike = (0.0, 0.0, 0.0)) -> Mesh:
+def box(size: ArrayLike, center: ArrayLike = ORIGIN) -> Mesh:
     """Return an axis-aligned box of ``size`` (sx, sy, sz) centred on ``center``."""
     import open3d as o3d
 
@@ -79,10 +80,25 @@ def box(size: ArrayLike, center: ArrayLike = (0.0, 0.0, 0.0)) -> Mesh:
     return v - s / 2 + np.asarray(center, dtype=np.float64), t
 
 
+def _revolved(
+    create: Callable[..., object],
+    radius: float,
+    height: float,
+    *,
+    at: ArrayLike,
+    axis: str,
+    resolution: int,
+) -> Mesh:
+    """An open3d solid of revolution (``create`` builds it along z) turned to ``axis``, then
+    moved by ``at``."""
+    v, t = _o3d_arrays(create(radius, height, resolution=resolution, split=1))
+    return transform(v, R=_AXIS_FROM_Z[axis], t=at), t
+
+
 def cylinder(
     radius: float,
     height: float,
-    center: ArrayLike = (0.0, 0.0, 0.0),
+    center: ArrayLike = ORIGIN,
     *,
     axis: str = "z",
     resolution: int = 24,
@@ -90,16 +106,14 @@ def cylinder(
     """Return a closed cylinder along ``axis`` ("x", "y" or "z") centred on ``center``."""
     import open3d as o3d
 
-    v, t = _o3d_arrays(
-        o3d.geometry.TriangleMesh.create_cylinder(radius, height, resolution=resolution, split=1)
-    )
-    return transform(v, R=_AXIS_FROM_Z[axis], t=center), t
+    create = o3d.geometry.TriangleMesh.create_cylinder
+    return _revolved(create, radius, height, at=center, axis=axis, resolution=resolution)
 
 
 def cone(
     radius: float,
     height: float,
-    base_center: ArrayLike = (0.0, 0.0, 0.0),
+    base_center: ArrayLike = ORIGIN,
     *,
     axis: str = "z",
     resolution: int = 24,
@@ -107,16 +121,14 @@ def cone(
     """Return a cone whose base disc is centred on ``base_center``, apex along ``axis``."""
     import open3d as o3d
 
-    v, t = _o3d_arrays(
-        o3d.geometry.TriangleMesh.create_cone(radius, height, resolution=resolution, split=1)
-    )
-    return transform(v, R=_AXIS_FROM_Z[axis], t=base_center), t
+    create = o3d.geometry.TriangleMesh.create_cone
+    return _revolved(create, radius, height, at=base_center, axis=axis, resolution=resolution)
 
 
 def torus(
     ring_radius: float,
     tube_radius: float,
-    center: ArrayLike = (0.0, 0.0, 0.0),
+    center: ArrayLike = ORIGIN,
     *,
     axis: str = "z",
     scale: ArrayLike = (1.0, 1.0, 1.0),
@@ -134,9 +146,7 @@ def torus(
     return transform(v, R=_AXIS_FROM_Z[axis], t=center), t
 
 
-def ellipsoid(
-    radii: ArrayLike, center: ArrayLike = (0.0, 0.0, 0.0), *, resolution: int = 12
-) -> Mesh:
+def ellipsoid(radii: ArrayLike, center: ArrayLike = ORIGIN, *, resolution: int = 12) -> Mesh:
     """Return an ellipsoid with semi-axes ``radii`` centred on ``center``."""
     import open3d as o3d
 
@@ -183,7 +193,7 @@ def lathe(
     profile_rz: ArrayLike,
     *,
     resolution: int = 32,
-    center: ArrayLike = (0.0, 0.0, 0.0),
+    center: ArrayLike = ORIGIN,
     scale_xy: ArrayLike = (1.0, 1.0),
 ) -> tuple[NDArray[np.float64], NDArray[np.int32], NDArray[np.int32]]:
     """Revolve a (P, 2) profile of (radius, z) points about the z axis.
@@ -278,7 +288,7 @@ def quad(corners: ArrayLike) -> Mesh:
 
 
 def open_box(
-    size: ArrayLike, wall: float, center_bottom: ArrayLike = (0.0, 0.0, 0.0)
+    size: ArrayLike, wall: float, center_bottom: ArrayLike = ORIGIN
 ) -> tuple[NDArray[np.float64], NDArray[np.int32], NDArray[np.int32]]:
     """Return a box open at its front (-y face) with walls of thickness ``wall``.
 
