@@ -18,6 +18,7 @@ import time
 from collections import Counter
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, replace
+from functools import partial
 from itertools import islice
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -133,23 +134,21 @@ def _frame_prediction(
 
 
 class _Run:
-    """One infer run: predict each frame, write its two messages, log it, keep the tallies."""
+    """One infer run: predict each frame (``predict``), write its two messages, log it, count."""
 
     def __init__(
         self,
+        predict: Callable[[DepthFrame], FramePrediction],
+        labels: tuple[str, ...],
         *,
         writer: Any,
-        predictor: Predictor,
-        labels: tuple[str, ...],
-        localize: LocalizeConfig | None,
         logger: Any,
         on_frame: Callable[[FramePrediction], None] | None,
         bar: Any,
     ) -> None:
-        self.writer = writer
-        self.predictor = predictor
+        self.predict = predict
         self.labels = labels
-        self.cropper = FrameCropper(localize=localize, num_points=predictor.num_points)
+        self.writer = writer
         self.logger = logger
         self.on_frame = on_frame
         self.bar = bar
@@ -182,9 +181,7 @@ class _Run:
         """Predict one frame, write /afford/points and /afford/frame, log and count it."""
         from afford_logs.io import afford_msgs as msgs
 
-        pred = predict_frame(
-            frame, cropper=self.cropper, predictor=self.predictor, labels=self.labels
-        )
+        pred = self.predict(frame)
         t0 = time.perf_counter()
         for topic, msgtype, cdr in (
             (msgs.POINTS_TOPIC, msgs.POINTS_MSGTYPE, msgs.encode_points(pred)),
@@ -303,6 +300,8 @@ def infer_recording(
     _check_live(connect=connect, spawn=spawn)  # before the model loads: fail fast
     started = time.perf_counter()
     predictor = load_predictor(model, device=device)
+    cropper = FrameCropper(localize=localize, num_points=predictor.num_points)
+    predict = partial(predict_frame, cropper=cropper, predictor=predictor, labels=query)
     with (
         open_recording(src) as rec_frames,
         open_recording(src, layout=rec_frames.layout) as rec_msgs,
@@ -314,15 +313,7 @@ def infer_recording(
             writer.add_schema_text(msgs.FRAME_MSGTYPE, msgs.frame_msgdef())
             writer.add_schema_text(msgs.POINTS_MSGTYPE, POINTCLOUD2_MSGDEF)
             with _progress(progress, _frame_total(rec_frames, stride, max_frames)) as bar:
-                run = _Run(
-                    writer=writer,
-                    predictor=predictor,
-                    labels=query,
-                    localize=localize,
-                    logger=logger,
-                    on_frame=on_frame,
-                    bar=bar,
-                )
+                run = _Run(predict, query, writer=writer, logger=logger, on_frame=on_frame, bar=bar)
                 frames = islice(rec_frames.depth_frames(stride=stride), max_frames)
                 run.replay(rec_msgs.messages(), frames)
         if not run.objects_per_frame:

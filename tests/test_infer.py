@@ -69,13 +69,9 @@ def scene_out(scene_bag: Path, tiny_model: Path) -> tuple[Path, Any, list[FrameP
     results: list[FramePrediction] = []
     out = scene_bag.with_name("scene-afford.mcap")
     summary = infer_recording(
-        src=scene_bag,
-        dst=out,
-        labels=LABELS,
-        model=tiny_model,
-        progress=False,
+        src=scene_bag, dst=out, labels=LABELS, model=tiny_model, progress=False,
         on_frame=results.append,
-    )
+    )  # fmt: skip
     return out, summary, results
 
 
