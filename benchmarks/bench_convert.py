@@ -10,7 +10,8 @@ views cycled so that rendering does not dominate), then times, in this run and o
   (byte-level re-serialisation, no point clouds).
 
 Both run as command-line processes, start-up included. Prints frames per second and the ratio
-of the two times, wall clock and CPU (user + system; steadier on a shared machine).
+of the two times, wall clock and CPU (user + system; steadier on a shared machine), and the
+machine's load average before and after (the ratio means little on a busy machine).
 
     python benchmarks/bench_convert.py [--frames 300] [--distinct 10]
 """
@@ -19,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import resource
 import shutil
 import subprocess
@@ -71,6 +73,7 @@ def main() -> None:
     for exe in (afford, rosbags):
         if not exe.exists():
             sys.exit(f"{exe.name} not found beside {sys.executable}")
+    load_before = os.getloadavg()
     with tempfile.TemporaryDirectory(prefix="bench_convert_") as tmp:
         src = Path(tmp) / "synthetic_640x480.bag"
         build_s = build_recording(src, frames=args.frames, distinct=args.distinct)
@@ -99,6 +102,11 @@ def main() -> None:
     )
     print(
         f"ratio afford-logs / rosbags-convert: wall {ours / theirs:.2f}, CPU {ours_cpu / theirs_cpu:.2f}"
+    )
+    load_after = os.getloadavg()
+    print(
+        f"load average (1, 5, 15 min) on {os.cpu_count()} cores: before "
+        f"{', '.join(f'{x:.2f}' for x in load_before)}; after {', '.join(f'{x:.2f}' for x in load_after)}"
     )
 
 

@@ -261,11 +261,6 @@ class Recording:
         return self._c.start_ns
 
     @property
-    def end_ns(self) -> int:
-        """Log time of the last message (ns)."""
-        return self._c.end_ns
-
-    @property
     def depth_topics(self) -> list[str]:
         """Every depth stream of the recording, primary first."""
         return [s.depth_topic for s in self.specs]

@@ -67,7 +67,6 @@ _SDK_DEPTH = re.compile(
     r"^(?P<prefix>/device_(?P<dev>\d+)/sensor_(?P<sensor>\d+)/Depth_\d+)/image/data$"
 )
 _SDK_COLOR = re.compile(r"^(?P<prefix>/device_\d+/sensor_\d+/Color_\d+)/image/data$")
-_SDK_TF = re.compile(r"/tf/(?P<ref>\d+)$")
 _ROS_DEPTH = re.compile(
     r"^(?P<ns>.*)/(?P<kind>depth/image_rect_raw|aligned_depth_to_color/image_raw)$"
 )

@@ -66,7 +66,6 @@ class McapRos2Writer:
         self._channels: dict[tuple[str, str], int] = {}
         self._sequence: dict[int, int] = {}
         self._finished = False
-        self.message_count = 0
 
     def add_schema_text(self, msgtype: str, msgdef: str) -> int:
         """Register the ros2msg schema of ``msgtype`` (once) and return its id."""
@@ -122,7 +121,6 @@ class McapRos2Writer:
             publish_time=int(log_time_ns if publish_time_ns is None else publish_time_ns),
             sequence=seq,
         )
-        self.message_count += 1
 
     def write_message(self, msg: RosMessage) -> None:
         """Write a :class:`afford_logs.io.messages.RosMessage` unchanged."""

@@ -47,8 +47,6 @@ from afford_logs.viz import live
 from afford_logs.viz.log import GREY
 from afford_logs.viz.rerun_binary import rerun_executable
 
-AFFORD_POINTS = POINTS_TOPIC
-AFFORD_FRAME = FRAME_TOPIC
 _DECODE = (POINTCLOUD2, IMAGE, CAMERA_INFO, TF_MESSAGE, FRAME_MSGTYPE, "std_msgs/msg/Float32")
 
 
@@ -139,8 +137,8 @@ def _camera_info_for(
 def _pick_primary(channels: Sequence[mcap_in.ChannelInfo], src: Path) -> tuple[str, bool]:
     """Return the topic whose messages are the frames, and whether the file is an infer output."""
     clouds = [c for c in channels if c.msgtype == POINTCLOUD2 and c.count > 0]
-    if any(c.topic == AFFORD_POINTS for c in clouds):
-        return AFFORD_POINTS, True
+    if any(c.topic == POINTS_TOPIC for c in clouds):
+        return POINTS_TOPIC, True
     if not clouds:
         listed = ", ".join(f"{c.topic} ({c.msgtype})" for c in channels[:6]) or "no channels"
         raise RecordingError(
@@ -153,9 +151,9 @@ def _pick_primary(channels: Sequence[mcap_in.ChannelInfo], src: Path) -> tuple[s
 
 def _first_frame(src: Path, channels: Sequence[mcap_in.ChannelInfo]) -> Any | None:
     """Return the first /afford/frame message of an infer output (it names the labels)."""
-    if not any(c.topic == AFFORD_FRAME and c.count > 0 for c in channels):
+    if not any(c.topic == FRAME_TOPIC and c.count > 0 for c in channels):
         return None
-    for m in mcap_in.read_messages(src, decode=_DECODE, topics=[AFFORD_FRAME]):
+    for m in mcap_in.read_messages(src, decode=_DECODE, topics=[FRAME_TOPIC]):
         return m.msg
     return None
 
@@ -237,7 +235,7 @@ def _plan(src: Path, *, max_frames: int | None) -> _Plan:
     first = _first_frame(src, channels) if is_infer else None
     if is_infer and (first is None or not first.labels):
         raise RecordingError(
-            f"{src} has {AFFORD_POINTS} but no {AFFORD_FRAME} with labels; "
+            f"{src} has {POINTS_TOPIC} but no {FRAME_TOPIC} with labels; "
             "was it written by afford-logs infer?"
         )
     labels = list(first.labels) if first is not None else ["none"]
@@ -400,7 +398,7 @@ def _log_group(logger: Any, group: _Group, *, index: int, scene: _Scene, plan: _
     raw = next((group.others[t] for t in plan.raw_clouds if t in group.others), None)
     objects = None
     if plan.is_infer:
-        frame_msg = group.others.get(AFFORD_FRAME)
+        frame_msg = group.others.get(FRAME_TOPIC)
         pred = decode_prediction(
             prim.msg,
             frame_msg.msg if frame_msg is not None else None,
