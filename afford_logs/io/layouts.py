@@ -67,6 +67,9 @@ _SDK_DEPTH = re.compile(
     r"^(?P<prefix>/device_(?P<dev>\d+)/sensor_(?P<sensor>\d+)/Depth_\d+)/image/data$"
 )
 _SDK_COLOR = re.compile(r"^(?P<prefix>/device_\d+/sensor_\d+/Color_\d+)/image/data$")
+#: the SDK's depth-units option as its versions spell it (``.../option/<name>/value``)
+DEPTH_UNITS_OPTIONS = ("Depth Units", "Depth_Units", "Depth units", "depth_units")
+_SDK_OPTION = re.compile(r"^/device_\d+/sensor_\d+/option/(?P<name>[^/]+)/value$")
 _ROS_DEPTH = re.compile(
     r"^(?P<ns>.*)/(?P<kind>depth/image_rect_raw|aligned_depth_to_color/image_raw)$"
 )
@@ -150,7 +153,7 @@ def _sdk_specs(
             by_name, f"{prefix}/camera_info"
         )
         units = None
-        for name in ("Depth Units", "Depth_Units", "Depth units", "depth_units"):
+        for name in DEPTH_UNITS_OPTIONS:
             units = units or _present(by_name, f"{device_sensor}/option/{name}/value")
         depth_tf = next((t.topic for t in topics if t.topic.startswith(prefix + "/tf/")), None)
         color_tf = (
@@ -226,6 +229,12 @@ def _ros_specs(topics: Sequence[Topic], depth_topics: Sequence[str]) -> list[Str
             )
         )
     return specs
+
+
+def is_depth_units_topic(topic: str) -> bool:
+    """Whether ``topic`` is an SDK recording's depth-units option (metres per depth unit)."""
+    match = _SDK_OPTION.match(topic)
+    return match is not None and match["name"] in DEPTH_UNITS_OPTIONS
 
 
 def specs_from_metadata(

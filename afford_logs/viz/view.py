@@ -33,6 +33,7 @@ from afford_logs.io.afford_msgs import (
     label_field_names,
 )
 from afford_logs.io.images import image_arrays
+from afford_logs.io.layouts import is_depth_units_topic
 from afford_logs.io.pointcloud2 import POINTCLOUD2, cloud_array_from_msg, cloud_xyz, unpack_rgb
 from afford_logs.io.ros_msgs import (
     CAMERA_INFO,
@@ -87,8 +88,8 @@ def _group_frames(
             for parent, child, T in tf_edges(m.msg):
                 scene.tf[(parent, child)] = T
             continue
-        if m.msgtype == "std_msgs/msg/Float32" and "Depth" in m.topic and "Unit" in m.topic:
-            if m.msg is not None and float(m.msg.data) > 0:  # SDK "Depth Units" option
+        if m.msgtype == "std_msgs/msg/Float32" and is_depth_units_topic(m.topic):
+            if m.msg is not None and float(m.msg.data) > 0:
                 scene.depth_scale = float(m.msg.data)
             continue
         if m.topic == primary:

@@ -14,7 +14,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from afford_logs.errors import LayoutError, OutputError, RecordingError
 from afford_logs.io.bags import open_recording
-from afford_logs.io.layouts import WRITABLE_LAYOUTS, Layout
+from afford_logs.io.layouts import WRITABLE_LAYOUTS, Layout, is_depth_units_topic
 from afford_logs.io.writers import write_recording
 
 CASES = [
@@ -166,6 +166,8 @@ def test_one_layout_list_behind_every_command(tmp_path, scene) -> None:
     ]
     assert list(WRITABLE_LAYOUTS) == names[:-1]
     assert Layout.parse("sdk-db3") is Layout.SDK_DB3
+    assert is_depth_units_topic("/device_0/sensor_0/option/Depth Units/value")
+    assert not is_depth_units_topic("/device_0/sensor_0/option/Depth Units/description")
     assert [x for x in Layout if x.is_sdk] == [Layout.SDK_BAG, Layout.SDK_BAG_249, Layout.SDK_DB3]
     choices = {}
     for path in (("convert",), ("synth", "recording")):
