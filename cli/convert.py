@@ -4,7 +4,16 @@ from __future__ import annotations
 
 import click
 
-from afford_logs.cli.common import handle_errors
+from afford_logs.cli.common import (
+    Decorator,
+    depth_topic_option,
+    force_option,
+    handle_errors,
+    layout_option,
+    output_option,
+    quiet_option,
+    stride_option,
+)
 from afford_logs.io.layouts import Layout
 
 
@@ -24,30 +33,16 @@ def _intrinsics(
     return vals
 
 
+def _seconds_option(name: str, help: str) -> Decorator:
+    return click.option(name, default=None, type=click.FloatRange(min=0), help=help)
+
+
 @click.command("convert")
 @click.argument("recording", type=click.Path(path_type=str))
-@click.option(
-    "-o", "--output", required=True, type=click.Path(path_type=str), help="Output .mcap file."
-)
-@click.option(
-    "--stride",
-    default=1,
-    show_default=True,
-    type=click.IntRange(min=1),
-    help="Keep every N-th depth frame.",
-)
-@click.option(
-    "--start",
-    default=None,
-    type=click.FloatRange(min=0),
-    help="Start, seconds from the recording start.",
-)
-@click.option(
-    "--end",
-    default=None,
-    type=click.FloatRange(min=0),
-    help="End, seconds from the recording start.",
-)
+@output_option("Output .mcap file.")
+@stride_option("Keep every N-th depth frame.")
+@_seconds_option("--start", "Start, seconds from the recording start.")
+@_seconds_option("--end", "End, seconds from the recording start.")
 @click.option(
     "--voxel",
     default=None,
@@ -59,21 +54,18 @@ def _intrinsics(
     is_flag=True,
     help="Write only clouds, camera_info and tf, not the input messages.",
 )
-@click.option("--force", is_flag=True, help="Overwrite OUTPUT if it exists.")
-@click.option(
-    "--layout",
-    default=None,
-    type=click.Choice([layout.value for layout in Layout]),
-    help="Layout to assume instead of detecting it.",
+@force_option("Overwrite OUTPUT if it exists.")
+@layout_option(
+    "Layout to assume instead of detecting it.", choices=[layout.value for layout in Layout]
 )
-@click.option("--depth-topic", default=None, help="Convert only this depth topic.")
+@depth_topic_option("Convert only this depth topic.")
 @click.option(
     "--intrinsics",
     default=None,
     callback=_intrinsics,
     help="fx,fy,cx,cy for recordings without camera_info.",
 )
-@click.option("--quiet", is_flag=True, help="No progress bar.")
+@quiet_option
 @handle_errors
 def convert(
     recording: str,

@@ -6,7 +6,7 @@ import json
 
 import click
 
-from afford_logs.cli.common import handle_errors
+from afford_logs.cli.common import depth_topic_option, handle_errors, json_option
 
 
 def _format(info: dict) -> str:
@@ -48,9 +48,9 @@ def _format(info: dict) -> str:
 
 @click.command("info")
 @click.argument("recording", type=click.Path(exists=False, dir_okay=True, path_type=str))
-@click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
+@json_option("Print the summary as JSON.")
 @click.option("--layout", default=None, help="Layout to assume instead of detecting it.")
-@click.option("--depth-topic", default=None, help="Depth topic to describe (default: the first).")
+@depth_topic_option("Depth topic to describe (default: the first).")
 @handle_errors
 def info(recording: str, as_json: bool, layout: str | None, depth_topic: str | None) -> None:
     """Show what RECORDING holds: layout, every stream (topic, type, count, rate), depth

@@ -3,10 +3,16 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import click
 
-from afford_logs.cli.common import connect_option, handle_errors
+from afford_logs.cli.common import (
+    connect_option,
+    force_option,
+    handle_errors,
+    max_frames_option,
+)
 
 
 @click.command("view")
@@ -24,13 +30,8 @@ from afford_logs.cli.common import connect_option, handle_errors
     help="Host the Rerun web viewer on 127.0.0.1 and print its address; Ctrl-C stops it.",
 )
 @connect_option
-@click.option(
-    "--max-frames",
-    type=click.IntRange(min=1),
-    default=None,
-    help="Show only the first N frames.",
-)
-@click.option("--force", is_flag=True, help="Overwrite an existing --save file.")
+@max_frames_option("Show only the first N frames.")
+@force_option("Overwrite an existing --save file.")
 @click.option(
     "--web-port", type=int, default=9090, show_default=True, help="HTTP port for --serve."
 )
@@ -38,17 +39,7 @@ from afford_logs.cli.common import connect_option, handle_errors
     "--grpc-port", type=int, default=9876, show_default=True, help="Data port for --serve."
 )
 @handle_errors
-def view(
-    mcap: Path,
-    save: Path | None,
-    spawn: bool,
-    serve: bool,
-    connect: str | None,
-    max_frames: int | None,
-    force: bool,
-    web_port: int,
-    grpc_port: int,
-) -> None:
+def view(mcap: Path, save: Path | None, **options: Any) -> None:
     """Show MCAP (an output of `infer` or `convert`) in Rerun.
 
     An infer output shows, per frame: the object points coloured by their most likely
@@ -66,19 +57,13 @@ def view(
     """
     from afford_logs.viz import view_recording
 
-    if not (save or spawn or serve or connect is not None):
+    if not (save or options["spawn"] or options["serve"] or options["connect"] is not None):
         save = mcap.with_suffix(".rrd")
     summary = view_recording(
         src=mcap,
         save=save,
-        spawn=spawn,
-        serve=serve,
-        connect=connect,
-        max_frames=max_frames,
-        force=force,
-        web_port=web_port,
-        grpc_port=grpc_port,
         on_serve=lambda url: click.echo(f"Rerun web viewer: {url}  (Ctrl-C to stop)"),
+        **options,  # spawn, serve, connect, max_frames, force, web_port, grpc_port
     )
     if save is not None:
         click.echo(
