@@ -60,6 +60,8 @@ class _Stats:
     z_min: float = np.inf
     z_max: float = -np.inf
     carried: int = 0
+    written: int = 0  # every message written, /tf_static and the carried ones included
+    cloud_ms: list[float] = field(default_factory=list)  # per frame, building its cloud
 
 
 @dataclass
@@ -157,14 +159,14 @@ def convert_recording(
         frames = _progress(
             frames, total=_frame_total(rec, stride), enabled=progress, desc=f"converting {src.name}"
         )
-        build = partial(frame_cloud, voxel_m=voxel_m)
+        build = partial(_timed_cloud, voxel_m=voxel_m)
         built = _ordered_map(
             build, frames, workers=default_workers() if workers is None else workers
         )
         clouds = _cloud_messages(built, rec=rec, plan=plan, stats=stats)
         carried = None if points_only else _carried(rec_msgs, start_ns, end_ns, skip=plan.generated)
         with tmp.open("wb") as stream, McapRos2Writer(stream) as writer:
-            _write_statics(writer, rec, plan=plan, points_only=points_only)
+            stats.written += _write_statics(writer, rec, plan=plan, points_only=points_only)
             _write_streams(writer, clouds, carried, stats=stats)
         if stats.frames == 0:
             raise RecordingError(
@@ -181,6 +183,8 @@ def convert_recording(
         "points_per_frame": stats.points / max(stats.frames, 1),
         "z_range_m": [stats.z_min, stats.z_max] if stats.points else None,
         "messages_carried": stats.carried,
+        "messages_out": stats.written,
+        "median_ms": {"cloud": float(np.median(stats.cloud_ms))},
         "wall_s": wall,
         "fps": stats.frames / wall if wall > 0 else None,
     }
@@ -228,8 +232,9 @@ def _plan(rec: Recording, *, points_only: bool) -> _Plan:
 
 def _write_statics(
     writer: McapRos2Writer, rec: Recording, *, plan: _Plan, points_only: bool
-) -> None:
-    """The afford-logs metadata record (so the output reads as afford-mcap) and /tf_static."""
+) -> int:
+    """The afford-logs metadata record (so the output reads as afford-mcap) and /tf_static;
+    return the number of messages written."""
     from afford_logs.io.mcap_out import METADATA_NAME, TF_MESSAGE_MSGDEF
     from afford_logs.io.ros_msgs import TF_MESSAGE, encode_tf_message
 
@@ -245,6 +250,8 @@ def _write_statics(
             log_time_ns=rec.start_ns,
             msgdef=TF_MESSAGE_MSGDEF,
         )
+        return 1
+    return 0
 
 
 def _write_streams(
@@ -259,6 +266,7 @@ def _write_streams(
     for out in streams:
         writer.write_message(out.msg)
         stats.carried += out.order == 0
+        stats.written += 1
 
 
 def _ordered_map(
@@ -285,8 +293,17 @@ def _ordered_map(
             yield done, fut.result()
 
 
+def _timed_cloud(
+    frame: DepthFrame, *, voxel_m: float | None
+) -> tuple[tuple[bytes, int, float, float], float]:
+    """:func:`frame_cloud` and the milliseconds it took (the summary's "cloud" stage)."""
+    t0 = time.perf_counter()
+    out = frame_cloud(frame, voxel_m=voxel_m)
+    return out, (time.perf_counter() - t0) * 1e3
+
+
 def _cloud_messages(
-    built: Iterator[tuple[DepthFrame, tuple[bytes, int, float, float]]],
+    built: Iterator[tuple[DepthFrame, tuple[tuple[bytes, int, float, float], float]]],
     *,
     rec: Recording,
     plan: _Plan,
@@ -302,8 +319,9 @@ def _cloud_messages(
         return _Out(order, RosMessage(topic, msgtype, msgdef, t, t, cdr))
 
     color_pending = set(plan.color_info.values())  # static: once, with a coloured frame
-    for frame, (cdr, n, z_min, z_max) in built:
+    for frame, ((cdr, n, z_min, z_max), ms) in built:
         spec, t = rec.spec(frame.topic), frame.log_time_ns
+        stats.cloud_ms.append(ms)
         stats.frames += 1
         stats.points += n
         stats.z_min, stats.z_max = min(stats.z_min, z_min), max(stats.z_max, z_max)

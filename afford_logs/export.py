@@ -12,6 +12,7 @@ annotations can be carried back to the recording.
 from __future__ import annotations
 
 import json
+import time
 from itertools import islice
 from pathlib import Path
 from typing import Any
@@ -43,7 +44,8 @@ def export_recording(
 ) -> dict[str, Any]:
     """Write ``partial_view_<split>_data.pkl`` and ``export_index.json`` into ``out_dir``.
 
-    Returns a summary: frames, objects (records), views, paths. Raises RecordingError /
+    Returns a summary: src, frames, objects (records), views, paths (pkl, index),
+    objects_per_frame, median_ms (deproject, localize, sample), wall_s. Raises RecordingError /
     LayoutError on a bad recording, OutputError when the files exist and ``force`` is false.
     """
     from tqdm import tqdm
@@ -56,6 +58,7 @@ def export_recording(
         raise RecordingError(f"--stride must be >= 1, got {stride}")
     if max_frames is not None and max_frames < 1:
         raise RecordingError(f"--max-frames must be >= 1, got {max_frames}")
+    started = time.perf_counter()
     src = Path(src)
     out, pkl, index_path = _output_paths(Path(out_dir), split=split, force=force)
     cropper = FrameCropper(localize=localize, num_points=num_points)
@@ -63,8 +66,9 @@ def export_recording(
     with open_recording(src) as rec:
         frames = islice(rec.depth_frames(stride=stride), max_frames)
         for frame in tqdm(frames, unit="frame", desc="export", disable=not progress, leave=False):
-            _, pixel_index, crops = cropper.crops(frame)
-            dataset.add_frame(frame, crops, pixel_index)
+            timings: dict[str, float] = {}
+            _, pixel_index, crops = cropper.crops(frame, timings)
+            dataset.add_frame(frame, crops, pixel_index, timings)
     if dataset.frames == 0:
         raise RecordingError(f"{src} has no depth frames to export")
     out.mkdir(parents=True, exist_ok=True)
@@ -72,11 +76,15 @@ def export_recording(
     with atomic_output(index_path, force=True) as tmp:
         tmp.write_text(json.dumps({"recording": src.name, "views": dataset.index}))
     return {
+        "src": str(src),
         "frames": dataset.frames,
         "objects": len(dataset.records),
         "views": len(dataset.index),
         "pkl": str(pkl),
         "index": str(index_path),
+        "objects_per_frame": dataset.objects_per_frame,
+        "median_ms": {k: float(np.median(v)) for k, v in dataset.stage_ms.items()},
+        "wall_s": time.perf_counter() - started,
     }
 
 
@@ -102,12 +110,21 @@ class _Dataset:
         self.records: dict[int, dict[str, Any]] = {}
         self.index: list[dict[str, Any]] = []
         self.frames = 0
+        self.objects_per_frame: list[int] = []
+        self.stage_ms: dict[str, list[float]] = {}  # stage -> ms per frame (the run summary)
 
     def add_frame(
-        self, frame: DepthFrame, crops: list[ObjectCrop], pixel_index: NDArray[np.int64]
+        self,
+        frame: DepthFrame,
+        crops: list[ObjectCrop],
+        pixel_index: NDArray[np.int64],
+        timings_ms: dict[str, float],
     ) -> None:
         """Add a view of each object cropped from ``frame`` (``pixel_index`` of its points)."""
         self.frames += 1
+        self.objects_per_frame.append(len(crops))
+        for stage, ms in timings_ms.items():
+            self.stage_ms.setdefault(stage, []).append(ms)
         view = f"f{frame.index:06d}"
         for crop in crops:
             shape_id = f"{self.src.stem}/obj{crop.id}"

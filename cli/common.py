@@ -8,6 +8,7 @@ default; a command passes its own ``help`` where the option does something parti
 from __future__ import annotations
 
 import functools
+import json
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
@@ -161,3 +162,19 @@ def connect_option(func: F) -> F:
         "rerun+http://HOST:PORT/proxy (alone: 127.0.0.1:9876, where `rerun` listens). "
         "Put it after the positional argument.",
     )(func)
+
+
+RUN_JSON_HELP = (
+    "Print the run summary as one JSON object on stdout (keys: docs/json.md); "
+    "progress and messages go to stderr."
+)
+
+
+def echo_summary(text: str, summary: dict[str, Any], *, as_json: bool) -> None:
+    """Print the human summary, or with ``--json`` (:data:`RUN_JSON_HELP`) the JSON object on
+    stdout and the text on stderr (convert, infer, export)."""
+    if as_json:
+        click.echo(text, err=True)
+        click.echo(json.dumps(summary))
+    else:
+        click.echo(text)

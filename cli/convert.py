@@ -5,10 +5,13 @@ from __future__ import annotations
 import click
 
 from afford_logs.cli.common import (
+    RUN_JSON_HELP,
     Decorator,
     depth_topic_option,
+    echo_summary,
     force_option,
     handle_errors,
+    json_option,
     layout_option,
     output_option,
     quiet_option,
@@ -66,6 +69,7 @@ def _seconds_option(name: str, help: str) -> Decorator:
     help="fx,fy,cx,cy for recordings without camera_info.",
 )
 @quiet_option
+@json_option(RUN_JSON_HELP)
 @handle_errors
 def convert(
     recording: str,
@@ -80,6 +84,7 @@ def convert(
     depth_topic: str | None,
     intrinsics: tuple[float, ...] | None,
     quiet: bool,
+    as_json: bool,
 ) -> None:
     """Convert RECORDING into an MCAP that Foxglove and Rerun open directly.
 
@@ -90,6 +95,7 @@ def convert(
     name and renamed when complete; the input is never overwritten.
     """
     from afford_logs.convert import convert_recording
+    from afford_logs.run_summary import convert_run
 
     if start is not None and end is not None and end < start:
         raise click.BadParameter(f"--end {end} is before --start {start}", param_hint="--end")
@@ -107,8 +113,9 @@ def convert(
         intrinsics=intrinsics,
         progress=not quiet,
     )
-    click.echo(
+    text = (
         f"wrote {summary['dst']}: {summary['frames']} clouds on {', '.join(summary['points_topics'])} "
         f"({summary['points_per_frame']:.0f} points per frame), {summary['messages_carried']} "
         f"messages carried, {summary['wall_s']:.2f} s ({summary['fps']:.1f} frames/s)"
     )
+    echo_summary(text, convert_run(summary), as_json=as_json)

@@ -7,9 +7,12 @@ from typing import Any
 import click
 
 from afford_logs.cli.common import (
+    RUN_JSON_HELP,
     choice_option,
+    echo_summary,
     force_option,
     handle_errors,
+    json_option,
     max_frames_option,
     quiet_option,
     stride_option,
@@ -30,8 +33,9 @@ from afford_logs.data.datasets import SPLITS
 @max_frames_option("Stop after N frames.")
 @force_option("Overwrite existing files in OUT_DIR.")
 @quiet_option
+@json_option(RUN_JSON_HELP)
 @handle_errors
-def export(recording: str, quiet: bool, **options: Any) -> None:
+def export(recording: str, quiet: bool, as_json: bool, **options: Any) -> None:
     """Localize the objects of RECORDING (any recording `infer` reads, or an MCAP of
     `convert` / `infer`), sample 2048 points per object as for the model, and write them to
     OUT_DIR as OpenAD partial-view records: one record per tracked object, one view per
@@ -39,10 +43,12 @@ def export(recording: str, quiet: bool, **options: Any) -> None:
     object id and pixels.
     """
     from afford_logs.export import export_recording
+    from afford_logs.run_summary import export_run
 
     # the other options are export_recording's keyword arguments, by name
     res = export_recording(src=recording, progress=not quiet, **options)
-    click.echo(
+    text = (
         f"wrote {res['objects']} objects, {res['views']} views from {res['frames']} frames: "
         f"{res['pkl']} (+ {res['index']})"
     )
+    echo_summary(text, export_run(res), as_json=as_json)

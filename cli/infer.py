@@ -7,11 +7,14 @@ from typing import TYPE_CHECKING, Any
 import click
 
 from afford_logs.cli.common import (
+    RUN_JSON_HELP,
     connect_option,
     device_option,
+    echo_summary,
     file_option,
     force_option,
     handle_errors,
+    json_option,
     labels_option,
     max_frames_option,
     model_option,
@@ -65,8 +68,9 @@ def format_summary(s: InferSummary) -> str:
 )
 @force_option("Overwrite OUTPUT (and --rrd) if they exist.")
 @quiet_option
+@json_option(RUN_JSON_HELP)
 @handle_errors
-def infer(recording: str, output: str, quiet: bool, **options: Any) -> None:
+def infer(recording: str, output: str, quiet: bool, as_json: bool, **options: Any) -> None:
     """Find the objects in each depth frame of RECORDING and predict, for every point, which
     of the LABELS it affords; write the predictions into an MCAP next to every input message.
 
@@ -81,7 +85,8 @@ def infer(recording: str, output: str, quiet: bool, **options: Any) -> None:
       afford-logs infer run.bag -o run-afford.mcap --labels "grasp" --connect  # watch it live
     """
     from afford_logs.infer import infer_recording
+    from afford_logs.run_summary import infer_run
 
     # the other options are infer_recording's keyword arguments, by name
     summary = infer_recording(src=recording, dst=output, progress=not quiet, **options)
-    click.echo(format_summary(summary))
+    echo_summary(format_summary(summary), infer_run(summary), as_json=as_json)
