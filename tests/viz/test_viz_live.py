@@ -66,13 +66,29 @@ class Receiver:
         raise AssertionError(f"rerun did not listen on {self.port}: {self.log.read_text()}")
 
     def stop(self) -> dict[str, dict]:
-        """Ctrl-C the server (it finishes COPY.rrd) and return the copy read back."""
+        """Ctrl-C the server once COPY.rrd has stopped growing; return the copy read back.
+
+        The SDK's flush returns when the server has the messages; the server writes them to
+        COPY.rrd on its own time, and a Ctrl-C before that cuts the copy short.
+        """
+        self._settle()
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGINT)
             self.proc.wait(timeout=20)
         with warnings.catch_warnings():  # a streamed copy has no footer; it is read in one scan
             warnings.filterwarnings("ignore", "RRD file has no footer")
             return read_rrd(self.copy)
+
+    def _settle(self, *, quiet_s: float = 3.0, timeout_s: float = 60.0) -> None:
+        size, since = -1, time.monotonic()
+        deadline = since + timeout_s
+        while time.monotonic() < deadline:
+            now = self.copy.stat().st_size if self.copy.exists() else 0
+            if now != size:
+                size, since = now, time.monotonic()
+            elif time.monotonic() - since >= quiet_s:
+                return
+            time.sleep(0.2)
 
     def kill(self) -> None:
         if self.proc.poll() is None:
