@@ -31,7 +31,7 @@ import json
 import pickle
 import re
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -422,6 +422,37 @@ def _make_chunk(
     return [make_record(i, seed=seed, task=task, points=points, views=views) for i in indices]
 
 
+def _record_chunks(
+    shapes: int, *, seed: int, task: str, points: int, views: int, workers: int, progress: bool
+) -> Iterator[tuple[list[int], list[tuple[dict[str, Any], dict[str, Any] | None]]]]:
+    """Yield (shape indices, their :func:`make_record` records) in index order, 16 shapes at a
+    time, made here (``workers=1``) or by ``workers`` spawned processes; a progress bar."""
+    from tqdm import tqdm
+
+    chunk = 16
+    chunks = [list(range(a, min(a + chunk, shapes))) for a in range(0, shapes, chunk)]
+    with tqdm(total=shapes, desc=f"synth {task}", unit="shape", disable=not progress) as bar:
+        results: Iterable[list[tuple[dict[str, Any], dict[str, Any] | None]]]
+        if workers == 1:
+            results = (_make_chunk(c, seed, task, points, views) for c in chunks)
+            executor = None
+        else:
+            import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor
+
+            executor = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"))
+            results = executor.map(
+                _make_chunk, chunks, *([x] * len(chunks) for x in (seed, task, points, views))
+            )
+        try:
+            for indices, records in zip(chunks, results, strict=True):
+                yield indices, records
+                bar.update(len(indices))
+        finally:
+            if executor is not None:
+                executor.shutdown(cancel_futures=True)
+
+
 def generate_dataset(
     out_dir: str | Path,
     *,
@@ -442,8 +473,6 @@ def generate_dataset(
     any number of ``workers`` (processes). Returns a JSON-able summary (also written to
     ``synth_{task}.json``): counts per split and category, and the fraction of points per label.
     """
-    from tqdm import tqdm
-
     from afford_logs.data.shapes import CATEGORIES, PART_NAMES, SOURCE_CATEGORIES
 
     if task not in GENERATE_TASKS:
@@ -468,35 +497,16 @@ def generate_dataset(
     partial: dict[str, list[dict[str, Any]]] = {s: [] for s in SPLITS}
     counts_full = np.zeros(len(names), np.int64)
     counts_partial = np.zeros(len(names), np.int64)
-    chunk = 16
-    chunks = [list(range(a, min(a + chunk, shapes))) for a in range(0, shapes, chunk)]
-    bar = tqdm(total=shapes, desc=f"synth {task}", unit="shape", disable=not progress)
-    with bar:
-        results: Iterable[list[tuple[dict[str, Any], dict[str, Any] | None]]]
-        if workers == 1:
-            results = (_make_chunk(c, seed, task, points, views) for c in chunks)
-            executor = None
-        else:
-            import multiprocessing as mp
-            from concurrent.futures import ProcessPoolExecutor
-
-            executor = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"))
-            results = executor.map(
-                _make_chunk, chunks, *([x] * len(chunks) for x in (seed, task, points, views))
-            )
-        try:
-            for indices, records in zip(chunks, results, strict=True):
-                for i, (rec, prec) in zip(indices, records, strict=True):
-                    full[splits[i]].append(rec)
-                    counts_full += np.bincount(rec["full_shape"]["label"], minlength=len(names))
-                    if prec is not None:
-                        partial[splits[i]].append(prec)
-                        for view in prec["partial"].values():
-                            counts_partial += np.bincount(view["label"], minlength=len(names))
-                bar.update(len(indices))
-        finally:
-            if executor is not None:
-                executor.shutdown(cancel_futures=True)
+    for indices, records in _record_chunks(
+        shapes, seed=seed, task=task, points=points, views=views, workers=workers, progress=progress
+    ):
+        for i, (rec, prec) in zip(indices, records, strict=True):
+            full[splits[i]].append(rec)
+            counts_full += np.bincount(rec["full_shape"]["label"], minlength=len(names))
+            if prec is not None:
+                partial[splits[i]].append(prec)
+                for view in prec["partial"].values():
+                    counts_partial += np.bincount(view["label"], minlength=len(names))
     files: dict[str, int] = {}
     for split in SPLITS:
         outputs = (

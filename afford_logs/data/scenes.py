@@ -8,7 +8,9 @@ see it: z-depth of the left imager in metres (D435-like intrinsics), the colour 
 camera through realistic depth-to-colour extrinsics, and per-pixel ground truth (object id 1..K,
 0 for table/floor/walls, and the affordance class id of the hit part).
 
-Noise (``SceneConfig.noise``) is the stereo sensor's, see :mod:`afford_logs.data.sensor`.
+Noise (``SceneConfig.noise``) is the stereo sensor's, see :mod:`afford_logs.data.sensor`; the
+camera path and clock are in :mod:`afford_logs.data.camera_path`, the colour shading in
+:mod:`afford_logs.data.shading`.
 
 World frame: z up, the table top centred on x = y = 0. Camera frames are optical (x right,
 y down, z forward).
@@ -25,6 +27,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from afford_logs.data.camera_path import FPS, device_stamps, sample_arc
+from afford_logs.data.primitives import rot_z
 from afford_logs.data.sensor import (
     COLOR_INTRINSICS_640,
     DEPTH_INTRINSICS_640,
@@ -35,6 +39,18 @@ from afford_logs.data.sensor import (
     apply_depth_noise,
     color_depth_extrinsics,
     scaled_intrinsics,
+)
+from afford_logs.data.shading import (
+    FLOOR,
+    MATERIAL_RGB,
+    METAL,
+    OBJECT,
+    SKY_RGB,
+    WALL,
+    WOOD,
+    part_colors,
+    shade,
+    upsample2,
 )
 from afford_logs.data.shapes import CATEGORIES, TABLETOP_CATEGORIES, ShapeMesh, make_shape
 from afford_logs.errors import AffordLogsError, OutputError
@@ -58,7 +74,6 @@ __all__ = [
     "synth_recording",
 ]
 
-FPS = 30
 DEPTH_FRAME_ID = "camera_depth_optical_frame"
 COLOR_FRAME_ID = "camera_color_optical_frame"
 DEPTH_TOPIC = "/camera/depth/image_rect_raw"
@@ -66,14 +81,6 @@ DEPTH_TOPIC = "/camera/depth/image_rect_raw"
 FLOOR_SIZE_M = 12.0
 WALL_HEIGHT_M = 2.6
 PLACEMENT_MARGIN_M = 0.06  # free space between object footprints (keeps clusters apart)
-STAMP_BASE_NS = 1_765_500_000_000_000_000  # device global time (host-epoch mapped), ~Dec 2025
-
-# Materials of the background geometry (object triangles carry their own colours).
-_OBJECT, _WOOD, _FLOOR, _WALL, _METAL = range(5)
-_MATERIAL_RGB = np.array(
-    [[0, 0, 0], [0.58, 0.40, 0.24], [0.52, 0.50, 0.47], [0.86, 0.85, 0.80], [0.25, 0.25, 0.27]],
-    np.float32,
-)
 
 
 @dataclass(frozen=True)
@@ -111,31 +118,6 @@ class RenderedFrame:
     T_world_depth: NDArray[np.float64]
 
 
-def _rot_z(yaw: float) -> NDArray[np.float64]:
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def _upsample2(img: NDArray[np.float32]) -> NDArray[np.float32]:
-    """Bilinearly upsample an (h, w, C) image to (2h, 2w, C), pixel centres aligned."""
-
-    def along(a: NDArray[np.float32], axis: int) -> NDArray[np.float32]:
-        shape = list(a.shape)
-        shape[axis] *= 2
-        out = np.empty(shape, a.dtype)
-        src, dst = np.moveaxis(a, axis, 0), np.moveaxis(out, axis, 0)
-        step = np.diff(src, axis=0)
-        step *= 0.25
-        # full-res pixel 2j sits at j - 1/4, pixel 2j + 1 at j + 1/4 (edges clamp)
-        np.subtract(src[1:], step, out=dst[2::2])
-        np.add(src[:-1], step, out=dst[1:-1:2])
-        dst[0] = src[0]
-        dst[-1] = src[-1]
-        return out
-
-    return along(along(img, 0), 1)
-
-
 def _pixel_rays(intr: Intrinsics) -> NDArray[np.float32]:
     """Return (H*W, 3) ray directions through pixel centres with z = 1 (so t_hit = z-depth)."""
     u, v = np.meshgrid(
@@ -145,22 +127,6 @@ def _pixel_rays(intr: Intrinsics) -> NDArray[np.float32]:
         [(u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy, np.ones_like(u)], axis=-1
     ).reshape(-1, 3)
     return dirs.astype(np.float32)
-
-
-def _look_at(
-    eye: NDArray[np.float64], target: NDArray[np.float64], roll: float
-) -> NDArray[np.float64]:
-    """Return T_world_camera (4, 4) of an optical frame at ``eye`` looking at ``target``."""
-    z = target - eye
-    z /= np.linalg.norm(z)
-    x = np.cross(z, np.array([0.0, 0.0, 1.0]))
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    R = np.stack([x, y, z], axis=1) @ _rot_z(roll)  # roll about the optical axis
-    T = np.eye(4)
-    T[:3, :3] = R
-    T[:3, 3] = eye
-    return T
 
 
 def _box(
@@ -183,7 +149,7 @@ def _footprint(shape: ShapeMesh, yaw: float, xy: NDArray[np.float64]) -> NDArray
     """Return the (4, 2) corners of the shape's rotated xy bounding rectangle at ``xy``."""
     lo, hi = shape.vertices[:, :2].min(axis=0), shape.vertices[:, :2].max(axis=0)
     rect = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
-    return rect @ _rot_z(yaw)[:2, :2].T + xy
+    return rect @ rot_z(yaw)[:2, :2].T + xy
 
 
 def _rects_overlap(a: NDArray[np.float64], b: NDArray[np.float64], margin: float) -> bool:
@@ -226,9 +192,6 @@ class Scene:
         shapes = [make_shape(str(c), rng) for c in categories]
         self.table_size, self.table_height = self._make_table(rng, shapes)
         self.objects = self._place_objects(rng, shapes)
-        self._light = (np.array([0.35, -0.25, 1.0]) / np.linalg.norm([0.35, -0.25, 1.0])).astype(
-            np.float32
-        )
 
         # One ray-casting scene with every mesh; per geometry id: object id, material, and the
         # offset of its triangles in the flat per-triangle affordance / colour tables.
@@ -242,21 +205,21 @@ class Scene:
             gid_object.append(0)
             gid_material.append(material)
             tri_aff.append(np.full(len(triangles), NONE_ID, np.uint8))
-            tri_rgb.append(np.tile(_MATERIAL_RGB[material], (len(triangles), 1)))
+            tri_rgb.append(np.tile(MATERIAL_RGB[material], (len(triangles), 1)))
         for obj in self.objects:
             v = obj.shape.vertices @ obj.T_world_object[:3, :3].T + obj.T_world_object[:3, 3]
             self._add_mesh(v, obj.shape.triangles)
             gid_object.append(obj.object_id)
-            gid_material.append(_OBJECT)
+            gid_material.append(OBJECT)
             part_aff = np.asarray(obj.shape.part_affordance, np.uint8)
             tri_aff.append(part_aff[obj.shape.triangle_part])
-            tri_rgb.append(_part_colors(len(obj.shape.part_names), rng)[obj.shape.triangle_part])
+            tri_rgb.append(part_colors(len(obj.shape.part_names), rng)[obj.shape.triangle_part])
         # Index len(gids) stands for "no hit": background, none, one extra table entry.
         self._gid_object = np.array(gid_object + [0], np.uint16)
         self._gid_material = np.array(gid_material + [-1], np.int64)
         self._gid_offset = np.cumsum([0] + [len(a) for a in tri_aff]).astype(np.int64)
         self._tri_aff = np.concatenate(tri_aff + [np.array([NONE_ID], np.uint8)])
-        self._tri_rgb = np.concatenate(tri_rgb + [np.array([[0.8, 0.82, 0.86]], np.float32)])
+        self._tri_rgb = np.concatenate(tri_rgb + [SKY_RGB])
 
         self._depth_inv_norm = 1.0 / np.linalg.norm(_pixel_rays(self.depth_intrinsics), axis=1)
         ci = self.color_intrinsics
@@ -265,7 +228,7 @@ class Scene:
         )
         self._color_inv_norm = 1.0 / np.linalg.norm(_pixel_rays(self._color_half), axis=1)
         self.poses = self._make_trajectory(rng)  # (F, 4, 4) T_world_depth
-        self._stamps_ns = self._make_stamps(rng)
+        self._stamps_ns = device_stamps(rng, frames=cfg.frames)
 
     # scene content -----------------------------------------------------------------------
 
@@ -324,7 +287,7 @@ class Scene:
                 )
             _, yaw, xy, rect = best
             T = np.eye(4)
-            T[:3, :3] = _rot_z(yaw)
+            T[:3, :3] = rot_z(yaw)
             T[:3, 3] = (xy[0], xy[1], self.table_height)
             poses[int(k)] = T
             rects.append(rect)
@@ -338,15 +301,15 @@ class Scene:
     ) -> Iterator[tuple[NDArray[np.float64], NDArray[np.int32], int]]:
         (sx, sy), h = self.table_size, self.table_height
         top = 0.03
-        yield (*_box((sx, sy, top), (0.0, 0.0, h - top / 2)), _WOOD)
+        yield (*_box((sx, sy, top), (0.0, 0.0, h - top / 2)), WOOD)
         leg = 0.05
         lx, ly = sx / 2 - 0.06, sy / 2 - 0.06
         for ix, iy in ((-1, -1), (-1, 1), (1, -1), (1, 1)):
-            yield (*_box((leg, leg, h - top), (ix * lx, iy * ly, (h - top) / 2)), _METAL)
+            yield (*_box((leg, leg, h - top), (ix * lx, iy * ly, (h - top) / 2)), METAL)
         # Room: the table stands somewhere in a 4-6 m room, at least 1.9 m from each wall.
         room = rng.uniform(4.0, 6.0, 2)
         centre = rng.uniform(-1, 1, 2) * (room / 2 - 1.9)
-        yield (*_box((FLOOR_SIZE_M, FLOOR_SIZE_M, 0.02), (centre[0], centre[1], -0.01)), _FLOOR)
+        yield (*_box((FLOOR_SIZE_M, FLOOR_SIZE_M, 0.02), (centre[0], centre[1], -0.01)), FLOOR)
         t = 0.05
         for axis in (0, 1):
             for side in (-1, 1):
@@ -354,15 +317,17 @@ class Scene:
                 c[axis] += side * (room[axis] / 2 + t / 2)
                 size = [room[0] + 2 * t, room[1] + 2 * t, WALL_HEIGHT_M]
                 size[axis] = t
-                yield (*_box((size[0], size[1], size[2]), (c[0], c[1], c[2])), _WALL)
+                yield (*_box((size[0], size[1], size[2]), (c[0], c[1], c[2])), WALL)
 
     # camera ------------------------------------------------------------------------------
 
     def _make_trajectory(self, rng: np.random.Generator) -> NDArray[np.float64]:
         """Pick a smooth arc on which frame 0 sees every object; (F, 4, 4) T_world_depth."""
+        centers = np.array([o.T_world_object[:3, 3] for o in self.objects])
+        target = np.array([*centers[:, :2].mean(axis=0), self.table_height + 0.06])
         best: tuple[float, NDArray[np.float64]] | None = None
         for _ in range(40):
-            poses = self._sample_trajectory(rng)
+            poses = sample_arc(rng, target=target, frames=self.cfg.frames)
             score = self._visibility_score(poses)
             if best is None or score > best[0]:
                 best = (score, poses)
@@ -370,36 +335,6 @@ class Scene:
                 break
         assert best is not None
         return best[1]
-
-    def _sample_trajectory(self, rng: np.random.Generator) -> NDArray[np.float64]:
-        centers = np.array([o.T_world_object[:3, 3] for o in self.objects])
-        target0 = np.array([*centers[:, :2].mean(axis=0), self.table_height + 0.06])
-        t = np.arange(self.cfg.frames) / FPS
-        two_pi = 2 * np.pi
-
-        def wave(amplitude: float, period_lo: float, period_hi: float) -> NDArray[np.float64]:
-            return amplitude * np.sin(
-                two_pi * t / rng.uniform(period_lo, period_hi) + rng.uniform(0, two_pi)
-            )
-
-        azimuth = rng.uniform(0, two_pi) + wave(rng.uniform(0.35, 0.8), 9.0, 16.0)
-        elevation = rng.uniform(np.radians(32), np.radians(55)) + wave(np.radians(6), 7.0, 12.0)
-        distance = np.clip(
-            rng.uniform(0.75, 1.15) + wave(rng.uniform(0.05, 0.18), 6.0, 11.0), 0.6, 1.4
-        )
-        roll = rng.uniform(-0.05, 0.05) + wave(0.03, 5.0, 9.0)
-        targets = target0 + np.stack(
-            [wave(0.03, 6.0, 10.0), wave(0.03, 6.0, 10.0), wave(0.015, 5.0, 8.0)], 1
-        )
-        eyes = targets + distance[:, None] * np.stack(
-            [
-                np.cos(elevation) * np.cos(azimuth),
-                np.cos(elevation) * np.sin(azimuth),
-                np.sin(elevation),
-            ],
-            1,
-        )
-        return np.stack([_look_at(e, g, r) for e, g, r in zip(eyes, targets, roll, strict=True)])
 
     def _visibility_score(self, poses: NDArray[np.float64]) -> float:
         """1.0 when every object fills >= 0.1 % of frame 0 and no camera is in the geometry."""
@@ -418,14 +353,6 @@ class Scene:
         counts = np.bincount(self._gid_object[gid], minlength=len(self.objects) + 1)
         frac = counts[1:] / (small.width * small.height)
         return float(min(1.0, frac.min() / 0.001))
-
-    def _make_stamps(self, rng: np.random.Generator) -> NDArray[np.int64]:
-        """Header stamps of a device clock: an epoch-like start, a few ppm of drift, us steps."""
-        start = STAMP_BASE_NS + int(rng.integers(0, 10**12)) * 1000
-        period = 1e9 / FPS * (1.0 + rng.uniform(-30e-6, 30e-6))
-        return (
-            start + np.round(np.arange(self.cfg.frames) * period / 1000.0).astype(np.int64) * 1000
-        )
 
     # rendering ---------------------------------------------------------------------------
 
@@ -510,36 +437,20 @@ class Scene:
         return RenderedFrame(frame=frame, depth_clean_m=clean, T_world_depth=T_world_depth.copy())
 
     def _render_color(self, T_world_color: NDArray[np.float64], index: int) -> NDArray[np.uint8]:
-        """Shade the colour camera's view: Lambert + ambient over per-part / material colours.
-
-        Cast at half resolution and upsampled bilinearly: a quarter of the rays, and edges as
-        soft as a real colour stream's after demosaicing and compression.
-        """
+        """Shade the colour camera's view (:mod:`afford_logs.data.shading`), at half resolution."""
         ci = self.color_intrinsics
         half = self._color_half
         t_hit, gid, prim, n, dirs = self._cast(T_world_color, half)
-        base = self._tri_rgb[self._gid_offset[gid] + prim]  # (N, 3)
-        material = self._gid_material[gid]
-        eye = T_world_color[:3, 3].astype(np.float32)
-        for kind in (_WOOD, _FLOOR):
-            rows = np.flatnonzero(material == kind)
-            x = eye[0] + dirs[rows, 0] * t_hit[rows]  # world x, y of the hit points
-            y = eye[1] + dirs[rows, 1] * t_hit[rows]
-            if kind == _WOOD:
-                pattern = 0.85 + 0.15 * np.sin(
-                    2 * np.pi * (x * 40.0 + 1.5 * np.sin(y * 7.0 + 5.0 * x))
-                )
-            else:
-                pattern = 0.9 + 0.1 * ((np.floor(x * 2.0) + np.floor(y * 2.0)) % 2)
-            base[rows] *= pattern[:, None]
-        # Two-sided Lambert from a ceiling light plus a weak headlight, so no face is black.
-        n_dot_view = np.einsum("ij,ij->i", n, dirs) * self._color_inv_norm  # < 0: faces us
-        n_dot_light = np.einsum("ij,j->i", n, self._light) * -np.sign(n_dot_view)
-        shade = 0.30 + 0.55 * np.clip(n_dot_light, 0, None) + 0.15 * np.abs(n_dot_view)
-        shade[material < 0] = 1.0
-        rgb = _upsample2(
-            (base * (shade * np.float32(255.0))[:, None]).reshape(half.height, half.width, 3)
-        )[: ci.height, : ci.width]
+        rgb = shade(
+            self._tri_rgb[self._gid_offset[gid] + prim],  # (N, 3)
+            material=self._gid_material[gid],
+            t_hit=t_hit,
+            dirs=dirs,
+            normals=n,
+            eye=T_world_color[:3, 3].astype(np.float32),
+            inv_norm=self._color_inv_norm,
+        )
+        rgb = upsample2(rgb.reshape(half.height, half.width, 3))[: ci.height, : ci.width]
         if self.cfg.noise:
             rng = np.random.default_rng([self.cfg.seed, 0xC0102, index])
             rgb += rng.integers(-3, 4, rgb.shape, dtype=np.int8)
@@ -588,25 +499,6 @@ class Scene:
                 for o in self.objects
             ],
         }
-
-
-def _part_colors(n: int, rng: np.random.Generator) -> NDArray[np.float32]:
-    """Return (n, 3) colours in 0-1: one hue per object, parts varied in shade and hue."""
-    hue = rng.uniform(0, 1)
-    out = np.empty((n, 3), np.float32)
-    for i in range(n):
-        h = (hue + 0.09 * i + rng.uniform(-0.02, 0.02)) % 1.0
-        s = rng.uniform(0.45, 0.85)
-        v = rng.uniform(0.55, 0.95) if i == 0 else rng.uniform(0.3, 0.9)
-        out[i] = _hsv_to_rgb(h, s, v)
-    return out
-
-
-def _hsv_to_rgb(h: float, s: float, v: float) -> tuple[float, float, float]:
-    i = int(h * 6) % 6
-    f = h * 6 - int(h * 6)
-    p, q, t = v * (1 - s), v * (1 - f * s), v * (1 - (1 - f) * s)
-    return [(v, t, p), (q, v, p), (p, v, t), (p, q, v), (t, p, v), (v, p, q)][i]
 
 
 def _check_config(cfg: SceneConfig) -> None:

@@ -15,7 +15,7 @@ import pytest
 from click.testing import CliRunner
 
 from afford_logs.convert import convert_recording
-from afford_logs.data import scenes
+from afford_logs.data import scenes, shading
 from afford_logs.data.scenes import SceneConfig, build_scene, render_frames, synth_recording
 from afford_logs.errors import AffordLogsError, OutputError
 from afford_logs.geometry.deproject import deproject, project
@@ -334,7 +334,7 @@ def test_upsample2_is_bilinear_with_aligned_centres():
         + img[y0][:, x1] * (1 - fy) * fx
         + img[y1][:, x1] * fy * fx
     )
-    np.testing.assert_allclose(scenes._upsample2(img), expected, atol=1e-6)
+    np.testing.assert_allclose(shading.upsample2(img), expected, atol=1e-6)
 
 
 def test_cli_synth_recording_bad_options(tmp_path):
