@@ -22,7 +22,7 @@ from typing import Any
 
 import torch
 
-from afford_logs.errors import CheckpointError
+from afford_logs.errors import CheckpointError, ConfigError
 
 TEXT_ENCODERS: tuple[str, ...] = ("minilm", "clip")
 _CACHE: dict[tuple[str, str, str], TextEncoder] = {}
@@ -114,24 +114,27 @@ class ClipEncoder(TextEncoder):
 
     def __init__(self, checkpoint: str | Path, *, device: str = "cpu") -> None:
         import open_clip
-        from open_clip.model import CLIPTextCfg, _build_text_tower
+
+        from afford_logs.model.open_clip_shim import build_text_tower
 
         path = Path(checkpoint)
         state, openai = _read_clip_state(path)
-        width = state["ln_final.weight"].shape[0]
+        width = int(state["ln_final.weight"].shape[0])
         layers = len(
             {m.group(1) for k in state if (m := re.match(r"transformer\.resblocks\.(\d+)\.", k))}
         )
         proj = state.get("text_projection")
-        embed_dim = int(proj.shape[1]) if proj is not None else int(width)
-        cfg = CLIPTextCfg(
-            context_length=int(state["positional_embedding"].shape[0]),
+        embed_dim = int(proj.shape[1]) if proj is not None else width
+        context_length = int(state["positional_embedding"].shape[0])
+        tower = build_text_tower(
+            embed_dim=embed_dim,
+            context_length=context_length,
             vocab_size=int(state["token_embedding.weight"].shape[0]),
-            width=int(width),
-            heads=max(1, int(width) // 64),
+            width=width,
+            heads=max(1, width // 64),
             layers=layers,
+            quick_gelu=openai,
         )
-        tower = _build_text_tower(embed_dim, cfg, quick_gelu=openai)
         own = tower.state_dict()
         text_state = {k: v for k, v in state.items() if k in own}
         missing = [k for k in own if k not in text_state and k != "attn_mask"]
@@ -145,7 +148,7 @@ class ClipEncoder(TextEncoder):
         except RuntimeError as err:
             raise CheckpointError(f"{path}: CLIP text weights do not fit: {err}") from err
         self._tower = tower.to(device).eval()
-        self._tokenizer = open_clip.get_tokenizer("ViT-B-32", context_length=cfg.context_length)
+        self._tokenizer = open_clip.get_tokenizer("ViT-B-32", context_length=context_length)
         self.name = "clip"
         self.dim = embed_dim
         self.device = device
@@ -164,11 +167,9 @@ def get_text_encoder(
 ) -> TextEncoder:
     """Return the (cached) text encoder ``name`` ("minilm" or "clip"; clip needs ``checkpoint``)."""
     if name not in TEXT_ENCODERS:
-        raise CheckpointError(
-            f"unknown text encoder {name!r}: use one of {', '.join(TEXT_ENCODERS)}"
-        )
+        raise ConfigError(f"unknown text encoder {name!r}: use one of {', '.join(TEXT_ENCODERS)}")
     if name == "clip" and checkpoint is None:
-        raise CheckpointError(
+        raise ConfigError(
             "the clip text encoder needs a local open_clip ViT-B-32 checkpoint: pass --clip-checkpoint FILE"
         )
     key = (name, str(Path(checkpoint).resolve()) if checkpoint is not None else "", str(device))
