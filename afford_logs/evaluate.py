@@ -184,7 +184,9 @@ def _part_scores(net: Any, *, device: str) -> Callable[[NDArray[np.float32]], ND
     """Return (b, N, 3) -> (b, N, parts) log-probabilities of a teacher network."""
     import torch
 
-    net = net.to(device).eval()
+    from afford_logs.model.network import torch_device
+
+    net = net.to(torch_device(device)).eval()
 
     def predict(points: NDArray[np.float32]) -> NDArray[np.float32]:
         with torch.inference_mode():

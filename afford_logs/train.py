@@ -36,7 +36,13 @@ from afford_logs.evaluate import METRIC_KEYS, confusion_matrix, metrics_from_con
 from afford_logs.labels import AFFORDANCES, HELD_OUT_IDS, SEEN, SYNONYMS
 from afford_logs.model.backbones import TeacherConfig, TeacherNet, count_parameters
 from afford_logs.model.distill import IGNORE_INDEX, DistillConfig, Distiller, point_loss
-from afford_logs.model.network import AffordanceNet, ModelConfig, load_teacher, save_checkpoint
+from afford_logs.model.network import (
+    AffordanceNet,
+    ModelConfig,
+    load_teacher,
+    save_checkpoint,
+    torch_device,
+)
 from afford_logs.model.sampling import FPS_PREFIX, fps_order_batch
 from afford_logs.model.text import get_text_encoder
 
@@ -146,12 +152,6 @@ def _batches(n: int, batch: int, rng: np.random.Generator) -> list[NDArray[np.in
     return out
 
 
-def _device(name: str) -> torch.device:
-    if name.startswith("cuda") and not torch.cuda.is_available():
-        raise ConfigError(f"--device {name}: no CUDA device available; use --device cpu")
-    return torch.device(name)
-
-
 def evaluate_net(
     net: torch.nn.Module,
     data: Prepared,
@@ -198,7 +198,7 @@ class Trainer:
         self.clip_checkpoint = clip_checkpoint
         self.log = Path(log) if log else None
         self.progress = progress
-        self.device = _device(cfg.device)
+        self.device = torch_device(cfg.device)
         torch.manual_seed(cfg.seed)
         self.rng = np.random.default_rng(cfg.seed)
         self.step = 0

@@ -16,7 +16,13 @@ from afford_logs.errors import ConfigError
 from afford_logs.evaluate import evaluate_checkpoint
 from afford_logs.labels import AFFORDANCES, HELD_OUT_IDS, NONE_ID, SEEN, SYNONYMS
 from afford_logs.model.distill import IGNORE_INDEX, Distiller, point_loss
-from afford_logs.model.network import AffordanceNet, ModelConfig, load_teacher, read_checkpoint
+from afford_logs.model.network import (
+    AffordanceNet,
+    ModelConfig,
+    load_teacher,
+    read_checkpoint,
+    torch_device,
+)
 from afford_logs.model.text import get_text_encoder
 from afford_logs.train import TrainConfig, check_config, prepare, seen_targets, train
 
@@ -71,6 +77,15 @@ def test_check_config_fills_the_mode_defaults() -> None:
     assert student.kd is True and student.backbone == "student"
     assert check_config(TrainConfig(kd=False), teacher="t.pt").kd is False
     assert check_config(TrainConfig(backbone="openkd_student")).backbone == "openkd_student"
+
+
+def test_torch_device_refuses_what_the_machine_lacks() -> None:
+    assert torch_device("cpu") == torch.device("cpu")
+    with pytest.raises(ConfigError, match="--device abacus: not a torch device"):
+        torch_device("abacus")
+    if not torch.cuda.is_available():
+        with pytest.raises(ConfigError, match="--device cuda:1: no CUDA device available"):
+            torch_device("cuda:1")
 
 
 def test_seen_targets_ignore_held_out_and_keep_none() -> None:

@@ -40,7 +40,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from afford_logs.atomic import atomic_output
-from afford_logs.errors import DatasetError, OutputError
+from afford_logs.errors import ConfigError, DatasetError, OutputError
 from afford_logs.labels import AFFORDANCES, NONE_ID
 
 SPLITS: tuple[str, ...] = ("train", "val", "test")
@@ -255,9 +255,9 @@ def load_split(data_dir: str | Path, *, split: str, task: str = "full") -> Split
     files with raw coordinates load like ours. All clouds must have the same point count.
     """
     if split not in SPLITS:
-        raise DatasetError(f"unknown split {split!r}: use one of {', '.join(SPLITS)}")
+        raise ConfigError(f"unknown split {split!r}: use one of {', '.join(SPLITS)}")
     if task not in TASKS:
-        raise DatasetError(f"unknown task {task!r}: use one of {', '.join(TASKS)}")
+        raise ConfigError(f"unknown task {task!r}: use one of {', '.join(TASKS)}")
     data_dir = Path(data_dir)
     path = data_dir / FILE_PATTERNS[task].format(split=split)
     class_names = read_part_names(data_dir) if task == "parts" else AFFORDANCES
@@ -363,7 +363,7 @@ def _fractions(counts: NDArray[np.int64], names: Sequence[str]) -> dict[str, flo
 def dataset_files(task: str) -> list[str]:
     """Return the file names :func:`generate_dataset` writes for ``task``."""
     if task not in GENERATE_TASKS:
-        raise DatasetError(f"unknown task {task!r}: use one of {', '.join(GENERATE_TASKS)}")
+        raise ConfigError(f"unknown task {task!r}: use one of {', '.join(GENERATE_TASKS)}")
     keys = ("full", "partial") if task == "affordance" else ("parts",)
     names = [FILE_PATTERNS[k].format(split=s) for s in SPLITS for k in keys]
     return names + ([PART_NAMES_FILE] if task == "parts" else []) + [summary_file(task)]
@@ -476,9 +476,9 @@ def generate_dataset(
     from afford_logs.data.shapes import CATEGORIES, PART_NAMES, SOURCE_CATEGORIES
 
     if task not in GENERATE_TASKS:
-        raise DatasetError(f"unknown task {task!r}: use one of {', '.join(GENERATE_TASKS)}")
+        raise ConfigError(f"unknown task {task!r}: use one of {', '.join(GENERATE_TASKS)}")
     if shapes < 1 or points < 16 or views < 1 or workers < 1:
-        raise DatasetError(
+        raise ConfigError(
             "need shapes >= 1, points >= 16, views >= 1 and workers >= 1 "
             f"(got {shapes}, {points}, {views}, {workers})"
         )

@@ -53,7 +53,7 @@ from afford_logs.data.shading import (
     upsample2,
 )
 from afford_logs.data.shapes import CATEGORIES, TABLETOP_CATEGORIES, ShapeMesh, make_shape
-from afford_logs.errors import AffordLogsError, OutputError
+from afford_logs.errors import ConfigError, OutputError
 from afford_logs.io.layouts import WRITABLE_LAYOUTS, Layout
 from afford_logs.labels import NONE_ID
 from afford_logs.types import DepthFrame, GroundTruth, Intrinsics
@@ -281,7 +281,7 @@ class Scene:
                     # can leave no side wide enough for the next one.
                     break
             if best is None:
-                raise AffordLogsError(
+                raise ConfigError(
                     f"cannot place {len(shapes)} objects on the table without overlap "
                     f"(placed {len(rects)}): ask for fewer objects"
                 )
@@ -503,16 +503,16 @@ class Scene:
 
 def _check_config(cfg: SceneConfig) -> None:
     if cfg.frames < 1:
-        raise AffordLogsError(f"frames must be at least 1, got {cfg.frames}")
+        raise ConfigError(f"frames must be at least 1, got {cfg.frames}")
     if not 1 <= cfg.objects <= 12:
-        raise AffordLogsError(f"objects must be between 1 and 12, got {cfg.objects}")
+        raise ConfigError(f"objects must be between 1 and 12, got {cfg.objects}")
     if cfg.width < 64 or cfg.height < 48:
-        raise AffordLogsError(f"resolution {cfg.width}x{cfg.height} too small: use at least 64x48")
+        raise ConfigError(f"resolution {cfg.width}x{cfg.height} too small: use at least 64x48")
     if not cfg.categories:
-        raise AffordLogsError("no categories given: pass at least one shape category")
+        raise ConfigError("no categories given: pass at least one shape category")
     unknown = sorted(set(cfg.categories) - set(CATEGORIES))
     if unknown:
-        raise AffordLogsError(
+        raise ConfigError(
             f"unknown shape categories {unknown}: choose from {', '.join(CATEGORIES)}"
         )
 
@@ -569,14 +569,14 @@ def synth_recording(
     (id, category, position), table, seconds, milliseconds of rendering per frame.
 
     Raises:
-        AffordLogsError: bad scene parameters. OutputError: bad layout or extension, or
-        ``out`` exists and ``force`` is not set.
+        ConfigError: bad scene parameters or layout. OutputError: an extension the layout
+        cannot be written to, or ``out`` exists and ``force`` is not set.
     """
     from afford_logs.io.writers import write_recording
 
     if layout not in WRITABLE_LAYOUTS:
         choices = ", ".join(WRITABLE_LAYOUTS)
-        raise OutputError(f"unknown layout {layout!r}: choose one of {choices}")
+        raise ConfigError(f"unknown layout {layout!r}: choose one of {choices}")
     out = Path(out)
     if (out.exists() or out.is_symlink()) and not force:
         raise OutputError(f"{out} exists: pass --force to overwrite it or choose another name")

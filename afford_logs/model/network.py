@@ -21,7 +21,7 @@ import torch
 from torch import Tensor, nn
 
 from afford_logs.atomic import atomic_output
-from afford_logs.errors import CheckpointError
+from afford_logs.errors import CheckpointError, ConfigError
 from afford_logs.model.backbones import (
     TeacherConfig,
     TeacherNet,
@@ -75,6 +75,17 @@ class AffordanceNet(nn.Module):
     ) -> tuple[Tensor, Tensor]:
         feats = self.backbone(xyz, fps_sorted=fps_sorted)  # (B, N, D)
         return self.head(feats, text), feats  # (B, N, L), (B, N, D)
+
+
+def torch_device(name: str) -> torch.device:
+    """Return the torch device ``name`` ("cpu", "cuda", "cuda:1"); ConfigError when it is a
+    CUDA device and this machine has none."""
+    if name.startswith("cuda") and not torch.cuda.is_available():
+        raise ConfigError(f"--device {name}: no CUDA device available; use --device cpu")
+    try:
+        return torch.device(name)
+    except RuntimeError as err:
+        raise ConfigError(f"--device {name}: not a torch device ({err}); use cpu or cuda") from err
 
 
 def save_checkpoint(
@@ -186,4 +197,5 @@ __all__ = [
     "load_teacher",
     "read_checkpoint",
     "save_checkpoint",
+    "torch_device",
 ]

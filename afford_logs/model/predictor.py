@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 from afford_logs.errors import CheckpointError, LabelError
 from afford_logs.geometry.crops import crop_object, map_to_points
 from afford_logs.geometry.sample import NUM_POINTS
-from afford_logs.model.network import AffordanceNet, load_network
+from afford_logs.model.network import AffordanceNet, load_network, torch_device
 from afford_logs.model.sampling import FPS_PREFIX, fps_order_batch
 from afford_logs.model.text import get_text_encoder
 from afford_logs.types import ObjectCrop, Prediction
@@ -172,10 +172,7 @@ def load_predictor(
         wrong_kind="; predictions need one from `afford-logs train student` or `train baseline`",
     )
     assert isinstance(net, AffordanceNet)
-    if device.startswith("cuda") and not torch.cuda.is_available():
-        raise CheckpointError(
-            f"device {device!r} requested but no CUDA device is available: use cpu"
-        )
+    torch_device(device)  # ConfigError before any work when the device is not there
     return Predictor(
         net=net, checkpoint=obj, device=device, clip_checkpoint=clip_checkpoint, source=str(path)
     )

@@ -22,7 +22,7 @@ from afford_logs.data.datasets import (
     write_split,
 )
 from afford_logs.data.shapes import CATEGORIES, PART_NAMES, SOURCE_CATEGORIES
-from afford_logs.errors import DatasetError, OutputError
+from afford_logs.errors import ConfigError, DatasetError, OutputError
 from afford_logs.labels import AFFORDANCES, NONE_ID
 
 
@@ -286,9 +286,9 @@ def test_bad_files_raise_dataset_error(tmp_path: Path, content: bytes, message: 
 def test_load_split_errors(tmp_path: Path) -> None:
     with pytest.raises(DatasetError, match="no such dataset file"):
         load_split(tmp_path, split="train")
-    with pytest.raises(DatasetError, match="unknown split"):
+    with pytest.raises(ConfigError, match="unknown split"):
         load_split(tmp_path, split="dev")
-    with pytest.raises(DatasetError, match="unknown task"):
+    with pytest.raises(ConfigError, match="unknown task"):
         load_split(tmp_path, split="train", task="segment")
     bad = _rec(full_shape={"coordinate": np.zeros((4, 3)), "label": np.full(4, 19)})
     _dump(tmp_path / "full_shape_train_data.pkl", [bad])
@@ -304,9 +304,9 @@ def test_load_split_errors(tmp_path: Path) -> None:
 
 
 def test_generate_rejects_bad_arguments(tmp_path: Path) -> None:
-    with pytest.raises(DatasetError):
+    with pytest.raises(ConfigError, match="need shapes >= 1"):
         generate_dataset(tmp_path, shapes=0, seed=0, progress=False)
-    with pytest.raises(DatasetError, match="unknown task"):
+    with pytest.raises(ConfigError, match="unknown task"):
         generate_dataset(tmp_path, shapes=3, seed=0, task="nope", progress=False)
     (tmp_path / "file").write_text("x")
     with pytest.raises(OutputError):

@@ -17,7 +17,7 @@ from click.testing import CliRunner
 from afford_logs.convert import convert_recording
 from afford_logs.data import scenes, shading
 from afford_logs.data.scenes import SceneConfig, build_scene, render_frames, synth_recording
-from afford_logs.errors import AffordLogsError, OutputError
+from afford_logs.errors import ConfigError, OutputError
 from afford_logs.geometry.deproject import deproject, project
 from afford_logs.io.bags import open_recording
 from afford_logs.io.pointcloud2 import decode_pointcloud2
@@ -82,11 +82,11 @@ def test_camera_moves_smoothly_at_working_distance(scene):
 
 
 def test_too_many_objects_and_bad_config():
-    with pytest.raises(AffordLogsError, match="objects"):
+    with pytest.raises(ConfigError, match="objects"):
         build_scene(SceneConfig(objects=0))
-    with pytest.raises(AffordLogsError, match="frames"):
+    with pytest.raises(ConfigError, match="frames"):
         build_scene(SceneConfig(frames=0))
-    with pytest.raises(AffordLogsError, match="unknown shape categories"):
+    with pytest.raises(ConfigError, match="unknown shape categories"):
         build_scene(SceneConfig(categories=("mug", "spaceship")))
 
 
@@ -292,7 +292,7 @@ def test_noisy_recording_stays_within_a_centimetre(tmp_path):
 
 
 def test_synth_recording_refuses_bad_requests(tmp_path):
-    with pytest.raises(OutputError, match="layout"):
+    with pytest.raises(ConfigError, match="unknown layout 'kinect'"):
         synth_recording(tmp_path / "x.bag", layout="kinect", frames=1, objects=1, seed=0)
     with pytest.raises(OutputError, match="cannot be written"):
         synth_recording(tmp_path / "x.mcap", layout="sdk-bag", frames=1, objects=1, seed=0, **SMALL)

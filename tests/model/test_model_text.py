@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from afford_logs.errors import CheckpointError
+from afford_logs.errors import CheckpointError, ConfigError
 from afford_logs.model.text import get_text_encoder
 
 
@@ -49,7 +49,7 @@ def test_clip_loads_saved_random_checkpoint_and_matches_encode_text(tmp_path: Pa
 
 
 def test_clip_needs_a_real_checkpoint(tmp_path: Path) -> None:
-    with pytest.raises(CheckpointError, match="--clip-checkpoint"):
+    with pytest.raises(ConfigError, match="--clip-checkpoint"):
         get_text_encoder("clip")
     bad = tmp_path / "not_clip.pt"
     torch.save({"weight": torch.zeros(3)}, bad)
@@ -59,5 +59,5 @@ def test_clip_needs_a_real_checkpoint(tmp_path: Path) -> None:
     junk.write_text("hello")
     with pytest.raises(CheckpointError):
         get_text_encoder("clip", checkpoint=junk)
-    with pytest.raises(CheckpointError, match="unknown text encoder"):
+    with pytest.raises(ConfigError, match="unknown text encoder"):
         get_text_encoder("bert")
