@@ -276,6 +276,7 @@ def infer_recording(
     progress: bool = True,
     localize: LocalizeConfig | None = None,
     on_frame: Callable[[FramePrediction], None] | None = None,
+    predictor: Any | None = None,
 ) -> InferSummary:
     """Run localization and the affordance model over a recording and write the output MCAP.
 
@@ -284,7 +285,9 @@ def infer_recording(
     after that many processed frames (every input message is still carried over). ``rrd`` also
     writes a Rerun recording; ``connect`` (a viewer's address, "" for Rerun's default) or
     ``spawn`` (a new native viewer) streams the frames live as they are computed.
-    ``on_frame`` gets each frame's :class:`FramePrediction`. Raises LabelError,
+    ``on_frame`` gets each frame's :class:`FramePrediction`. ``predictor``: one already
+    loaded by ``load_predictor`` (then ``model`` and ``device`` are not used), so that
+    ``batch`` workers load the model once for many recordings. Raises LabelError,
     CheckpointError, RecordingError / LayoutError, OutputError (output exists without
     ``force``, or is the input).
     """
@@ -299,7 +302,8 @@ def infer_recording(
     _check_arguments(dst=dst, rrd=rrd, stride=stride, max_frames=max_frames)
     _check_live(connect=connect, spawn=spawn)  # before the model loads: fail fast
     started = time.perf_counter()
-    predictor = load_predictor(model, device=device)
+    if predictor is None:
+        predictor = load_predictor(model, device=device)
     cropper = FrameCropper(localize=localize, num_points=predictor.num_points)
     predict = partial(predict_frame, cropper=cropper, predictor=predictor, labels=query)
     with (
