@@ -49,6 +49,11 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
         "infer",
         "Find objects per frame, predict affordances, write them into MCAP.",
     ),
+    "batch": (
+        "afford_logs.cli.batch",
+        "batch",
+        "Infer over many recordings on a Ray cluster (local by default), with a manifest.",
+    ),
     "eval-recording": (
         "afford_logs.cli.eval_recording",
         "eval_recording",

@@ -1,0 +1,517 @@
+"""``batch``: ``infer`` over many recordings on a Ray cluster, one manifest row per recording.
+
+A fleet produces recordings faster than one ``infer`` at a time can follow. Here each Ray actor
+(:class:`afford_logs.batch_worker.InferWorker`) holds ``cpus_per_worker`` CPUs and as many
+threads, loads the model once and runs :func:`afford_logs.infer.infer_recording` (the function
+``infer`` runs) for one recording after another; the driver hands the next recording to
+whichever worker is free. Without an address the driver starts a local cluster sized to the workers and
+stops it at the end; with one it joins an existing cluster (``ray start --head``; ``auto`` or
+``ray://host:10001``) and leaves it running. Sources and outputs are paths that every node
+reads and writes at the same place (a shared filesystem); object stores are not handled.
+
+One recording that fails (corrupt, no depth stream) is recorded in the manifest and the others
+go on. Outputs are written by ``infer_recording`` under a temporary name and renamed when
+complete; on Ctrl-C the workers are killed, their temporary files removed, the manifest written
+with the unfinished recordings marked, and KeyboardInterrupt raised again.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import shutil
+import signal
+import tempfile
+import time
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from afford_logs.batch_worker import (
+    FRAME_REPORT_S,
+    BatchItem,
+    FrameCounter,
+    InferWorker,
+    ManifestRow,
+    Status,
+    worker_env,
+)
+from afford_logs.errors import CheckpointError, ConfigError, OutputError, RecordingError
+from afford_logs.labels import parse_labels
+
+MANIFEST_NAME = "manifest.jsonl"
+OUTPUT_SUFFIX = "-afford"
+RECORDING_SUFFIXES = (".bag", ".db3", ".mcap")  # the containers `info` opens (io.containers)
+_LOCAL_OBJECT_STORE_BYTES = 128 * 1024**2  # only small result rows travel through it
+
+
+@dataclass
+class BatchSummary:
+    """What a batch run did: the rows in input order, the manifest path, the cluster used."""
+
+    rows: list[ManifestRow]
+    manifest: Path
+    workers: int
+    cluster: str
+    wall_s: float
+
+    def count(self, status: Status) -> int:
+        return sum(r.status is status for r in self.rows)
+
+    @property
+    def failed(self) -> list[ManifestRow]:
+        return [r for r in self.rows if r.status is Status.FAILED]
+
+    @property
+    def frames(self) -> int:
+        return sum(r.frames for r in self.rows if r.status is Status.OK)
+
+
+# ------------------------------------------------------------------ finding recordings
+
+
+def find_recordings(
+    *, sources: Sequence[str | Path], exclude: Sequence[str | Path] = ()
+) -> list[Path]:
+    """Return every recording under ``sources`` (absolute, sorted, without duplicates).
+
+    A file is taken as given; a folder is searched recursively for ``.bag``, ``.db3`` and
+    ``.mcap`` files, and a folder holding ``metadata.yaml`` is one rosbag2 recording (its
+    storage files are not searched on their own). Hidden files and folders (temporary outputs
+    are ``.*.partial``) and everything under ``exclude`` (the output folder) are left out.
+    Raises RecordingError for a source that does not exist.
+    """
+    skip = {Path(p).resolve() for p in exclude}
+    found: dict[Path, None] = {}
+    for src in sources:
+        path = Path(src).resolve()
+        if not path.exists():
+            raise RecordingError(f"source {src} does not exist")
+        if path.is_file() or (path / "metadata.yaml").is_file():
+            found[path] = None
+            continue
+        for root, dirs, files in os.walk(path):
+            here = Path(root)
+            keep = []
+            for d in sorted(dirs):
+                sub = here / d
+                if d.startswith(".") or sub in skip:
+                    continue
+                if (sub / "metadata.yaml").is_file():
+                    found[sub] = None
+                else:
+                    keep.append(d)
+            dirs[:] = keep
+            for name in sorted(files):
+                if not name.startswith(".") and Path(name).suffix.lower() in RECORDING_SUFFIXES:
+                    found[here / name] = None
+    return sorted(found)
+
+
+def plan_items(*, recordings: Sequence[Path], out_dir: Path, rrd: bool = False) -> list[BatchItem]:
+    """Name each recording's outputs ``OUT_DIR/<name>-afford.mcap`` (and ``.rrd``).
+
+    ``<name>`` is the file's stem or the rosbag2 folder's name. Two recordings with the same
+    name would write the same output: ConfigError names both.
+    """
+    items: list[BatchItem] = []
+    by_name: dict[str, Path] = {}
+    for src in recordings:
+        name = src.name if src.is_dir() else src.stem
+        if name in by_name:
+            raise ConfigError(
+                f"recordings {by_name[name]} and {src} would both write {name}{OUTPUT_SUFFIX}.mcap;"
+                " rename one or run them in separate batches with different -o folders"
+            )
+        by_name[name] = src
+        base = out_dir / f"{name}{OUTPUT_SUFFIX}"
+        items.append(
+            BatchItem(
+                src=src,
+                dst=base.with_suffix(".mcap"),
+                rrd=base.with_suffix(".rrd") if rrd else None,
+            )
+        )
+    return items
+
+
+@dataclass
+class RaySession:
+    """A connection to Ray: ``started`` when this process started the (local) cluster,
+    ``joined`` when it connected to a running one, neither when it reuses a connection."""
+
+    started: bool
+    description: str
+    joined: bool = False
+    temp_dir: Path | None = None
+
+    def close(self) -> None:
+        """Stop the cluster this process started (and remove its log folder), or disconnect
+        from the one it joined, which keeps running."""
+        if not (self.started or self.joined):
+            return
+        import ray
+
+        ray.shutdown()
+        if self.temp_dir is not None:
+            shutil.rmtree(self.temp_dir, ignore_errors=True)
+        self.started = self.joined = False
+
+
+def connect_ray(*, address: str | None = None, num_cpus: int | None = None) -> RaySession:
+    """Join a running cluster (``address``), reuse this process's connection, or start one.
+
+    A local cluster gets ``num_cpus`` CPUs, no dashboard, a small object store and its logs in
+    a temporary folder that :meth:`RaySession.close` removes; usage statistics stay off.
+    Raises ConfigError when the cluster at ``address`` cannot be reached.
+    """
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+    import ray
+
+    if ray.is_initialized():
+        cpus = int(ray.cluster_resources().get("CPU", 0))
+        return RaySession(started=False, description=f"this process's Ray cluster, {cpus} CPUs")
+    if address is not None:
+        _check_reachable(address)
+        try:
+            ray.init(address=address, logging_level=logging.WARNING, log_to_driver=False)
+        except (ConnectionError, RuntimeError, ValueError) as err:
+            raise ConfigError(
+                f"cannot join the Ray cluster at --address {address}: {str(err).rstrip('.')}; "
+                "start one with `ray start --head` or leave --address out for a local cluster"
+            ) from err
+        cpus = int(ray.cluster_resources().get("CPU", 0))
+        return RaySession(
+            started=False, joined=True, description=f"Ray cluster at {address}, {cpus} CPUs"
+        )
+    temp_dir = Path(tempfile.mkdtemp(prefix="afford-ray-"))
+    try:
+        ray.init(
+            address="local",  # a new cluster even when `ray start` runs on this machine
+            num_cpus=num_cpus,
+            include_dashboard=False,
+            object_store_memory=_LOCAL_OBJECT_STORE_BYTES,
+            logging_level=logging.WARNING,
+            log_to_driver=False,
+            _temp_dir=str(temp_dir),
+        )
+    except BaseException:  # Ctrl-C or a failed start: leave no half-started cluster behind
+        ray.shutdown()
+        shutil.rmtree(temp_dir, ignore_errors=True)
+        raise
+    return RaySession(
+        started=True, description=f"local Ray cluster, {num_cpus} CPUs", temp_dir=temp_dir
+    )
+
+
+def _check_reachable(address: str) -> None:
+    """Fail fast on ``HOST:PORT`` / ``ray://HOST:PORT`` with nothing listening: ray.init would
+    retry for minutes. ``auto`` (the cluster started on this machine) is left to Ray."""
+    import socket
+
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not port.isdigit():
+        return
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=5).close()
+    except OSError as err:
+        raise ConfigError(
+            f"cannot reach the Ray cluster at --address {address} ({err}); start it with "
+            "`ray start --head` there, or leave --address out for a local cluster"
+        ) from err
+
+
+# ------------------------------------------------------------------ the driver
+
+
+def run_batch(
+    *,
+    sources: Sequence[str | Path],
+    out_dir: str | Path,
+    labels: str | Sequence[str],
+    model: str | Path | None = None,
+    workers: int | None = None,
+    address: str | None = None,
+    resume: bool = False,
+    force: bool = False,
+    rrd: bool = False,
+    stride: int = 1,
+    max_frames: int | None = None,
+    cpus_per_worker: int = 1,
+    device: str = "cpu",
+    progress: bool = True,
+) -> BatchSummary:
+    """Run ``infer`` on every recording under ``sources`` on Ray; write ``OUT_DIR/manifest.jsonl``.
+
+    ``workers`` actors of ``cpus_per_worker`` CPUs each (default: as many as the local machine
+    or the cluster at ``address`` has CPUs for, at most one per recording). ``resume`` skips
+    recordings whose output exists and passes
+    :func:`afford_logs.io.infer_output.check_infer_output` (others run again and replace it);
+    ``force`` overwrites outputs. Without either, existing outputs are a ConfigError before
+    anything starts. Failed recordings are rows with status ``failed``, not exceptions: see
+    :attr:`BatchSummary.failed`. Raises LabelError, CheckpointError, RecordingError (a source
+    missing), ConfigError (bad options, name clash, cluster unreachable), OutputError.
+    """
+    started = time.perf_counter()
+    query = parse_labels(labels if isinstance(labels, str) else list(labels))
+    if workers is not None and workers < 1:
+        raise ConfigError(f"--workers must be >= 1, got {workers}")
+    if cpus_per_worker < 1:
+        raise ConfigError(f"--cpus-per-worker must be >= 1, got {cpus_per_worker}")
+    if stride < 1 or (max_frames is not None and max_frames < 1):
+        raise ConfigError(f"--stride and --max-frames must be >= 1, got {stride} and {max_frames}")
+    if resume and force:
+        raise ConfigError("--resume keeps complete outputs and --force overwrites them: pick one")
+    if model is not None and not Path(model).is_file():
+        raise CheckpointError(f"checkpoint {model} does not exist")
+    out = Path(out_dir).resolve()
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"-o {out_dir} is a file; batch writes a folder of outputs")
+    for src in sources:
+        path = Path(src).resolve()
+        if path == out or out in path.parents:
+            raise ConfigError(
+                f"source {src} is the output folder -o {out_dir} or inside it: outputs would be "
+                "read as recordings next time; choose an output folder outside the sources"
+            )
+    recordings = find_recordings(sources=sources, exclude=[out])
+    if not recordings:
+        raise RecordingError(
+            f"no recordings found in {', '.join(map(str, sources))}: expected .bag, .db3 or "
+            ".mcap files or rosbag2 folders (with metadata.yaml)"
+        )
+    items = plan_items(recordings=recordings, out_dir=out, rrd=rrd)
+    existing = [i.dst for i in items if i.dst.exists()]
+    if existing and not (resume or force):
+        raise ConfigError(
+            f"{len(existing)} of {len(items)} outputs already exist in {out} (first: "
+            f"{existing[0].name}); pass --resume to skip the complete ones or --force to "
+            "overwrite them"
+        )
+    out.mkdir(parents=True, exist_ok=True)
+
+    local_workers = workers or os.cpu_count() or 1
+    session = connect_ray(
+        address=address, num_cpus=None if address else local_workers * cpus_per_worker
+    )
+    rows: dict[int, ManifestRow] = {}
+    pool: _WorkerPool | None = None
+    try:
+        import ray
+
+        n_workers = _worker_count(ray, workers, cpus_per_worker, len(items))
+        worker_options = {
+            "labels": query,
+            "model": str(Path(model).resolve()) if model is not None else None,
+            "device": device,
+            "stride": stride,
+            "max_frames": max_frames,
+            "threads": cpus_per_worker,
+        }
+        pool = _WorkerPool(ray, n_workers, cpus_per_worker, worker_options)
+        _dispatch(pool, items, rows, resume=resume, force=force, progress=progress)
+    except KeyboardInterrupt:
+        with _sigint_ignored():
+            if pool is not None:
+                pool.kill()  # first: a killed worker writes no more
+            _remove_partials(items)
+            _mark_unfinished(items, rows)
+            _write_manifest(out / MANIFEST_NAME, items, rows)
+        raise
+    finally:
+        with _sigint_ignored():
+            if pool is not None:
+                pool.kill()
+            session.close()
+    manifest = _write_manifest(out / MANIFEST_NAME, items, rows)
+    return BatchSummary(
+        rows=[rows[k] for k in range(len(items))],
+        manifest=manifest,
+        workers=n_workers,
+        cluster=session.description,
+        wall_s=time.perf_counter() - started,
+    )
+
+
+def _worker_count(ray: Any, workers: int | None, cpus_per_worker: int, n_items: int) -> int:
+    """Workers to start: as asked, or all the cluster's CPUs hold; never more than recordings."""
+    fit = int(ray.cluster_resources().get("CPU", 0)) // cpus_per_worker
+    if fit < 1:
+        raise ConfigError(
+            f"the Ray cluster has no room for a worker of {cpus_per_worker} CPUs "
+            f"({ray.cluster_resources().get('CPU', 0)} CPUs in all)"
+        )
+    # More workers than the cluster has CPUs for would wait for resources that never come.
+    return max(1, min(workers or fit, fit, n_items))
+
+
+class _WorkerPool:
+    """The InferWorker actors of a run; a worker whose process dies is replaced by a fresh one."""
+
+    def __init__(self, ray: Any, n: int, cpus: int, options: dict[str, Any]) -> None:
+        self.ray = ray
+        self.counter = ray.remote(num_cpus=0)(FrameCounter).remote()
+        self._cls = ray.remote(InferWorker).options(
+            num_cpus=cpus, max_restarts=0, runtime_env={"env_vars": worker_env(cpus)}
+        )
+        self._options = options
+        self.idle = [self._new() for _ in range(n)]
+        self.busy: dict[Any, tuple[Any, int]] = {}  # ObjectRef -> (actor, item index)
+
+    def _new(self) -> Any:
+        return self._cls.remote(counter=self.counter, **self._options)
+
+    def submit(self, index: int, item: BatchItem, *, resume: bool, force: bool) -> None:
+        actor = self.idle.pop()
+        self.busy[actor.run.remote(item, resume=resume, force=force)] = (actor, index)
+
+    def wait(self, timeout_s: float) -> list[tuple[int, ManifestRow | None, str | None]]:
+        """Return (index, row, None) per finished run, or (index, None, error) for a crash."""
+        ready, _ = self.ray.wait(list(self.busy), num_returns=1, timeout=timeout_s)
+        done: list[tuple[int, ManifestRow | None, str | None]] = []
+        for ref in ready:
+            actor, index = self.busy.pop(ref)
+            try:
+                done.append((index, self.ray.get(ref), None))
+                self.idle.append(actor)
+            except self.ray.exceptions.RayError as err:
+                # The process died (segfault, out of memory, node lost): a fresh worker takes
+                # its place so the rest of the batch does not inherit the failure.
+                self.ray.kill(actor)
+                self.idle.append(self._new())
+                done.append((index, None, _one_line(err)))
+        return done
+
+    def frames(self) -> int:
+        return int(self.ray.get(self.counter.total.remote()))
+
+    def kill(self) -> None:
+        """Kill every worker and wait (briefly) until their running calls have ended."""
+        actors = [a for a, _ in self.busy.values()] + self.idle
+        if self.counter is not None:
+            actors.append(self.counter)
+        for actor in actors:
+            try:
+                self.ray.kill(actor)
+            except self.ray.exceptions.RayError:
+                pass  # already gone with its node: nothing left to stop
+        if self.busy:
+            self.ray.wait(list(self.busy), num_returns=len(self.busy), timeout=30)
+        self.idle, self.busy, self.counter = [], {}, None
+
+
+def _dispatch(
+    pool: _WorkerPool,
+    items: Sequence[BatchItem],
+    rows: dict[int, ManifestRow],
+    *,
+    resume: bool,
+    force: bool,
+    progress: bool,
+) -> None:
+    """Hand each recording to the next free worker until all have a row; show progress."""
+    from tqdm import tqdm
+
+    todo = list(range(len(items)))[::-1]
+    bar = tqdm(total=len(items), unit="rec", desc="batch", disable=not progress)
+    failed = 0
+    shown = (-1, -1)
+    try:
+        while todo or pool.busy:
+            while todo and pool.idle:
+                index = todo.pop()
+                pool.submit(index, items[index], resume=resume, force=force)
+            for index, row, crash in pool.wait(timeout_s=FRAME_REPORT_S):
+                if row is None:
+                    row = ManifestRow(
+                        source=str(items[index].src),
+                        output=str(items[index].dst),
+                        rrd=str(items[index].rrd) if items[index].rrd else None,
+                        status=Status.FAILED,
+                        error=f"the worker process died while running it: {crash}",
+                    )
+                rows[index] = row
+                failed += row.status is Status.FAILED
+                bar.update(1)
+            if progress and shown != (now := (pool.frames(), failed)):
+                bar.set_postfix(frames=now[0], failed=failed)
+                shown = now
+    finally:
+        bar.close()
+
+
+def _one_line(err: BaseException) -> str:
+    return " ".join(str(err).split())[:500] or type(err).__name__
+
+
+@contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """Let cleanup finish when Ctrl-C is pressed again (main thread only)."""
+    try:
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except ValueError:  # not the main thread: signals go elsewhere anyway
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _remove_partials(items: Sequence[BatchItem]) -> None:
+    """Delete the temporary files (``.<name>.<id>.partial``) killed workers left behind."""
+    for item in items:
+        for final in (item.dst, item.rrd):
+            if final is not None:
+                for tmp in final.parent.glob(f".{final.name}.*.partial"):
+                    if tmp.is_dir():
+                        shutil.rmtree(tmp, ignore_errors=True)
+                    else:
+                        tmp.unlink(missing_ok=True)
+
+
+def _mark_unfinished(items: Sequence[BatchItem], rows: dict[int, ManifestRow]) -> None:
+    for index, item in enumerate(items):
+        if index not in rows:
+            rows[index] = ManifestRow(
+                source=str(item.src),
+                output=str(item.dst),
+                rrd=str(item.rrd) if item.rrd else None,
+                status=Status.FAILED,
+                error="interrupted (Ctrl-C) before it finished; no output was written for it: "
+                "run the batch again with --resume",
+            )
+
+
+def _write_manifest(path: Path, items: Sequence[BatchItem], rows: dict[int, ManifestRow]) -> Path:
+    """Write one JSON line per recording, in input order, under a temporary name first."""
+    from afford_logs.io.atomic import atomic_output
+
+    with atomic_output(path, force=True) as tmp:
+        tmp.write_text(
+            "".join(json.dumps(rows[k].as_dict()) + "\n" for k in range(len(items)) if k in rows)
+        )
+    return path
+
+
+def read_manifest(path: str | Path) -> list[dict[str, Any]]:
+    """Return the rows of a ``manifest.jsonl``."""
+    return [json.loads(line) for line in Path(path).read_text().splitlines() if line.strip()]
+
+
+__all__ = [
+    "MANIFEST_NAME",
+    "BatchItem",
+    "BatchSummary",
+    "ManifestRow",
+    "RaySession",
+    "Status",
+    "connect_ray",
+    "find_recordings",
+    "plan_items",
+    "read_manifest",
+    "run_batch",
+]

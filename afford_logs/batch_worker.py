@@ -1,0 +1,216 @@
+"""What runs on each Ray worker of ``batch``: the InferWorker actor and the rows it returns.
+
+Kept apart from :mod:`afford_logs.batch` (the driver) so that a worker process imports only
+what it runs. A worker holds ``threads`` CPUs and keeps torch, OpenMP (torch, open3d) and BLAS
+to that many threads: N workers on N cores with N threads each would oversubscribe the machine
+and together run slower than one alone.
+"""
+
+from __future__ import annotations
+
+import enum
+import os
+import socket
+import time
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from afford_logs.errors import RecordingError
+
+FRAME_REPORT_S = 0.5  # how often a worker tells the driver how many frames it has done
+
+
+class Status(enum.StrEnum):
+    """Outcome of one recording in a batch run."""
+
+    OK = "ok"
+    FAILED = "failed"
+    SKIPPED = "skipped"
+
+
+@dataclass(frozen=True)
+class BatchItem:
+    """One recording to run and where its outputs go (absolute paths)."""
+
+    src: Path
+    dst: Path
+    rrd: Path | None = None
+
+
+@dataclass
+class ManifestRow:
+    """One line of ``manifest.jsonl``."""
+
+    source: str
+    output: str
+    status: Status
+    error: str | None = None
+    frames: int = 0
+    objects_per_frame: list[int] = field(default_factory=list)
+    seconds: float = 0.0
+    rrd: str | None = None
+    note: str | None = None  # why a recording was skipped, or ran again under --resume
+    worker: str | None = None  # host:pid of the worker that ran it
+
+    def as_dict(self) -> dict[str, Any]:
+        out = asdict(self)
+        out["status"] = self.status.value
+        out["seconds"] = round(self.seconds, 3)
+        return out
+
+
+def worker_env(threads: int) -> dict[str, str]:
+    """Worker environment: OpenMP (torch, open3d), BLAS, tokenizers at ``threads``; no hub."""
+    n = str(max(1, threads))
+    return {
+        "OMP_NUM_THREADS": n,
+        "MKL_NUM_THREADS": n,
+        "OPENBLAS_NUM_THREADS": n,
+        "TOKENIZERS_PARALLELISM": "false",
+        "HF_HUB_OFFLINE": "1",
+        "TRANSFORMERS_OFFLINE": "1",
+    }
+
+
+class FrameCounter:
+    """A Ray actor (no CPU) that sums the frames workers report, for the driver's progress bar."""
+
+    def __init__(self) -> None:
+        self.frames = 0
+
+    def add(self, frames: int) -> None:
+        self.frames += frames
+
+    def total(self) -> int:
+        return self.frames
+
+
+class InferWorker:
+    """A Ray actor: the model loaded once, then ``infer_recording`` per recording."""
+
+    def __init__(
+        self,
+        *,
+        labels: Sequence[str],
+        model: str | None,
+        device: str,
+        stride: int,
+        max_frames: int | None,
+        threads: int,
+        counter: Any | None = None,
+    ) -> None:
+        self.labels = tuple(labels)
+        self.model = model
+        self.device = device
+        self.stride = stride
+        self.max_frames = max_frames
+        self.threads = threads
+        self.counter = counter
+        self.name = f"{socket.gethostname()}:{os.getpid()}"
+        self._predictor: Any = None
+
+    def describe(self) -> dict[str, Any]:
+        """Return where this worker runs and how many threads torch uses in it."""
+        from afford_logs.model.threads import limit_threads
+
+        return {
+            "worker": self.name,
+            "torch_threads": limit_threads(self.threads),
+            "omp_num_threads": os.environ.get("OMP_NUM_THREADS"),
+        }
+
+    def _load(self) -> Any:
+        # Loaded on first use: a --resume run that skips everything never pays for it.
+        if self._predictor is None:
+            from afford_logs.model.predictor import load_predictor
+            from afford_logs.model.threads import limit_threads
+
+            limit_threads(self.threads)
+            self._predictor = load_predictor(self.model, device=self.device)
+        return self._predictor
+
+    def run(self, item: BatchItem, *, resume: bool, force: bool) -> ManifestRow:
+        """Run one recording; every error becomes a failed row, so the batch goes on."""
+        from afford_logs.errors import AffordLogsError
+        from afford_logs.infer import infer_recording
+
+        t0 = time.perf_counter()
+        row = ManifestRow(
+            source=str(item.src),
+            output=str(item.dst),
+            rrd=str(item.rrd) if item.rrd else None,
+            status=Status.FAILED,
+            worker=self.name,
+        )
+        overwrite = force
+        if resume and item.dst.exists():
+            done, note = self._complete(item)
+            if done is not None:
+                row.status, row.note = Status.SKIPPED, note
+                row.frames, row.objects_per_frame = done.frames, done.objects_per_frame
+                row.seconds = time.perf_counter() - t0
+                return row
+            row.note, overwrite = note, True
+        report = _FrameReporter(self.counter)
+        try:
+            summary = infer_recording(
+                src=item.src,
+                dst=item.dst,
+                labels=self.labels,
+                predictor=self._load(),
+                stride=self.stride,
+                max_frames=self.max_frames,
+                rrd=item.rrd,
+                force=overwrite,
+                progress=False,
+                on_frame=report,
+            )
+            row.status = Status.OK
+            row.frames, row.objects_per_frame = summary.frames, summary.objects_per_frame
+        except AffordLogsError as err:
+            row.error = str(err)
+        except Exception as err:  # a bug on one recording must not end the whole batch
+            row.error = f"unexpected {type(err).__name__} while running infer: {err}"
+        finally:
+            report.flush()
+        row.seconds = time.perf_counter() - t0
+        return row
+
+    def _complete(self, item: BatchItem) -> tuple[Any, str]:
+        """(check, note) when the existing output is complete, else (None, why it is not)."""
+        from afford_logs.io.infer_output import check_infer_output
+
+        try:
+            check = check_infer_output(
+                item.dst, labels=self.labels, stride=self.stride, max_frames=self.max_frames
+            )
+        except RecordingError as err:
+            return None, f"existing output not kept ({err}); ran it again"
+        if item.rrd is not None and not item.rrd.is_file():
+            return None, f"existing output has no {item.rrd.name} beside it; ran it again"
+        return check, (
+            f"output exists and is complete: readable MCAP with a summary, {check.frames} frames "
+            f"on /afford/frame and /afford/points for {check.depth_messages} depth images, "
+            "the same labels"
+        )
+
+
+class _FrameReporter:
+    """``on_frame`` callback: counts frames, tells the counter actor every FRAME_REPORT_S."""
+
+    def __init__(self, counter: Any | None) -> None:
+        self.counter = counter
+        self.pending = 0
+        self.last = time.monotonic()
+
+    def __call__(self, _result: Any) -> None:
+        self.pending += 1
+        if time.monotonic() - self.last >= FRAME_REPORT_S:
+            self.flush()
+
+    def flush(self) -> None:
+        if self.counter is not None and self.pending:
+            self.counter.add.remote(self.pending)  # fire and forget: progress only
+        self.pending, self.last = 0, time.monotonic()

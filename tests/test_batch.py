@@ -1,0 +1,376 @@
+"""batch on a real local Ray cluster (2 CPUs, started once for the module) over real recordings.
+
+The fleet folder holds three synthetic recordings of different layouts (realsense-ros ROS 1
+bag, realsense-ros ROS 2 rosbag2 folder, RealSense SDK .db3), a corrupt bag and a text file.
+Each batch output is compared with what ``infer_recording`` writes for the same recording. One
+test runs the CLI in its own process group and presses Ctrl-C (SIGINT to the group).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from afford_logs.batch import (
+    MANIFEST_NAME,
+    connect_ray,
+    find_recordings,
+    plan_items,
+    read_manifest,
+    run_batch,
+)
+from afford_logs.errors import ConfigError, RecordingError
+
+LABELS = "grasp, contain, cut"
+QUERY = ["grasp", "contain", "cut", "none"]
+SCENE = {"objects": 2, "seed": 3, "width": 320, "height": 240, "progress": False}
+
+
+@pytest.fixture(scope="module")
+def ray_cluster() -> Iterator[Any]:
+    """One local Ray cluster for the module; batch calls in this process reuse it."""
+    session = connect_ray(num_cpus=2)
+    yield session
+    session.close()
+
+
+@pytest.fixture(scope="module")
+def tiny_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    import torch
+
+    from afford_logs.labels import AFFORDANCES
+    from afford_logs.model.network import AffordanceNet, ModelConfig, save_checkpoint
+
+    torch.manual_seed(0)
+    cfg = ModelConfig.default()
+    path = tmp_path_factory.mktemp("model") / "tiny.pt"
+    save_checkpoint(
+        path,
+        model=AffordanceNet(cfg),
+        kind="affordance",
+        config=dataclasses.asdict(cfg),
+        labels=AFFORDANCES,
+        text_encoder="minilm",
+    )
+    return path
+
+
+@pytest.fixture(scope="module")
+def fleet(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    from afford_logs.data.scenes import synth_recording
+
+    root = tmp_path_factory.mktemp("fleet")
+    (root / "robot2").mkdir()
+    synth_recording(root / "a.bag", layout="realsense-ros1", frames=2, **SCENE)
+    synth_recording(root / "robot2" / "b", layout="realsense-ros2", frames=2, **SCENE)
+    synth_recording(root / "c.db3", layout="sdk-db3", frames=2, **SCENE)
+    (root / "broken.bag").write_bytes(b"#ROSBAG V2.0\n" + bytes(range(256)) * 8)
+    (root / "notes.txt").write_text("not a recording\n")
+    return root
+
+
+# ---------------------------------------------------------------- finding and naming
+
+
+def test_find_recordings_takes_each_layout_once(fleet: Path, tmp_path: Path) -> None:
+    out = fleet / "out"
+    out.mkdir(exist_ok=True)
+    (out / "old-afford.mcap").write_bytes(b"")  # outputs of an earlier run are not inputs
+    (fleet / ".a-afford.mcap.1234abcd.partial").write_bytes(b"")
+    try:
+        found = find_recordings(sources=[fleet], exclude=[out])
+    finally:
+        (out / "old-afford.mcap").unlink()
+        (fleet / ".a-afford.mcap.1234abcd.partial").unlink()
+    names = [p.relative_to(fleet).as_posix() for p in found]
+    # the rosbag2 folder is one recording; its .db3 storage file is not searched on its own
+    assert names == ["a.bag", "broken.bag", "c.db3", "robot2/b"]
+    # a file given directly is taken whatever its name; duplicates collapse
+    direct = find_recordings(sources=[fleet / "notes.txt", fleet / "a.bag", fleet / "a.bag"])
+    assert direct == [fleet / "a.bag", fleet / "notes.txt"]
+    with pytest.raises(RecordingError, match="missing.bag does not exist"):
+        find_recordings(sources=[tmp_path / "missing.bag"])
+
+
+def test_output_names_and_name_clash(tmp_path: Path) -> None:
+    (tmp_path / "x").mkdir()
+    (tmp_path / "x" / "metadata.yaml").write_text("")
+    items = plan_items(
+        recordings=[tmp_path / "run.bag", tmp_path / "x"], out_dir=tmp_path, rrd=True
+    )
+    assert [(i.dst.name, i.rrd.name if i.rrd else None) for i in items] == [
+        ("run-afford.mcap", "run-afford.rrd"),
+        ("x-afford.mcap", "x-afford.rrd"),
+    ]
+    with pytest.raises(ConfigError, match=r"run.bag and .*run.db3 would both write run-afford"):
+        plan_items(recordings=[tmp_path / "run.bag", tmp_path / "run.db3"], out_dir=tmp_path)
+
+
+def test_bad_options_fail_before_ray_starts(fleet: Path, tmp_path: Path) -> None:
+    (tmp_path / "a-afford.mcap").write_bytes(b"x")
+    with pytest.raises(ConfigError, match="1 of 4 outputs already exist .* --resume"):
+        run_batch(sources=[fleet], out_dir=tmp_path, labels=LABELS)
+    with pytest.raises(ConfigError, match="pick one"):
+        run_batch(sources=[fleet], out_dir=tmp_path, labels=LABELS, resume=True, force=True)
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(RecordingError, match="no recordings found in .*empty"):
+        run_batch(sources=[tmp_path / "empty"], out_dir=tmp_path / "out", labels=LABELS)
+
+
+# ---------------------------------------------------------------- on the cluster
+
+
+def _messages(path: Path) -> list[tuple[str, int, bytes]]:
+    from mcap.reader import make_reader
+
+    with path.open("rb") as f:
+        return [
+            (ch.topic, m.log_time, bytes(m.data))
+            for _, ch, m in make_reader(f).iter_messages(log_time_order=True)
+        ]
+
+
+def _cloud(raw: bytes) -> np.ndarray:
+    from afford_logs.io.afford_msgs import POINTS_MSGTYPE, afford_typestore
+    from afford_logs.io.mcap_in import pointcloud2_array
+
+    return pointcloud2_array(afford_typestore().deserialize_cdr(raw, POINTS_MSGTYPE))
+
+
+def _assert_same_output(got: Path, want: Path) -> None:
+    """Same messages, same frames and labels; per-point scores equal to 1e-4 (thread counts
+    differ between the worker and this process, so float sums may differ in the last bits)."""
+    from afford_logs.io.afford_msgs import decode_frame
+
+    a, b = _messages(got), _messages(want)
+    assert [(t, lt) for t, lt, _ in a] == [(t, lt) for t, lt, _ in b]
+    frames = 0
+    for (topic, _, raw_a), (_, _, raw_b) in zip(a, b, strict=True):
+        if topic == "/afford/frame":
+            fa, fb = decode_frame(raw_a), decode_frame(raw_b)
+            assert list(fa.labels) == list(fb.labels) == QUERY
+            assert (fa.stamp_ns, fa.frame_index) == (fb.stamp_ns, fb.frame_index)
+            assert [(o.id, o.point_count) for o in fa.objects] == [
+                (o.id, o.point_count) for o in fb.objects
+            ]
+            frames += 1
+        elif topic == "/afford/points":
+            ca, cb = _cloud(raw_a), _cloud(raw_b)
+            assert ca.dtype == cb.dtype and len(ca) == len(cb) > 0
+            for name in ca.dtype.names or ():
+                if ca[name].dtype.kind == "f":
+                    assert np.allclose(ca[name], cb[name], atol=1e-4), name
+                else:
+                    assert (ca[name] == cb[name]).all(), name
+        else:
+            assert raw_a == raw_b, topic
+    assert frames == 2
+
+
+def test_batch_outputs_manifest_and_resume(
+    ray_cluster: Any, fleet: Path, tiny_model: Path, tmp_path: Path
+) -> None:
+    """Acceptance: 3 complete outputs equal to infer's, 4 manifest rows, non-zero exit; resume."""
+    from afford_logs.cli.main import main
+    from afford_logs.infer import infer_recording
+    from afford_logs.model.predictor import load_predictor
+
+    out = tmp_path / "out"
+    args = ["batch", str(fleet), "-o", str(out), "--labels", LABELS, "--model", str(tiny_model)]
+    res = CliRunner().invoke(main, [*args, "--workers", "2", "--quiet"])
+    assert res.exit_code == 1, res.output
+    assert "3 ok, 0 skipped, 1 failed" in res.output
+    assert "error: 1 of 4 recordings failed" in res.output
+
+    rows = {Path(r["source"]).name: r for r in read_manifest(out / MANIFEST_NAME)}
+    assert sorted(rows) == ["a.bag", "b", "broken.bag", "c.db3"]
+    broken = rows.pop("broken.bag")
+    assert broken["status"] == "failed" and broken["frames"] == 0
+    assert "broken.bag cannot be read as a ROS 1 bag" in broken["error"]
+    assert not (out / "broken-afford.mcap").exists()
+    predictor = load_predictor(tiny_model)
+    for name, row in rows.items():
+        assert row["status"] == "ok" and row["error"] is None, row
+        assert row["frames"] == 2 and len(row["objects_per_frame"]) == 2, row
+        assert min(row["objects_per_frame"]) >= 1 and row["seconds"] > 0
+        stem = Path(name).stem
+        assert row["output"] == str(out / f"{stem}-afford.mcap")
+        want = tmp_path / f"{stem}-infer.mcap"
+        infer_recording(
+            src=row["source"], dst=want, labels=LABELS, predictor=predictor, progress=False
+        )
+        _assert_same_output(Path(row["output"]), want)
+    assert len({r["worker"] for r in rows.values()} | {broken["worker"]}) == 2  # both worked
+    assert sorted(p.name for p in out.iterdir()) == [
+        "a-afford.mcap", "b-afford.mcap", "c-afford.mcap", MANIFEST_NAME,
+    ]  # fmt: skip
+
+    # --resume: the three complete outputs are checked and skipped, the corrupt file fails again
+    mtimes = {p.name: p.stat().st_mtime_ns for p in out.glob("*.mcap")}
+    res = CliRunner().invoke(main, [*args, "--resume", "--quiet"])
+    assert res.exit_code == 1, res.output
+    assert "0 ok, 3 skipped, 1 failed" in res.output
+    rows2 = {Path(r["source"]).name: r for r in read_manifest(out / MANIFEST_NAME)}
+    assert len(rows2) == 4 and rows2["broken.bag"]["status"] == "failed"
+    for name in rows:
+        assert rows2[name]["status"] == "skipped", rows2[name]
+        assert "complete" in rows2[name]["note"] and rows2[name]["frames"] == 2
+        assert rows2[name]["objects_per_frame"] == rows[name]["objects_per_frame"]
+    assert {p.name: p.stat().st_mtime_ns for p in out.glob("*.mcap")} == mtimes
+
+    # an output damaged after the run, or written for other labels, is not complete: the
+    # worker (called here without Ray, it is a plain class) runs the recording again
+    from afford_logs.batch import BatchItem, Status
+    from afford_logs.batch_worker import InferWorker
+    from afford_logs.io.infer_output import check_infer_output
+
+    with pytest.raises(RecordingError, match="written for labels grasp, contain, cut, none"):
+        check_infer_output(out / "a-afford.mcap", labels=["grasp", "none"])
+    damaged = out / "c-afford.mcap"
+    damaged.write_bytes(damaged.read_bytes()[: damaged.stat().st_size // 2])
+    with pytest.raises(RecordingError, match="c-afford.mcap"):
+        check_infer_output(damaged, labels=QUERY)
+    import torch
+
+    threads = torch.get_num_threads()  # the worker limits its process; this one is pytest's
+    worker = InferWorker(
+        labels=QUERY, model=str(tiny_model), device="cpu", stride=1, max_frames=None, threads=1
+    )
+    try:
+        row = worker.run(BatchItem(src=fleet / "c.db3", dst=damaged), resume=True, force=False)
+    finally:
+        torch.set_num_threads(threads)
+    assert row.status is Status.OK and row.frames == 2, row
+    assert "ran it again" in (row.note or "") and "c-afford.mcap" in (row.note or "")
+    assert check_infer_output(damaged, labels=QUERY).frames == 2
+    assert sorted(p.name for p in out.iterdir() if p.name.startswith(".")) == []
+
+
+def test_each_worker_holds_one_thread(ray_cluster: Any, tiny_model: Path) -> None:
+    """N workers on N cores: torch, OpenMP and BLAS keep to the CPUs each worker holds."""
+    import ray
+
+    from afford_logs.batch import _WorkerPool
+
+    options = {"labels": QUERY, "model": str(tiny_model), "device": "cpu", "stride": 1}
+    pool = _WorkerPool(ray, 2, 1, {**options, "max_frames": None, "threads": 1})
+    try:
+        seen = ray.get([w.describe.remote() for w in pool.idle])
+    finally:
+        pool.kill()
+    assert [s["torch_threads"] for s in seen] == [1, 1]
+    assert [s["omp_num_threads"] for s in seen] == ["1", "1"]
+    assert len({s["worker"] for s in seen}) == 2
+
+
+def test_joins_a_running_cluster_and_leaves_it_running(
+    ray_cluster: Any, fleet: Path, tiny_model: Path, tmp_path: Path
+) -> None:
+    """--address: another process joins this module's cluster (as `ray start --head` would
+    serve it), runs there and does not stop it."""
+    import ray
+
+    address = ray.get_runtime_context().gcs_address
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "afford_logs.cli.main", "batch", str(fleet / "a.bag")]
+    cmd += ["-o", str(out), "--labels", LABELS, "--model", str(tiny_model), "--quiet"]
+    res = subprocess.run(
+        [*cmd, "--address", address], capture_output=True, text=True, timeout=300,
+        env=dict(os.environ, RAY_USAGE_STATS_ENABLED="0"),
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert f"1 recording on 1 worker (Ray cluster at {address}, 2 CPUs)" in res.stdout
+    (row,) = read_manifest(out / MANIFEST_NAME)
+    assert row["status"] == "ok" and row["frames"] == 2
+    assert ray.cluster_resources().get("CPU") == 2  # the cluster it joined is still up
+
+
+# ---------------------------------------------------------------- Ctrl-C
+
+
+def _descendants(pid: int) -> list[int]:
+    """Every process below ``pid`` (Ray's gcs_server, raylet and workers of a local cluster)."""
+    children: dict[int, list[int]] = {}
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+            children.setdefault(ppid, []).append(int(d.name))
+    out, todo = [], [pid]
+    while todo:
+        kids = children.get(todo.pop(), [])
+        out += kids
+        todo += kids
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return False
+    return state != "Z"
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc to find Ray's processes")
+def test_ctrl_c_stops_the_cluster_and_leaves_no_partial_output(
+    tiny_model: Path, tmp_path: Path
+) -> None:
+    from afford_logs.data.scenes import synth_recording
+    from afford_logs.io.infer_output import check_infer_output
+
+    src = tmp_path / "src"
+    src.mkdir()
+    for name in ("p", "q", "r"):
+        synth_recording(src / f"{name}.bag", layout="realsense-ros1", frames=8, **SCENE)
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "afford_logs.cli.main", "batch", str(src), "-o", str(out)]
+    cmd += ["--labels", LABELS, "--model", str(tiny_model), "--workers", "2", "--quiet"]
+    env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0")
+    # A terminal's Ctrl-C sends SIGINT to the whole foreground process group, Ray's included.
+    proc = subprocess.Popen(
+        cmd, env=env, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
+    try:
+        deadline = time.monotonic() + 150
+        while not list(out.glob(".*.partial")) and proc.poll() is None:
+            assert time.monotonic() < deadline, "no worker started writing"
+            time.sleep(0.1)
+        ray_pids = _descendants(proc.pid)
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=90)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, err.decode()
+    assert b"interrupted" in err and b"Traceback" not in err
+    assert len(ray_pids) >= 3  # gcs_server, raylet, workers
+    deadline = time.monotonic() + 10
+    while any(_alive(p) for p in ray_pids) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not [p for p in ray_pids if _alive(p)], "the local Ray cluster was left running"
+    assert not list(out.glob(".*")), "temporary outputs left behind"
+    rows = read_manifest(out / MANIFEST_NAME)
+    assert len(rows) == 3 and any(r["status"] == "failed" for r in rows)
+    for row in rows:
+        if row["status"] == "failed":
+            assert "interrupted (Ctrl-C)" in row["error"] and "--resume" in row["error"]
+            assert not Path(row["output"]).exists()
+        else:  # finished before the interrupt: complete under its final name
+            check_infer_output(row["output"], labels=QUERY)
+    json.dumps(rows)
