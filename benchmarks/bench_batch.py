@@ -1,0 +1,138 @@
+"""Benchmark ``batch``: 8 recordings of 20 frames with 1 and 2 Ray workers and as 8 ``infer`` calls.
+
+Renders the recordings (realsense-ros ROS 1 bags, 640x480, 2 objects), starts one local Ray
+cluster with 2 CPUs, then times in this one run, side by side: ``run_batch`` with 1 worker,
+``run_batch`` with 2 workers (each worker loads the model once and holds one thread), and 8
+sequential ``infer_recording`` calls as 8 ``afford-logs infer`` runs make them (the model loaded
+per call, torch with its default threads; the interpreter start-up of 8 separate commands is
+not counted). Batch times include starting the workers and loading the model, not the cluster
+start-up, which is printed on its own. Prints the machine load (``os.getloadavg()``) around each
+measurement, and before and after the batch runs the parallel ceiling of the moment: how much
+more a pure-Python loop gets done in 2 processes than in 1. On a quiet 2-core machine that is
+about 2x; on a busy one with the kernel's autogroup scheduling (CPU shared per session, see
+``/proc/sys/kernel/sched_autogroup_enabled``) it falls towards 1x, and no number of workers
+started from one session can beat it.
+
+    python benchmarks/bench_batch.py [--recordings 8] [--frames 20] [--objects 2] [--model CKPT]
+
+Goal (issue 14): 2 workers >= 1.6x the throughput of 1 worker on 2 cores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing
+import os
+import tempfile
+import time
+from pathlib import Path
+
+LABELS = "grasp, contain, cut"
+SPIN_STEPS = 20_000_000
+
+
+def _load() -> str:
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def _spin(_: int) -> float:
+    t0 = time.perf_counter()
+    x = 0
+    for i in range(SPIN_STEPS):
+        x += i
+    return time.perf_counter() - t0
+
+
+def _parallel_ceiling() -> float:
+    """Throughput of 2 processes of a pure-Python loop over that of 1, measured now."""
+    ctx = multiprocessing.get_context("spawn")
+    with ctx.Pool(2) as pool:
+        one = pool.map(_spin, [0])[0]
+        two = max(pool.map(_spin, [0, 1]))
+    return 2 * one / two
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--recordings", type=int, default=8)
+    ap.add_argument("--frames", type=int, default=20)
+    ap.add_argument("--objects", type=int, default=2)
+    ap.add_argument("--width", type=int, default=640)
+    ap.add_argument("--height", type=int, default=480)
+    ap.add_argument("--model", default=None, help="checkpoint (default: the shipped one)")
+    args = ap.parse_args()
+    os.environ.setdefault("HF_HUB_OFFLINE", "1")
+    os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
+
+    from afford_logs.batch import connect_ray, run_batch
+    from afford_logs.data.scenes import synth_recording
+    from afford_logs.infer import infer_recording
+
+    print(f"{os.cpu_count()} CPUs, load {_load()} (1, 5, 15 min) at start")
+    with tempfile.TemporaryDirectory() as tmpdir:
+        tmp = Path(tmpdir)
+        src = tmp / "src"
+        src.mkdir()
+        for k in range(args.recordings):
+            synth_recording(
+                src / f"run{k:02d}.bag", layout="realsense-ros1", frames=args.frames,
+                objects=args.objects, seed=k, width=args.width, height=args.height,
+                progress=False,
+            )  # fmt: skip
+        frames = args.recordings * args.frames
+        print(
+            f"{args.recordings} recordings x {args.frames} frames, {args.width}x{args.height}, "
+            f"{args.objects} objects; labels {LABELS}"
+        )
+
+        ceiling = [_parallel_ceiling()]
+        print(f"parallel ceiling now: 2 processes do {ceiling[0]:.2f}x the work of 1")
+        t0 = time.perf_counter()
+        session = connect_ray(num_cpus=2)
+        print(f"Ray start-up {time.perf_counter() - t0:.1f} s ({session.description})")
+        walls: dict[str, float] = {}
+        loads: dict[str, str] = {}
+        try:
+            for workers in (1, 2):
+                name = f"batch, {workers} worker{'s' if workers > 1 else ''}"
+                summary = run_batch(
+                    sources=[src], out_dir=tmp / f"out{workers}", labels=LABELS,
+                    model=args.model, workers=workers, progress=False,
+                )  # fmt: skip
+                assert not summary.failed and summary.frames == frames, summary.failed
+                walls[name] = summary.wall_s
+                loads[name] = _load()
+        finally:
+            session.close()
+        ceiling.append(_parallel_ceiling())
+
+        seq = f"{args.recordings} x infer"
+        t0 = time.perf_counter()
+        for rec in sorted(src.glob("*.bag")):
+            s = infer_recording(
+                src=rec, dst=tmp / f"{rec.stem}-infer.mcap", labels=LABELS, model=args.model,
+                progress=False,
+            )  # fmt: skip
+            assert s.frames == args.frames
+        walls[seq] = time.perf_counter() - t0
+        loads[seq] = _load()
+
+    one = walls["batch, 1 worker"]
+    print()
+    print(f"{'run':<18}{'wall s':>8}{'frames/s':>10}{'rec/min':>9}{'vs 1 worker':>13}  load after")
+    for name, wall in walls.items():
+        print(
+            f"{name:<18}{wall:>8.1f}{frames / wall:>10.2f}{60 * args.recordings / wall:>9.2f}"
+            f"{one / wall:>12.2f}x  {loads[name]}"
+        )
+    two = walls["batch, 2 workers"]
+    print()
+    print(f"2 workers / 1 worker throughput: {one / two:.2f}x (goal >= 1.6x on 2 cores)")
+    print(f"parallel ceiling before / after the batch runs: {ceiling[0]:.2f}x / {ceiling[1]:.2f}x")
+    print(f"2 workers / {args.recordings} sequential infer: {walls[seq] / two:.2f}x")
+    print(f"load {_load()} at end")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
