@@ -7,6 +7,7 @@ datasets and pictures.
 
 from __future__ import annotations
 
+import glob
 import os
 import shutil
 import uuid
@@ -66,3 +67,18 @@ def atomic_output(
     except BaseException:
         _remove(tmp)
         raise
+
+
+def remove_leftovers(path: Path | str) -> list[Path]:
+    """Delete the temporary files of ``path`` that a killed process left behind; return them.
+
+    A process killed outright (SIGKILL, a Ray worker stopped by its driver) never reaches the
+    cleanup of :func:`atomic_output`; whoever killed it calls this for the outputs it was
+    writing, once the process is gone.
+    """
+    path = Path(path)
+    parent = path.parent if str(path.parent) else Path(".")
+    found = sorted(parent.glob(f".{glob.escape(path.name)}.*.partial"))
+    for tmp in found:
+        _remove(tmp)
+    return found

@@ -463,14 +463,12 @@ def _sigint_ignored() -> Iterator[None]:
 
 def _remove_partials(items: Sequence[BatchItem]) -> None:
     """Delete the temporary files (``.<name>.<id>.partial``) killed workers left behind."""
+    from afford_logs.atomic import remove_leftovers
+
     for item in items:
         for final in (item.dst, item.rrd):
             if final is not None:
-                for tmp in final.parent.glob(f".{final.name}.*.partial"):
-                    if tmp.is_dir():
-                        shutil.rmtree(tmp, ignore_errors=True)
-                    else:
-                        tmp.unlink(missing_ok=True)
+                remove_leftovers(final)
 
 
 def _mark_unfinished(items: Sequence[BatchItem], rows: dict[int, ManifestRow]) -> None:
@@ -488,7 +486,7 @@ def _mark_unfinished(items: Sequence[BatchItem], rows: dict[int, ManifestRow]) -
 
 def _write_manifest(path: Path, items: Sequence[BatchItem], rows: dict[int, ManifestRow]) -> Path:
     """Write one JSON line per recording, in input order, under a temporary name first."""
-    from afford_logs.io.atomic import atomic_output
+    from afford_logs.atomic import atomic_output
 
     with atomic_output(path, force=True) as tmp:
         tmp.write_text(

@@ -129,6 +129,23 @@ def test_bad_options_fail_before_ray_starts(fleet: Path, tmp_path: Path) -> None
         run_batch(sources=[tmp_path / "empty"], out_dir=tmp_path / "out", labels=LABELS)
 
 
+def test_leftovers_of_a_killed_writer_are_removed(tmp_path: Path) -> None:
+    from afford_logs.atomic import remove_leftovers
+
+    dst = tmp_path / "run[1]-afford.mcap"  # glob characters in the name stay literal
+    code = (
+        "import os, signal, sys; from afford_logs.atomic import atomic_output\n"
+        "with atomic_output(sys.argv[1]) as tmp:\n"
+        "    tmp.write_bytes(b'half'); os.kill(os.getpid(), signal.SIGKILL)\n"
+    )
+    subprocess.run([sys.executable, "-c", code, str(dst)], timeout=60)
+    (tmp_path / ".other-afford.mcap.1234abcd.partial").write_bytes(b"not ours")
+    left = [p.name for p in tmp_path.iterdir()]
+    assert len(left) == 2 and not dst.exists()
+    assert [p.parent for p in remove_leftovers(dst)] == [tmp_path]
+    assert [p.name for p in tmp_path.iterdir()] == [".other-afford.mcap.1234abcd.partial"]
+
+
 # ---------------------------------------------------------------- on the cluster
 
 

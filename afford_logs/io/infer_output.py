@@ -1,7 +1,7 @@
 """Check that an ``infer`` output MCAP is complete, without re-running anything.
 
 ``batch --resume`` skips a recording whose output exists under its final name. The atomic
-rename of :mod:`afford_logs.io.atomic` means such a file was written to the end, but a file
+rename of :mod:`afford_logs.atomic` means such a file was written to the end, but a file
 can still be damaged later, come from another tool, or hold other labels; so before skipping,
 this reads the output's summary and its ``/afford/frame`` messages (through the chunk index,
 not the whole file) and compares them with what the run asks for.
