@@ -160,10 +160,9 @@ def _messages(path: Path) -> list[tuple[str, int, bytes]]:
 
 
 def _cloud(raw: bytes) -> np.ndarray:
-    from afford_logs.io.afford_msgs import POINTS_MSGTYPE, afford_typestore
-    from afford_logs.io.mcap_in import pointcloud2_array
+    from afford_logs.io.pointcloud2 import decode_pointcloud2
 
-    return pointcloud2_array(afford_typestore().deserialize_cdr(raw, POINTS_MSGTYPE))
+    return decode_pointcloud2(raw)[0]
 
 
 def _assert_same_output(got: Path, want: Path) -> None:
