@@ -168,7 +168,11 @@ def _cloud(raw: bytes) -> np.ndarray:
 def _assert_same_output(got: Path, want: Path) -> None:
     """Same messages, same frames and labels; per-point scores equal to 1e-4 (thread counts
     differ between the worker and this process, so float sums may differ in the last bits)."""
-    from afford_logs.io.afford_msgs import decode_frame
+    from afford_logs.io.afford_msgs import FRAME_MSGTYPE, afford_typestore
+    from afford_logs.io.ros_msgs import header_stamp_ns
+
+    def decode_frame(raw: bytes) -> Any:
+        return afford_typestore().deserialize_cdr(raw, FRAME_MSGTYPE)
 
     a, b = _messages(got), _messages(want)
     assert [(t, lt) for t, lt, _ in a] == [(t, lt) for t, lt, _ in b]
@@ -177,7 +181,10 @@ def _assert_same_output(got: Path, want: Path) -> None:
         if topic == "/afford/frame":
             fa, fb = decode_frame(raw_a), decode_frame(raw_b)
             assert list(fa.labels) == list(fb.labels) == QUERY
-            assert (fa.stamp_ns, fa.frame_index) == (fb.stamp_ns, fb.frame_index)
+            assert (header_stamp_ns(fa.header), fa.frame_index) == (
+                header_stamp_ns(fb.header),
+                fb.frame_index,
+            )
             assert [(o.id, o.point_count) for o in fa.objects] == [
                 (o.id, o.point_count) for o in fb.objects
             ]

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from afford_logs.errors import RecordingError
-from afford_logs.io.afford_msgs import FRAME_TOPIC, POINTS_TOPIC, decode_frame
+from afford_logs.io.afford_msgs import FRAME_MSGTYPE, FRAME_TOPIC, POINTS_TOPIC, afford_typestore
 from afford_logs.io.mcap_in import MCAP_MAGIC
 from afford_logs.io.mcap_out import METADATA_NAME
 
@@ -78,9 +78,10 @@ def check_infer_output(
                         f"(one per processed frame of {depth_topic})"
                     )
             objects_per_frame = []
+            store = afford_typestore()
             for _, _, message in reader.iter_messages(topics=[FRAME_TOPIC]):
                 try:
-                    frame = decode_frame(message.data)
+                    frame = store.deserialize_cdr(message.data, FRAME_MSGTYPE)
                 except Exception as err:  # rosbags raises assorted errors on malformed CDR
                     raise RecordingError(
                         f"{path}: an {FRAME_TOPIC} message cannot be decoded: {err}"
