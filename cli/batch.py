@@ -7,7 +7,16 @@ from typing import TYPE_CHECKING
 
 import click
 
-from afford_logs.cli.common import handle_errors
+from afford_logs.cli.common import (
+    count_option,
+    force_option,
+    handle_errors,
+    labels_option,
+    max_frames_option,
+    model_option,
+    quiet_option,
+    stride_option,
+)
 
 if TYPE_CHECKING:
     from afford_logs.batch import BatchSummary
@@ -47,30 +56,17 @@ def format_summary(s: BatchSummary) -> str:
     type=click.Path(file_okay=False, path_type=str),
     help="Output folder (created): <name>-afford.mcap per recording and manifest.jsonl.",
 )
-@click.option(
-    "--labels",
-    required=True,
-    help='Free-text affordance labels, comma separated, e.g. "grasp, pour, cut"; none is added.',
+@labels_option(
+    'Free-text affordance labels, comma separated, e.g. "grasp, pour, cut"; none is added.'
 )
-@click.option(
-    "--model",
-    default=None,
-    type=click.Path(dir_okay=False, path_type=str),
-    help="Checkpoint from `afford-logs train` (default: the shipped model).",
-)
+@model_option("Checkpoint from `afford-logs train` (default: the shipped model).")
 @click.option(
     "--workers",
     default=None,
     type=click.IntRange(min=1),
     help="Ray workers, each loads the model once (default: one per CPU of the machine or cluster).",
 )
-@click.option(
-    "--cpus-per-worker",
-    default=1,
-    show_default=True,
-    type=click.IntRange(min=1),
-    help="CPUs (and torch threads) each worker holds.",
-)
+@count_option("--cpus-per-worker", default=1, help="CPUs (and torch threads) each worker holds.")
 @click.option(
     "--address",
     default=None,
@@ -78,22 +74,11 @@ def format_summary(s: BatchSummary) -> str:
     "local one and stop it at the end).",
 )
 @click.option("--resume", is_flag=True, help="Skip recordings whose output exists and is complete.")
-@click.option("--force", is_flag=True, help="Overwrite existing outputs.")
+@force_option("Overwrite outputs (and .rrd) that exist.")
 @click.option("--rrd", is_flag=True, help="Also write <name>-afford.rrd (Rerun) per recording.")
-@click.option(
-    "--stride",
-    default=1,
-    show_default=True,
-    type=click.IntRange(min=1),
-    help="Run on every N-th depth frame (all messages are still carried over).",
-)
-@click.option(
-    "--max-frames",
-    default=None,
-    type=click.IntRange(min=1),
-    help="Stop each recording after this many processed frames.",
-)
-@click.option("--quiet", is_flag=True, help="No progress bar.")
+@stride_option("Run on every N-th depth frame (all messages are still carried over).")
+@max_frames_option("Stop each recording after this many processed frames.")
+@quiet_option
 @handle_errors
 def batch(
     sources: tuple[str, ...],
