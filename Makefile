@@ -42,6 +42,13 @@ test: $(STAMP)
 e2e: $(STAMP) chromium
 	AFFORD_LOGS_E2E=1 $(BIN)/python -m pytest -q -rs tests/e2e
 
+# pip install . (not editable) into a fresh environment, then afford-logs from an empty folder
+# (--version, synth recording, infer with the shipped model; no top-level `cli`). The fresh
+# environment reuses this one's dependencies instead of downloading torch: see the script.
+# tests/test_packaging.py runs the same check inside `make test`.
+install-check: $(STAMP)
+	$(BIN)/python .ci/install_check.py
+
 lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
