@@ -16,7 +16,7 @@ text file with 19 labels in class order (one per line or comma-separated).
 from __future__ import annotations
 
 import re
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +29,6 @@ from afford_logs.labels import AFFORDANCES, HELD_OUT, HELD_OUT_IDS, SYNONYMS
 EPS = 1e-6  # OpenAD's denominator guard
 METRIC_KEYS: tuple[str, ...] = ("mIoU", "Acc", "mAcc")
 """The one spelling of the aggregate metrics in every report, log and JSON output (OpenAD's)."""
-LABEL_SETS: tuple[str, ...] = ("seen", "synonyms", "held-out")
 
 
 def confusion_matrix(
@@ -219,8 +218,3 @@ def format_report(report: dict[str, Any]) -> str:
             f"held-out classes (*, never in the training loss): mIoU {100 * h['mIoU']:.2f}"
         )
     return "\n".join(lines)
-
-
-def label_names_for(spec: str) -> Sequence[str]:
-    """Return the query labels of a label-set spec (for help texts and tests)."""
-    return resolve_label_set(spec)[1]

@@ -61,3 +61,19 @@ def test_shared_options_agree_across_commands(name: str) -> None:
 def test_quiet_has_one_help_text() -> None:
     helps = {p.help for c in _commands().values() for p in c.params if p.name == "quiet"}
     assert helps == {"No progress bar."}
+
+
+def test_train_choices_are_the_library_sets() -> None:
+    """cli/train.py spells its choices out (the library modules import torch; --help must not)."""
+    from afford_logs.data.datasets import AFFORDANCE_TASKS
+    from afford_logs.model.backbones import BACKBONES
+    from afford_logs.model.text import TEXT_ENCODERS
+    from afford_logs.train import MODES
+
+    choices = {
+        p.name: tuple(p.type.choices)
+        for p in _commands()["train"].params
+        if isinstance(p.type, click.Choice)
+    }
+    assert choices["mode"] == MODES and choices["backbone"] == BACKBONES
+    assert choices["text_encoder"] == TEXT_ENCODERS and choices["task"] == AFFORDANCE_TASKS
