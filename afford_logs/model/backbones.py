@@ -5,14 +5,11 @@
   ``logit_scale``, the number OpenAD reports).
 - ``openkd_student``: the released OpenKD student, the same network with sa3 [256, 512] and
   every fp layer a single 128-wide layer (786,156 weights at D = 512, 786,157 with the head).
-- ``teacher``: a PointNet++ SSG part-segmentation network (``TeacherNet``, with its own part
-  classifier), pre-trained on the synthetic part task and frozen during distillation.
-- ``student``: ours, designed for the CPU. Inputs arrive in FPS order (the data pipeline orders
-  each cloud once with a C++ FPS), so every level's centres are a prefix of the previous level
-  and need no sampling; one squared-distance matrix per level serves both the kNN grouping
-  (top-k along the points) and the feature propagation back (top-3 along the centres).
-  Local aggregation is EdgeConv-like, ``max_k MLP([p_j - p_i, f_j, f_i])``, with the first
-  linear layer split so that it runs per point before the gather, not per edge.
+- ``teacher``: a part-segmentation network (``TeacherNet``, with its own part classifier),
+  pre-trained on the synthetic part task and frozen during distillation: PointNet++ SSG
+  (``arch="pn2_ssg"``, the reference network) or a wide version of our student
+  (``arch="wide"``, 3 levels, 4x cheaper to train on a CPU).
+- ``student``: ours, designed for the CPU (:mod:`afford_logs.model.student`).
 
 Every backbone is a ``@dataclass`` config (saved in checkpoints) and an ``nn.Module`` built
 from it alone; ``forward(xyz, *, fps_sorted=False)``.
@@ -30,9 +27,15 @@ from afford_logs.model.pointnet2 import (
     FeaturePropagation,
     SetAbstraction,
     SetAbstractionMsg,
-    index_points,
-    knn,
+    interpolation_weights,
     sample_prefix,
+)
+from afford_logs.model.student import (
+    StudentConfig,
+    StudentNet,
+    check_structure,
+    pair_of,
+    scales_of,
 )
 
 # ---------------------------------------------------------------------------------------------
@@ -84,15 +87,35 @@ class PN2Msg(nn.Module):
         self.bn1 = nn.BatchNorm1d(cfg.out_dim)
         self.out_dim = cfg.out_dim
 
-    def forward(self, xyz: Tensor, *, fps_sorted: bool = False) -> Tensor:
+    def structure(self, xyz: Tensor) -> dict[str, Tensor]:
+        """Neighbourhoods of FPS-ordered clouds (B, N, 3): what the forward pass would compute.
+
+        Ball queries of both MSG levels (one index tensor per radius) and the 3-NN
+        interpolation of both fp steps; pass it back as ``forward(..., structure=)``.
+        """
+        l1_xyz = xyz[:, : self.cfg.sa1_npoint]
+        l2_xyz = l1_xyz[:, : self.cfg.sa2_npoint]
+        out = {f"sa1.{i}": t for i, t in enumerate(self.sa1.neighbours(xyz, l1_xyz))}
+        out.update({f"sa2.{i}": t for i, t in enumerate(self.sa2.neighbours(l1_xyz, l2_xyz))})
+        out["fp2.idx"], out["fp2.w"] = interpolation_weights(l1_xyz, l2_xyz)
+        out["fp1.idx"], out["fp1.w"] = interpolation_weights(xyz, l1_xyz)
+        return out
+
+    def forward(
+        self, xyz: Tensor, *, fps_sorted: bool = False, structure: dict[str, Tensor] | None = None
+    ) -> Tensor:
+        """``structure``: :meth:`structure` of the same (FPS-ordered) clouds, or None."""
+        st = check_structure(structure, fps_sorted)
         l1_xyz = sample_prefix(xyz, self.cfg.sa1_npoint, fps_sorted=fps_sorted)  # (B, 512, 3)
-        _, l1 = self.sa1(xyz, xyz, l1_xyz)  # OpenAD feeds xyz as the input "points"
+        # OpenAD feeds xyz as the input "points"
+        _, l1 = self.sa1(xyz, xyz, l1_xyz, idx=scales_of(st, "sa1", len(self.sa1.radii)))
         l2_xyz = sample_prefix(l1_xyz, self.cfg.sa2_npoint, fps_sorted=fps_sorted)
-        _, l2 = self.sa2(l1_xyz, l1, l2_xyz)  # (B, 128, C2)
+        _, l2 = self.sa2(l1_xyz, l1, l2_xyz, idx=scales_of(st, "sa2", len(self.sa2.radii)))
         l3_xyz, l3 = self.sa3(l2_xyz, l2)  # (B, 1, C3)
         l2 = self.fp3(l2_xyz, l3_xyz, l2, l3)
-        l1 = self.fp2(l1_xyz, l2_xyz, l1, l2)
-        l0 = self.fp1(xyz, l1_xyz, torch.cat([xyz, xyz], dim=-1), l1)  # (B, N, 128)
+        l1 = self.fp2(l1_xyz, l2_xyz, l1, l2, interp=pair_of(st, "fp2"))
+        # (B, N, 128)
+        l0 = self.fp1(xyz, l1_xyz, torch.cat([xyz, xyz], dim=-1), l1, interp=pair_of(st, "fp1"))
         out = self.bn1(self.conv1(l0.transpose(1, 2)))  # (B, D, N)
         return out.transpose(1, 2)  # (B, N, D)
 
@@ -119,6 +142,21 @@ class TeacherConfig:
     fp2_mlp: tuple[int, ...] = (256, 128)
     fp1_mlp: tuple[int, ...] = (128, 128, 128)
     dropout: float = 0.5
+    arch: str = "pn2_ssg"
+    feat_dim: int = 128
+
+    def wide(self) -> StudentConfig:
+        """The backbone of ``arch="wide"``: our student, wider, one level deeper."""
+        return StudentConfig(
+            out_dim=self.feat_dim,
+            stem=(64,),
+            levels=((512, 16, (128, 128)), (128, 24, (256, 256)), (32, 16, (512, 512))),
+            fp=((256,), (256,), (128,)),
+            aggregation="max",
+        )
+
+
+TEACHER_ARCHS: tuple[str, ...] = ("pn2_ssg", "wide")
 
 
 class TeacherNet(nn.Module):
@@ -129,7 +167,14 @@ class TeacherNet(nn.Module):
 
     def __init__(self, cfg: TeacherConfig) -> None:
         super().__init__()
+        if cfg.arch not in TEACHER_ARCHS:
+            raise ValueError(f"unknown teacher arch {cfg.arch!r}: use one of {TEACHER_ARCHS}")
         self.cfg = cfg
+        self.wide = StudentNet(cfg.wide()) if cfg.arch == "wide" else None
+        if self.wide is not None:
+            self.feat_dim = cfg.feat_dim
+            self.head = self._head(self.feat_dim, cfg)
+            return
         self.sa1 = SetAbstraction(3, cfg.sa1_mlp, radius=cfg.sa1_radius, nsample=cfg.sa1_nsample)
         self.sa2 = SetAbstraction(
             cfg.sa1_mlp[-1], cfg.sa2_mlp, radius=cfg.sa2_radius, nsample=cfg.sa2_nsample
@@ -139,211 +184,55 @@ class TeacherNet(nn.Module):
         self.fp2 = FeaturePropagation(cfg.fp3_mlp[-1] + cfg.sa1_mlp[-1], cfg.fp2_mlp)
         self.fp1 = FeaturePropagation(cfg.fp2_mlp[-1] + 6, cfg.fp1_mlp)
         self.feat_dim = cfg.fp1_mlp[-1]
-        self.head = nn.Sequential(
-            nn.Conv1d(self.feat_dim, 128, 1),
+        self.head = self._head(self.feat_dim, cfg)
+
+    @staticmethod
+    def _head(feat_dim: int, cfg: TeacherConfig) -> nn.Sequential:
+        return nn.Sequential(
+            nn.Conv1d(feat_dim, 128, 1),
             nn.BatchNorm1d(128),
             nn.ReLU(inplace=True),
             nn.Dropout(cfg.dropout),
             nn.Conv1d(128, cfg.num_classes, 1),
         )
 
-    def features(self, xyz: Tensor, *, fps_sorted: bool = False) -> Tensor:
+    def structure(self, xyz: Tensor) -> dict[str, Tensor]:
+        """Neighbourhoods of FPS-ordered clouds (B, N, 3), as :meth:`PN2Msg.structure`."""
+        if self.wide is not None:
+            return self.wide.structure(xyz)
+        l1_xyz = xyz[:, : self.cfg.sa1_npoint]
+        l2_xyz = l1_xyz[:, : self.cfg.sa2_npoint]
+        out = {
+            "sa1.0": self.sa1.neighbours(xyz, l1_xyz),
+            "sa2.0": self.sa2.neighbours(l1_xyz, l2_xyz),
+        }
+        out["fp2.idx"], out["fp2.w"] = interpolation_weights(l1_xyz, l2_xyz)
+        out["fp1.idx"], out["fp1.w"] = interpolation_weights(xyz, l1_xyz)
+        return out
+
+    def features(
+        self, xyz: Tensor, *, fps_sorted: bool = False, structure: dict[str, Tensor] | None = None
+    ) -> Tensor:
         """Return the (B, N, 128) per-point features of the last fp layer."""
+        if self.wide is not None:
+            return self.wide(xyz, fps_sorted=fps_sorted, structure=structure)  # type: ignore[no-any-return]
+        st = check_structure(structure, fps_sorted)
         l1_xyz = sample_prefix(xyz, self.cfg.sa1_npoint, fps_sorted=fps_sorted)
-        _, l1 = self.sa1(xyz, xyz, l1_xyz)
+        _, l1 = self.sa1(xyz, xyz, l1_xyz, idx=None if st is None else st["sa1.0"])
         l2_xyz = sample_prefix(l1_xyz, self.cfg.sa2_npoint, fps_sorted=fps_sorted)
-        _, l2 = self.sa2(l1_xyz, l1, l2_xyz)
+        _, l2 = self.sa2(l1_xyz, l1, l2_xyz, idx=None if st is None else st["sa2.0"])
         l3_xyz, l3 = self.sa3(l2_xyz, l2)
         l2 = self.fp3(l2_xyz, l3_xyz, l2, l3)
-        l1 = self.fp2(l1_xyz, l2_xyz, l1, l2)
-        return self.fp1(xyz, l1_xyz, torch.cat([xyz, xyz], dim=-1), l1)  # (B, N, 128)
+        l1 = self.fp2(l1_xyz, l2_xyz, l1, l2, interp=pair_of(st, "fp2"))
+        # (B, N, 128)
+        return self.fp1(xyz, l1_xyz, torch.cat([xyz, xyz], dim=-1), l1, interp=pair_of(st, "fp1"))
 
-    def forward(self, xyz: Tensor, *, fps_sorted: bool = False) -> tuple[Tensor, Tensor]:
-        feats = self.features(xyz, fps_sorted=fps_sorted)
+    def forward(
+        self, xyz: Tensor, *, fps_sorted: bool = False, structure: dict[str, Tensor] | None = None
+    ) -> tuple[Tensor, Tensor]:
+        feats = self.features(xyz, fps_sorted=fps_sorted, structure=structure)
         logits = self.head(feats.transpose(1, 2)).transpose(1, 2)  # (B, N, P)
         return torch.log_softmax(logits, dim=-1), feats
-
-
-# ---------------------------------------------------------------------------------------------
-# Student (ours): CPU-first
-
-
-class _RowMLP(nn.Module):
-    """Channels-last shared MLP: Linear + BN + ReLU per width, on (..., C)."""
-
-    def __init__(self, in_ch: int, widths: tuple[int, ...]) -> None:
-        super().__init__()
-        self.linears = nn.ModuleList()
-        self.norms = nn.ModuleList()
-        for w in widths:
-            self.linears.append(nn.Linear(in_ch, w, bias=False))
-            self.norms.append(nn.BatchNorm1d(w))
-            in_ch = w
-        self.out_channel = in_ch
-
-    def forward(self, x: Tensor) -> Tensor:
-        shape = x.shape[:-1]
-        h = x.reshape(-1, x.shape[-1])
-        for lin, bn in zip(self.linears, self.norms, strict=True):
-            if self.training:
-                h = torch.relu(bn(lin(h)))
-            else:  # BN folded into the linear layer: one matmul + bias per layer
-                assert isinstance(bn, nn.BatchNorm1d) and isinstance(lin, nn.Linear)
-                scale, shift = _bn_affine(bn)
-                h = torch.addmm(shift, h, (lin.weight * scale[:, None]).T).relu_()
-        return h.reshape(*shape, h.shape[-1])
-
-
-def _bn_affine(bn: nn.BatchNorm1d) -> tuple[Tensor, Tensor]:
-    """Return (scale, shift) of an eval-mode BatchNorm: ``bn(x) = x * scale + shift``."""
-    assert bn.running_var is not None and bn.running_mean is not None
-    scale = torch.rsqrt(bn.running_var + bn.eps)
-    if bn.weight is not None:
-        scale = scale * bn.weight
-    shift = -bn.running_mean * scale
-    if bn.bias is not None:
-        shift = shift + bn.bias
-    return scale, shift
-
-
-class EdgeAggregation(nn.Module):
-    """``MLP(max_k relu(BN(W [p_j - p_i, f_j, f_i])))`` over the kNN of each centre.
-
-    The edge layer ``W [dp, f_j, f_i] = W_p dp + (W_n f)_j + (W_c f)_i`` is computed per point
-    and gathered, so no matmul runs per edge except the 3-wide ``W_p dp``; the deeper layers
-    (``widths[1:]``) run per centre after the max (as in PointNeXt's reduction), 16-32x fewer
-    rows than a PointNet++ MLP before the pooling.
-    """
-
-    def __init__(self, in_ch: int, widths: tuple[int, ...]) -> None:
-        super().__init__()
-        h = widths[0]
-        self.w_nbr = nn.Linear(in_ch, h, bias=False)
-        self.w_ctr = nn.Linear(in_ch, h, bias=False)
-        self.w_pos = nn.Linear(3, h, bias=False)
-        self.bn0 = nn.BatchNorm1d(h)
-        self.rest = _RowMLP(h, widths[1:]) if len(widths) > 1 else None
-        self.out_channel = widths[-1]
-
-    def forward(self, xyz: Tensor, feats: Tensor, n_centres: int, idx: Tensor) -> Tensor:
-        """``xyz`` (B, N, 3), ``feats`` (B, N, C), ``idx`` (B, S, K) into N -> (B, S, C')."""
-        ctr_xyz = xyz[:, :n_centres]  # (B, S, 3), centres are a prefix (FPS order)
-        dp = index_points(xyz, idx) - ctr_xyz.unsqueeze(2)  # (B, S, K, 3)
-        if self.training:
-            h = index_points(self.w_nbr(feats), idx)  # (B, S, K, H)
-            h = h + self.w_ctr(feats[:, :n_centres]).unsqueeze(2) + self.w_pos(dp)
-            b, s, k, c = h.shape
-            h = torch.relu(self.bn0(h.reshape(-1, c))).reshape(b, s, k, c).amax(dim=2)
-        else:  # BN folded into the three first-layer weights; the shift rides on the centre term
-            scale, shift = _bn_affine(self.bn0)
-            h = index_points(feats @ (self.w_nbr.weight * scale[:, None]).T, idx)
-            ctr = torch.addmm(
-                shift,
-                feats[:, :n_centres].reshape(-1, feats.shape[-1]),
-                (self.w_ctr.weight * scale[:, None]).T,
-            )
-            h = h + ctr.reshape(*ctr_xyz.shape[:2], 1, -1)
-            # relu and max commute, and the BN scale is already inside the weights
-            h = h.add_(dp @ (self.w_pos.weight * scale[:, None]).T).amax(dim=2).relu_()
-        if self.rest is not None:
-            h = self.rest(h)  # (B, S, C') per centre
-        return h
-
-
-@dataclass
-class StudentConfig:
-    """Our CPU student. ``levels``: (centres, neighbours, MLP widths) per abstraction level;
-    ``fp``: widths of the decoder steps, deepest first; ``out_dim`` follows the text encoder."""
-
-    out_dim: int = 384
-    stem: tuple[int, ...] = (32,)
-    levels: tuple[tuple[int, int, tuple[int, ...]], ...] = (
-        (512, 16, (128, 128)),
-        (128, 32, (256, 256)),
-    )
-    fp: tuple[tuple[int, ...], ...] = ((128,), (128,))
-    use_global: bool = True
-
-
-class StudentNet(nn.Module):
-    """Our CPU-first point backbone (see the module docstring)."""
-
-    def __init__(self, cfg: StudentConfig) -> None:
-        super().__init__()
-        if len(cfg.fp) != len(cfg.levels):
-            raise ValueError("StudentConfig.fp needs one entry per level")
-        self.cfg = cfg
-        self.stem = _RowMLP(3, tuple(cfg.stem))
-        widths = [self.stem.out_channel]
-        self.levels = nn.ModuleList()
-        for _, _, mlp in cfg.levels:
-            agg = EdgeAggregation(widths[-1], tuple(mlp))
-            self.levels.append(agg)
-            widths.append(agg.out_channel)
-        self.fps = nn.ModuleList()
-        up = widths[-1]
-        for i, mlp in enumerate(cfg.fp):
-            skip = widths[-2 - i]
-            extra = widths[-1] if (cfg.use_global and i == 0) else 0
-            m = _RowMLP(up + skip + extra, tuple(mlp))
-            self.fps.append(m)
-            up = m.out_channel
-        self.out = nn.Linear(up, cfg.out_dim)
-        self.out_bn = nn.BatchNorm1d(cfg.out_dim)
-        self.out_dim = cfg.out_dim
-
-    def forward(self, xyz: Tensor, *, fps_sorted: bool = False) -> Tensor:
-        if not fps_sorted:
-            from afford_logs.model.pointnet2 import farthest_point_sample
-
-            n_first = min(self.cfg.levels[0][0], xyz.shape[1])
-            first = farthest_point_sample(xyz, n_first)  # (B, S)
-            rest_mask = torch.ones(xyz.shape[:2], dtype=torch.bool, device=xyz.device)
-            rest_mask.scatter_(1, first, False)
-            rest = rest_mask.nonzero()[:, 1].reshape(xyz.shape[0], -1)
-            order = torch.cat([first, rest], dim=1)
-            inverse = torch.argsort(order, dim=1)
-            feats = self._forward_sorted(index_points(xyz, order))
-            return index_points(feats, inverse)
-        return self._forward_sorted(xyz)
-
-    def _forward_sorted(self, xyz: Tensor) -> Tensor:
-        b, n, _ = xyz.shape
-        level_xyz = [xyz]
-        level_feats = [self.stem(xyz)]  # (B, N, C0)
-        for (npoint, k, _), agg in zip(self.cfg.levels, self.levels, strict=True):
-            src_xyz = level_xyz[-1]
-            s = min(npoint, src_xyz.shape[1])
-            d = torch.cdist(src_xyz[:, :s], src_xyz)  # (B, S, N_l) Euclidean
-            idx = knn(d, k)  # (B, S, K)
-            level_feats.append(agg(src_xyz, level_feats[-1], s, idx))
-            level_xyz.append(src_xyz[:, :s])
-        up = level_feats[-1]
-        if self.cfg.use_global:
-            glob = up.amax(dim=1, keepdim=True)  # (B, 1, C)
-        for i, mlp in enumerate(self.fps):
-            lvl = len(self.cfg.levels) - i  # up lives on level_xyz[lvl]
-            # targets x centres, contiguous: top-k along the last dim is ~2x faster than on
-            # the transposed grouping matrix
-            d = torch.cdist(level_xyz[lvl - 1], level_xyz[lvl])  # (B, N_{l-1}, S_l)
-            kk = min(3, d.shape[-1])
-            dd, idx = torch.topk(d, kk, dim=-1, largest=False)  # (B, N, 3)
-            w = 1.0 / (dd * dd + 1e-8)  # inverse squared distance, as PointNet++
-            w = w / w.sum(-1, keepdim=True)
-            interp = (index_points(up, idx) * w.unsqueeze(-1)).sum(2)  # (B, N_{l-1}, C)
-            parts = [interp, level_feats[lvl - 1]]
-            if self.cfg.use_global and i == 0:
-                parts.append(glob.expand(-1, interp.shape[1], -1))
-            up = mlp(torch.cat(parts, dim=-1))
-        flat = up.reshape(b * n, -1)
-        if self.training:
-            out = self.out_bn(self.out(flat))
-        else:
-            scale, shift = _bn_affine(self.out_bn)
-            out = torch.addmm(
-                self.out.bias * scale + shift, flat, (self.out.weight * scale[:, None]).T
-            )
-        return out.reshape(b, n, -1)  # (B, N, D)
 
 
 # ---------------------------------------------------------------------------------------------

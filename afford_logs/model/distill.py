@@ -4,18 +4,24 @@ Teacher and student see the same FPS-ordered cloud ``xyz`` (B, N, 3); the teache
 per-point features ``f_t`` (B, N, Ct) are computed without gradients (the teacher is frozen),
 the student's ``f_s`` (B, N, Cs) with.
 
-- ``geo_transfer``: anchors are the FPS sample of ratio r = 0.25 (the first N/4 rows of an
-  FPS-ordered cloud); for each anchor a, the relation ``R^a = mean_k [(p_k - p_a) ++ (F_k - F_a)]``
-  over its K = 12 nearest other points; MSE between the teacher's and the student's relations.
-  The teacher (128-d) and student (384-d with MiniLM) widths differ, so the student features go
-  through a linear projection to the teacher width first (trained with the student; with equal
-  widths it is the identity). The coordinate half of the relation is the same for both
-  networks, so it adds nothing to the loss; it is kept so the definition reads as the paper's.
-- ``att_transfer``: multi-head self-attention (12 heads x 64) over the teacher features, output
-  projected to the student width, MSE against the student features; the attention projector
-  is trained with the student. Attention runs over the FPS anchors (512 of 2048 points by
-  default, ``att_points``): full attention over 2048 points costs ~16x more on a CPU for the
-  same transfer of context.
+- geometry transfer: anchors are the FPS sample of ratio r = 0.25 (the first N/4 rows of an
+  FPS-ordered cloud); for each anchor a, the relation ``R^a = mean_k [(p_k - p_a) ++ (F_k -
+  F_a)]`` over its K = 12 nearest other points; MSE between the teacher's and the student's
+  relations. The coordinate half of the relation is the same for both networks (same cloud),
+  so only the feature half is computed (the paper's loss, up to the constant factor
+  C / (C + 3) of averaging over 3 more zero columns). The teacher (128-d) and student (384-d
+  with MiniLM) widths differ, so the student features go through a linear projection to the
+  teacher width first (trained with the student).
+- attention transfer: multi-head self-attention (12 heads x 64) over the teacher features,
+  output projected to the student width, MSE against the student features; the attention
+  projector is trained with the student. Attention runs over the first ``att_points`` FPS
+  anchors (512 of 2048 points by default): full attention over 2048 points costs ~16x more on
+  a CPU for the same transfer of context.
+
+The teacher is frozen, so what the losses need of it (:class:`TeacherTargets`: its features
+at the attention anchors and its relations at the geometry anchors) is a function of the
+cloud alone: training computes it once per cloud and caches it (float16), and a distilled
+step then runs no teacher at all.
 
 Total: ``L = L_point + w_att L_att + w_geo L_geo`` with OpenKD's 0.9 and 0.7 by default.
 """
@@ -28,7 +34,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from afford_logs.model.pointnet2 import index_points, square_distance
+from afford_logs.model.pointnet2 import square_distance
 
 IGNORE_INDEX = -100
 """Target of points the loss ignores (the held-out labels)."""
@@ -57,34 +63,52 @@ def point_loss(log_probs: Tensor, target: Tensor, weight: Tensor | None = None) 
     )
 
 
-def _relations(xyz: Tensor, feats: Tensor, n_anchor: int, idx: Tensor) -> Tensor:
-    """Return (B, A, 3 + C): mean over neighbours of (p_k - p_a) ++ (F_k - F_a)."""
-    rel_xyz = index_points(xyz, idx) - xyz[:, :n_anchor].unsqueeze(2)  # (B, A, K, 3)
-    rel_f = index_points(feats, idx) - feats[:, :n_anchor].unsqueeze(2)  # (B, A, K, C)
-    return torch.cat([rel_xyz, rel_f], dim=-1).mean(dim=2)
+def anchor_neighbours(xyz: Tensor, *, ratio: float = 0.25, k: int = 12) -> Tensor:
+    """Return (B, A, K) indices of each FPS anchor's K nearest other points.
 
-
-def anchor_neighbours(xyz: Tensor, *, ratio: float = 0.25, k: int = 12) -> tuple[int, Tensor]:
-    """Return (A, (B, A, K) indices of each FPS anchor's K nearest other points)."""
+    The anchors are the first ``A = round(ratio * N)`` rows of FPS-ordered clouds (B, N, 3).
+    Like every neighbourhood, it is cacheable per cloud (:mod:`afford_logs.model.structure`).
+    """
     n = xyz.shape[1]
     n_anchor = max(1, round(ratio * n))
     d = square_distance(xyz[:, :n_anchor], xyz)  # (B, A, N)
     kk = min(k + 1, n)
     idx = torch.topk(d, kk, dim=-1, largest=False, sorted=True).indices  # (B, A, K+1)
-    return n_anchor, idx[..., 1:] if kk > 1 else idx  # drop the anchor itself
+    return idx[..., 1:] if kk > 1 else idx  # drop the anchor itself
 
 
-def geo_transfer(
-    xyz: Tensor, f_teacher: Tensor, f_student: Tensor, *, ratio: float = 0.25, k: int = 12
-) -> Tensor:
-    """MSE between teacher and student neighbourhood relations at FPS anchors.
+def relations(feats: Tensor, idx: Tensor) -> Tensor:
+    """Return (B, A, C): ``mean_k (F_k - F_a)`` over each anchor's neighbours ``idx`` (B, A, K).
 
-    ``xyz`` (B, N, 3) in FPS order; features (B, N, C) of equal width (project first).
+    The paper's relation is ``mean_k [(p_k - p_a) ++ (F_k - F_a)]``; the coordinate half is
+    the same for teacher and student (same cloud), so it is zero in their difference and left
+    out.
     """
-    n_anchor, idx = anchor_neighbours(xyz, ratio=ratio, k=k)
-    r_t = _relations(xyz, f_teacher, n_anchor, idx)
-    r_s = _relations(xyz, f_student, n_anchor, idx)
-    return F.mse_loss(r_s, r_t)
+    b, n, c = feats.shape
+    n_anchor, k = idx.shape[1], idx.shape[2]
+    offset = (torch.arange(b, device=idx.device) * n).view(b, 1, 1)
+    # one gather-and-mean kernel, no (B, A, K, C) tensor
+    mean = F.embedding_bag((idx + offset).reshape(-1, k), feats.reshape(b * n, c), mode="mean")
+    return mean.reshape(b, n_anchor, c) - feats[:, :n_anchor]
+
+
+@dataclass(frozen=True, eq=False)
+class TeacherTargets:
+    """What distillation needs of a frozen teacher, per cloud (cacheable, float16 on disk).
+
+    ``features`` (B, M, Ct): teacher features at the first M = ``att_points`` anchors;
+    ``relations`` (B, A, Ct): :func:`relations` of the teacher features at every anchor.
+    """
+
+    features: Tensor
+    relations: Tensor
+
+
+def teacher_targets(f_teacher: Tensor, anchor_idx: Tensor, cfg: DistillConfig) -> TeacherTargets:
+    """Reduce teacher features (B, N, Ct) to the :class:`TeacherTargets` the losses use."""
+    m = f_teacher.shape[1] if cfg.att_points is None else min(cfg.att_points, f_teacher.shape[1])
+    f_teacher = f_teacher.detach()
+    return TeacherTargets(features=f_teacher[:, :m], relations=relations(f_teacher, anchor_idx))
 
 
 class AttentionTransfer(nn.Module):
@@ -125,13 +149,18 @@ class Distiller(nn.Module):
             teacher_dim, student_dim, heads=self.cfg.heads, head_dim=self.cfg.head_dim
         )
 
-    def forward(self, xyz: Tensor, f_teacher: Tensor, f_student: Tensor) -> dict[str, Tensor]:
-        """Return {"geo": L_geo, "att": L_att, "kd": w_att L_att + w_geo L_geo}."""
+    def forward(
+        self, f_student: Tensor, targets: TeacherTargets, anchor_idx: Tensor
+    ) -> dict[str, Tensor]:
+        """Return {"geo": L_geo, "att": L_att, "kd": w_att L_att + w_geo L_geo}.
+
+        ``f_student`` (B, N, Cs); ``targets`` from :func:`teacher_targets` (live or cached);
+        ``anchor_idx`` (B, A, K) from :func:`anchor_neighbours` of the same clouds.
+        """
         cfg = self.cfg
-        f_teacher = f_teacher.detach()
-        geo = geo_transfer(
-            xyz, f_teacher, self.geo_proj(f_student), ratio=cfg.anchor_ratio, k=cfg.k
-        )
-        m = xyz.shape[1] if cfg.att_points is None else min(cfg.att_points, xyz.shape[1])
-        att = F.mse_loss(f_student[:, :m], self.att(f_teacher[:, :m]))
+        # relations are linear in the features: relate first, then project the A anchors
+        # rather than all N points
+        geo = F.mse_loss(self.geo_proj(relations(f_student, anchor_idx)), targets.relations)
+        m = targets.features.shape[1]
+        att = F.mse_loss(f_student[:, :m], self.att(targets.features.to(f_student.dtype)))
         return {"geo": geo, "att": att, "kd": cfg.w_att * att + cfg.w_geo * geo}

@@ -24,6 +24,17 @@ HEADS: tuple[str, ...] = ("cosine", "tpc")
 LOGIT_SCALE_INIT = math.log(1.0 / 0.07)
 
 
+def cosine(feats: Tensor, text: Tensor) -> Tensor:
+    """Return cos(P_j, T_i) (B, N, L) for ``feats`` (B, N, D) and ``text`` (L, D).
+
+    The dot products are scaled by each point's inverse norm instead of normalising the
+    (B, N, D) features first: the same values (eps as ``F.normalize``), but forward and
+    backward touch the large tensor twice instead of about eight times.
+    """
+    inv_norm = torch.rsqrt((feats * feats).sum(-1, keepdim=True).clamp_min(1e-24))  # (B, N, 1)
+    return (feats @ F.normalize(text, dim=-1).T) * inv_norm
+
+
 class CosineHead(nn.Module):
     """OpenAD's cosine head (one weight: ``logit_scale``)."""
 
@@ -33,8 +44,7 @@ class CosineHead(nn.Module):
 
     def forward(self, feats: Tensor, text: Tensor) -> Tensor:
         """``feats`` (B, N, D), ``text`` (L, D) -> log-probabilities (B, N, L)."""
-        cos = F.normalize(feats, dim=-1) @ F.normalize(text, dim=-1).T  # (B, N, L)
-        return torch.log_softmax(self.logit_scale * cos, dim=-1)
+        return torch.log_softmax(self.logit_scale * cosine(feats, text), dim=-1)
 
 
 class TPCHead(nn.Module):

@@ -71,9 +71,15 @@ class AffordanceNet(nn.Module):
         self.head = build_head(cfg.head)
 
     def forward(
-        self, xyz: Tensor, text: Tensor, *, fps_sorted: bool = False
+        self,
+        xyz: Tensor,
+        text: Tensor,
+        *,
+        fps_sorted: bool = False,
+        structure: dict[str, Tensor] | None = None,
     ) -> tuple[Tensor, Tensor]:
-        feats = self.backbone(xyz, fps_sorted=fps_sorted)  # (B, N, D)
+        """``structure``: the backbone's precomputed neighbourhoods of ``xyz`` (FPS order)."""
+        feats = self.backbone(xyz, fps_sorted=fps_sorted, structure=structure)  # (B, N, D)
         return self.head(feats, text), feats  # (B, N, L), (B, N, D)
 
 

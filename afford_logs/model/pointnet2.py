@@ -15,6 +15,7 @@ A greedy FPS ordering has this property, so the data pipeline orders each cloud 
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor, nn
 
 
@@ -87,18 +88,34 @@ def knn(sqrdists: Tensor, k: int, dim: int = -1) -> Tensor:
     return torch.topk(sqrdists, k, dim=dim, largest=False, sorted=False).indices
 
 
-def three_interpolate(sqrdists: Tensor, feats: Tensor, *, k: int = 3) -> Tensor:
-    """Inverse-distance interpolation from ``k`` nearest known points.
+def interpolation_weights(xyz1: Tensor, xyz2: Tensor, *, k: int = 3) -> tuple[Tensor, Tensor]:
+    """Return the ``k`` nearest of ``xyz2`` (B, S, 3) for each of ``xyz1`` (B, N, 3), and weights.
 
-    ``sqrdists`` (B, N, S) from the N targets to the S known points, ``feats`` (B, S, C)
-    -> (B, N, C).
+    ``(idx (B, N, k), w (B, N, k))``: PointNet++'s inverse squared distance weights, summing to
+    1 per target. Both are unchanged by rotation, translation and uniform scale of the cloud.
     """
-    if feats.shape[1] == 1:
-        return feats.expand(-1, sqrdists.shape[1], -1)
-    d, idx = torch.topk(sqrdists, min(k, feats.shape[1]), dim=-1, largest=False)  # (B, N, k)
+    d, idx = torch.topk(
+        square_distance(xyz1, xyz2), min(k, xyz2.shape[1]), dim=-1, largest=False
+    )  # (B, N, k)
     w = 1.0 / (d + 1e-8)
-    w = w / w.sum(-1, keepdim=True)
-    return (index_points(feats, idx) * w.unsqueeze(-1)).sum(2)  # (B, N, C)
+    return idx, w / w.sum(-1, keepdim=True)
+
+
+def interpolate(feats: Tensor, idx: Tensor, w: Tensor) -> Tensor:
+    """Weighted sum of gathered rows: ``feats`` (B, S, C), ``idx``/``w`` (B, N, k) -> (B, N, C).
+
+    One ``embedding_bag`` (gather, weigh and sum in one kernel, backward an index-add): about
+    4x faster on a CPU than gathering (B, N, k, C) and summing.
+    """
+    b, s, c = feats.shape
+    offset = (torch.arange(b, device=idx.device) * s).view(b, 1, 1)
+    out = F.embedding_bag(
+        (idx + offset).reshape(-1, idx.shape[-1]),
+        feats.reshape(b * s, c),
+        per_sample_weights=w.reshape(-1, w.shape[-1]).to(feats.dtype),
+        mode="sum",
+    )
+    return out.reshape(b, idx.shape[1], c)
 
 
 def _mlp2d(in_ch: int, widths: tuple[int, ...] | list[int]) -> nn.Sequential:
@@ -148,17 +165,29 @@ class SetAbstraction(nn.Module):
         self.mlp = _mlp2d(in_channel + 3, mlp)
         self.out_channel = mlp[-1]
 
+    def neighbours(self, xyz: Tensor, new_xyz: Tensor) -> Tensor:
+        """Return the (B, S, nsample) ball-query indices of ``new_xyz`` into ``xyz``."""
+        assert self.radius is not None and self.nsample is not None
+        return ball_query(square_distance(new_xyz, xyz), self.radius, self.nsample)
+
     def forward(
-        self, xyz: Tensor, feats: Tensor | None, new_xyz: Tensor | None = None
+        self,
+        xyz: Tensor,
+        feats: Tensor | None,
+        new_xyz: Tensor | None = None,
+        *,
+        idx: Tensor | None = None,
     ) -> tuple[Tensor, Tensor]:
+        """``idx`` (B, S, nsample): precomputed :meth:`neighbours` (cached structure)."""
         if self.group_all:
             # Reference PN2 group-all: absolute xyz ++ features, one group.
             grouped = xyz if feats is None else torch.cat([xyz, feats], dim=-1)  # (B, N, C+3)
             h = self.mlp(grouped.transpose(1, 2).unsqueeze(-1))  # (B, C', N, 1)
             out = h.amax(dim=2).transpose(1, 2)  # (B, 1, C')
             return xyz.new_zeros(xyz.shape[0], 1, 3), out
-        assert new_xyz is not None and self.radius is not None and self.nsample is not None
-        idx = ball_query(square_distance(new_xyz, xyz), self.radius, self.nsample)
+        assert new_xyz is not None
+        if idx is None:
+            idx = self.neighbours(xyz, new_xyz)
         h = self.mlp(group(xyz, new_xyz, feats, idx))  # (B, C', S, K)
         return new_xyz, h.amax(dim=-1).transpose(1, 2)  # (B, S, C')
 
@@ -178,12 +207,25 @@ class SetAbstractionMsg(nn.Module):
         self.mlps = nn.ModuleList(_mlp2d(in_channel + 3, m) for m in mlps)
         self.out_channel = sum(m[-1] for m in mlps)
 
-    def forward(self, xyz: Tensor, feats: Tensor | None, new_xyz: Tensor) -> tuple[Tensor, Tensor]:
+    def neighbours(self, xyz: Tensor, new_xyz: Tensor) -> list[Tensor]:
+        """Return one (B, S, nsample) ball-query index tensor per radius."""
         sqrdists = square_distance(new_xyz, xyz)  # (B, S, N), shared by the scales
+        return [ball_query(sqrdists, r, k) for r, k in zip(self.radii, self.nsamples, strict=True)]
+
+    def forward(
+        self,
+        xyz: Tensor,
+        feats: Tensor | None,
+        new_xyz: Tensor,
+        *,
+        idx: list[Tensor] | None = None,
+    ) -> tuple[Tensor, Tensor]:
+        """``idx``: precomputed :meth:`neighbours` (cached structure)."""
+        if idx is None:
+            idx = self.neighbours(xyz, new_xyz)
         outs = []
-        for radius, nsample, mlp in zip(self.radii, self.nsamples, self.mlps, strict=True):
-            idx = ball_query(sqrdists, radius, nsample)
-            outs.append(mlp(group(xyz, new_xyz, feats, idx)).amax(dim=-1))  # (B, C', S)
+        for scale_idx, mlp in zip(idx, self.mlps, strict=True):
+            outs.append(mlp(group(xyz, new_xyz, feats, scale_idx)).amax(dim=-1))  # (B, C', S)
         return new_xyz, torch.cat(outs, dim=1).transpose(1, 2)  # (B, S, sum C')
 
 
@@ -199,12 +241,22 @@ class FeaturePropagation(nn.Module):
         self.mlp = _mlp1d(in_channel, mlp)
         self.out_channel = mlp[-1]
 
-    def forward(self, xyz1: Tensor, xyz2: Tensor, feats1: Tensor | None, feats2: Tensor) -> Tensor:
+    def forward(
+        self,
+        xyz1: Tensor,
+        xyz2: Tensor,
+        feats1: Tensor | None,
+        feats2: Tensor,
+        *,
+        interp: tuple[Tensor, Tensor] | None = None,
+    ) -> Tensor:
+        """``interp``: precomputed :func:`interpolation_weights` of ``xyz1`` from ``xyz2``."""
         if feats2.shape[1] == 1:
-            interp = feats2.expand(-1, xyz1.shape[1], -1)
+            up = feats2.expand(-1, xyz1.shape[1], -1)
         else:
-            interp = three_interpolate(square_distance(xyz1, xyz2), feats2)  # (B, N, C2)
-        h = interp if feats1 is None else torch.cat([feats1, interp], dim=-1)
+            idx, w = interp if interp is not None else interpolation_weights(xyz1, xyz2)
+            up = interpolate(feats2, idx, w)  # (B, N, C2)
+        h = up if feats1 is None else torch.cat([feats1, up], dim=-1)
         return self.mlp(h.transpose(1, 2)).transpose(1, 2)  # (B, N, C')
 
 
@@ -216,8 +268,9 @@ __all__ = [
     "farthest_point_sample",
     "group",
     "index_points",
+    "interpolate",
+    "interpolation_weights",
     "knn",
     "sample_prefix",
     "square_distance",
-    "three_interpolate",
 ]
