@@ -23,7 +23,14 @@ import numpy as np
 import torch
 
 from afford_logs.model.backbones import TeacherConfig, TeacherNet, count_parameters
-from afford_logs.model.distill import Distiller, point_loss
+from afford_logs.model.distill import (
+    DistillConfig,
+    Distiller,
+    TeacherTargets,
+    anchor_neighbours,
+    point_loss,
+    teacher_targets,
+)
 from afford_logs.model.network import AffordanceNet, ModelConfig
 from afford_logs.model.sampling import fps_order_batch
 
@@ -110,38 +117,73 @@ def main() -> None:
             f"{b8 / base[3]:>7.3f}{tr:>12.2f}{tr / base[4]:>7.3f}"
         )
 
-    # distillation step of the student and a teacher step
-    teacher = TeacherNet(TeacherConfig(num_classes=32))
-    net = AffordanceNet(ModelConfig.default(backbone="student", dim=D)).train()
-    distiller = Distiller(teacher.feat_dim, D)
-    opt = torch.optim.Adam(list(net.parameters()) + list(distiller.parameters()), lr=1e-3)
-    teacher.eval()
+    # The training loop's path: structure (FPS order, kNN / ball queries, interpolation) and
+    # the frozen teacher's targets computed once per cloud and read from the cache.
+    student = AffordanceNet(ModelConfig.default(backbone="student", dim=D)).train()
+    opt = torch.optim.Adam(student.parameters(), lr=1e-3, weight_decay=1e-4)
+    with torch.no_grad():
+        structure = student.backbone.structure(x16)
 
-    def kd_step() -> None:
-        log_probs, feats = net(x16, text, fps_sorted=True)
-        with torch.no_grad():
-            f_t = teacher.features(x16, fps_sorted=True)
-        loss = point_loss(log_probs, target, weight) + distiller(x16, f_t, feats)["kd"]
+    def student_step(st: dict | None) -> None:
+        log_probs, _ = student(x16, text, fps_sorted=True, structure=st)
+        loss = point_loss(log_probs, target, weight)
         opt.zero_grad()
         loss.backward()
         opt.step()
 
-    teacher_t = TeacherNet(TeacherConfig(num_classes=32)).train()
-    opt_t = torch.optim.Adam(teacher_t.parameters(), lr=1e-3)
-    parts = torch.randint(0, 32, (16, N))
+    reps = 3 if args.quick else 5
+    uncached = timed(lambda: student_step(None), reps, "student uncached step s")
+    cached = timed(lambda: student_step(structure), reps, "student cached step s")
 
-    def teacher_step() -> None:
-        log_probs, _ = teacher_t(x16, fps_sorted=True)
-        loss = point_loss(log_probs, parts)
-        opt_t.zero_grad()
+    teacher = TeacherNet(TeacherConfig(num_classes=32, arch="wide")).eval()
+    dcfg = DistillConfig()
+    distiller = Distiller(teacher.feat_dim, D, dcfg)
+    anchor_idx = anchor_neighbours(x16)
+    with torch.no_grad():
+        live = teacher_targets(teacher.features(x16, fps_sorted=True), anchor_idx, dcfg)
+    # as read back from the float16 cache
+    targets = TeacherTargets(
+        features=live.features.half().float(), relations=live.relations.half().float()
+    )
+    opt_kd = torch.optim.Adam(list(student.parameters()) + list(distiller.parameters()), lr=1e-3)
+
+    def kd_step() -> None:
+        log_probs, feats = student(x16, text, fps_sorted=True, structure=structure)
+        kd_loss = distiller(feats, targets, anchor_idx)["kd"]
+        loss = point_loss(log_probs, target, weight) + kd_loss
+        opt_kd.zero_grad()
         loss.backward()
-        opt_t.step()
+        opt_kd.step()
 
-    kd = timed(kd_step, 2 if args.quick else 3)
-    ts = timed(teacher_step, 1 if args.quick else 2)
+    kd = timed(kd_step, reps, "student kd step s")
+    teacher_rows = []
+    parts = torch.randint(0, 32, (16, N))
+    for arch in ("wide", "pn2_ssg"):
+        teacher_t = TeacherNet(TeacherConfig(num_classes=32, arch=arch)).train()
+        opt_t = torch.optim.Adam(teacher_t.parameters(), lr=1e-3)
+        with torch.no_grad():
+            st_t = teacher_t.structure(x16)
+
+        def teacher_step(net=teacher_t, opt=opt_t, st=st_t) -> None:
+            log_probs, _ = net(x16, fps_sorted=True, structure=st)
+            loss = point_loss(log_probs, parts)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+
+        teacher_rows.append(
+            (arch, count_parameters(teacher_t), timed(teacher_step, 1 if args.quick else 2))
+        )
     print()
-    print(f"student + KD (teacher forward, geo + att transfer), s/step b16: {kd:.2f}")
-    print(f"teacher ({count_parameters(teacher_t):,} weights), s/step b16: {ts:.2f}")
+    print(
+        f"student ({student.cfg.backbone_config['aggregation']} aggregation) s/step b16: "
+        f"uncached {uncached:.3f}, cached structure {cached:.3f}, "
+        f"+ KD from cached teacher targets (att over {dcfg.att_points} anchors) {kd:.3f}"
+    )
+    print(f"train step b16 cached/uncached: {cached / uncached:.3f}")
+    print(f"train step b16 kd/plain: {kd / cached:.3f}")
+    for arch, params, ts in teacher_rows:
+        print(f"teacher {arch} ({params:,} weights), cached s/step b16: {ts:.2f}")
     print(f"load average at the end: {os.getloadavg()[0]:.1f}")
     print("process CPU time of the fastest run (all threads; less disturbed by other load):")
     print("  " + ", ".join(f"{n} {v * (1e3 if 'ms' in n else 1):.1f}" for n, v in CPU))

@@ -244,7 +244,9 @@ BACKBONES: tuple[str, ...] = ("student", "openad_pn2", "openkd_student")
 def backbone_config(name: str, *, out_dim: int) -> Any:
     """Return the default config of backbone ``name`` with point-feature width ``out_dim``."""
     if name == "student":
-        return StudentConfig(out_dim=out_dim)
+        # new students use the max aggregation; the dataclass default stays "edge" so that
+        # checkpoints written before the field existed rebuild as they were trained
+        return StudentConfig(out_dim=out_dim, aggregation="max")
     if name == "openad_pn2":
         return PN2MsgConfig(out_dim=out_dim)
     if name == "openkd_student":

@@ -15,8 +15,9 @@ the student's ``f_s`` (B, N, Cs) with.
 - attention transfer: multi-head self-attention (12 heads x 64) over the teacher features,
   output projected to the student width, MSE against the student features; the attention
   projector is trained with the student. Attention runs over the first ``att_points`` FPS
-  anchors (512 of 2048 points by default): full attention over 2048 points costs ~16x more on
-  a CPU for the same transfer of context.
+  anchors (128 of 2048 points by default, an FPS sample that still covers the shape): over
+  512 anchors the projector alone costs more than the student's training step on a CPU
+  (benchmarks/bench_model.py), over all 2048 points 16x more again.
 
 The teacher is frozen, so what the losses need of it (:class:`TeacherTargets`: its features
 at the attention anchors and its relations at the geometry anchors) is a function of the
@@ -50,7 +51,7 @@ class DistillConfig:
     k: int = 12
     heads: int = 12
     head_dim: int = 64
-    att_points: int | None = 512
+    att_points: int | None = 128
 
 
 def point_loss(log_probs: Tensor, target: Tensor, weight: Tensor | None = None) -> Tensor:
