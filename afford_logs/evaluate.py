@@ -18,13 +18,18 @@ from __future__ import annotations
 import re
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from afford_logs.errors import LabelError
 from afford_logs.labels import AFFORDANCES, HELD_OUT, HELD_OUT_IDS, SYNONYMS
+
+if TYPE_CHECKING:
+    import torch
+
+    from afford_logs.model.structure import TrainingSplit
 
 EPS = 1e-6  # OpenAD's denominator guard
 METRIC_KEYS: tuple[str, ...] = ("mIoU", "Acc", "mAcc")
@@ -218,3 +223,36 @@ def format_report(report: dict[str, Any]) -> str:
             f"held-out classes (*, never in the training loss): mIoU {100 * h['mIoU']:.2f}"
         )
     return "\n".join(lines)
+
+
+def evaluate_net(
+    net: torch.nn.Module,
+    data: TrainingSplit,
+    *,
+    text: torch.Tensor | None,
+    num_classes: int,
+    device: torch.device,
+    batch: int = 32,
+) -> dict[str, Any]:
+    """Metrics of ``net`` on a prepared split (targets as trained: seen indices or part ids).
+
+    The split's cached structure, when it has one, spares the network its neighbour search.
+    """
+    import torch
+
+    from afford_logs.model.structure import batch_tensors
+
+    was_training = net.training
+    net.eval()
+    conf = np.zeros((num_classes, num_classes), dtype=np.int64)
+    with torch.inference_mode():
+        for s in range(0, len(data), batch):
+            rows = np.arange(s, min(s + batch, len(data)))
+            xyz = torch.from_numpy(data.points[rows]).to(device)
+            st = batch_tensors(data.structure, rows, device) if data.structure else None
+            args = (xyz,) if text is None else (xyz, text)
+            out = net(*args, fps_sorted=True, structure=st)
+            pred = out[0].argmax(-1).cpu().numpy()
+            conf += confusion_matrix(pred, data.targets[rows], num_classes=num_classes)
+    net.train(was_training)
+    return metrics_from_confusion(conf)

@@ -39,6 +39,9 @@ AFFORDANCES: tuple[str, ...] = (
 NONE_ID: int = AFFORDANCES.index("none")
 NUM_CLASSES: int = len(AFFORDANCES)
 
+IGNORE_INDEX: int = -100
+"""Training target of points the loss ignores (held-out labels); torch's default ignore index."""
+
 SYNONYMS: tuple[str, ...] = (
     "grab",
     "accommodate",

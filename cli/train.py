@@ -9,7 +9,6 @@ import click
 from afford_logs.cli.common import (
     choice_option,
     count_option,
-    data_option,
     device_option,
     file_option,
     handle_errors,
@@ -20,7 +19,15 @@ from afford_logs.data.datasets import AFFORDANCE_TASKS
 
 @click.command("train")
 @click.argument("mode", type=click.Choice(["teacher", "student", "baseline"]))
-@data_option("Dataset folder with the OpenAD pkl splits (afford-logs synth dataset).")
+@click.option(
+    "--data",
+    "data",
+    required=True,
+    multiple=True,
+    metavar="DIR[:TASK]",
+    help="Dataset folder with the OpenAD pkl splits (afford-logs synth dataset); repeat it "
+    "to train on several together, each DIR:full or DIR:partial (default: --task).",
+)
 @file_option(
     "--out", required=True, help="Checkpoint to write (rewritten whenever the val mIoU improves)."
 )
@@ -76,15 +83,47 @@ from afford_logs.data.datasets import AFFORDANCE_TASKS
     type=click.IntRange(min=1),
     help="Stop after this many optimiser steps (smoke runs).",
 )
+@click.option(
+    "--augment/--no-augment",
+    default=True,
+    show_default=True,
+    help="Object-frame augmentation: random yaw, tilt up to 5 degrees, scale 0.85-1.1, jitter.",
+)
+@click.option(
+    "--cache/--no-cache",
+    default=True,
+    show_default=True,
+    help="Compute FPS orders, neighbourhoods and teacher targets once per cloud and keep them "
+    "beside the dataset (.afford-cache/).",
+)
+@click.option(
+    "--patience",
+    default=None,
+    type=click.IntRange(min=1),
+    help="Stop when the val mIoU has not improved for this many epochs.",
+)
+@count_option("--att-points", default=128, help="KD: FPS anchors of the attention transfer.")
+@choice_option(
+    "--teacher-arch",
+    ["wide", "pn2_ssg"],
+    default="wide",
+    help="train teacher: our wide backbone or the reference PointNet++ SSG (4x slower).",
+)
+@click.option(
+    "--resume",
+    is_flag=True,
+    help="Continue from the state of the last finished epoch (OUT.last.pt beside --out).",
+)
 @file_option("--log", help="JSON-lines log: one line of metrics and wall time per epoch.")
 @handle_errors
 def train(
-    data: str,
+    data: tuple[str, ...],
     out: str,
     teacher: str | None,
     clip_checkpoint: str | None,
     log: str | None,
     tpc: bool | None,
+    resume: bool,
     **options: Any,
 ) -> None:
     """Train MODE on the dataset in --data and write the best checkpoint (by val mIoU) to --out.
@@ -97,6 +136,11 @@ def train(
     Example:
       afford-logs train teacher --data parts/ --out teacher.pt
       afford-logs train student --data shapes/ --out student.pt --teacher teacher.pt --tpc
+      afford-logs train student --data shapes/:full --data scans/:partial --out s.pt
+    \b
+    A stopped run continues with the same command and --resume. On several processes or
+    GPUs: torchrun --nproc-per-node N -m afford_logs.train student --data ... (the batch is
+    split over the processes; gloo on the CPU, nccl on CUDA).
     """
     from afford_logs.train import TrainConfig
     from afford_logs.train import train as run_train
@@ -105,8 +149,16 @@ def train(
         options["head"] = "tpc" if tpc else "cosine"
     cfg = TrainConfig(**options)  # the other options are TrainConfig's fields, by name
     summary = run_train(
-        cfg, data=data, out=out, teacher=teacher, clip_checkpoint=clip_checkpoint, log=log
+        cfg,
+        data=list(data),
+        out=out,
+        teacher=teacher,
+        clip_checkpoint=clip_checkpoint,
+        log=log,
+        resume=resume,
     )
+    if summary["rank"] != 0:  # under torchrun, rank 0 speaks for the run
+        return
     click.echo(
         f"wrote {summary['out']}: {summary['mode']}, {summary['params']:,} weights, "
         f"{summary['epochs_run']} epochs / {summary['steps']} steps in {summary['wall_s']:.0f} s, "

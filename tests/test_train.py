@@ -14,8 +14,8 @@ import torch
 from afford_logs.data.datasets import generate_dataset, load_split
 from afford_logs.errors import ConfigError
 from afford_logs.evaluate import evaluate_checkpoint
-from afford_logs.labels import AFFORDANCES, HELD_OUT_IDS, NONE_ID, SEEN, SYNONYMS
-from afford_logs.model.distill import IGNORE_INDEX, Distiller, point_loss
+from afford_logs.labels import AFFORDANCES, HELD_OUT_IDS, IGNORE_INDEX, NONE_ID, SEEN, SYNONYMS
+from afford_logs.model.distill import Distiller, anchor_neighbours, point_loss, teacher_targets
 from afford_logs.model.network import (
     AffordanceNet,
     ModelConfig,
@@ -23,8 +23,9 @@ from afford_logs.model.network import (
     read_checkpoint,
     torch_device,
 )
+from afford_logs.model.structure import prepare_split
 from afford_logs.model.text import get_text_encoder
-from afford_logs.train import TrainConfig, check_config, prepare, seen_targets, train
+from afford_logs.train import TrainConfig, check_config, seen_targets, train
 
 
 @pytest.fixture(scope="module")
@@ -46,7 +47,7 @@ def teacher_ckpt(tiny_data: Path, tmp_path_factory: pytest.TempPathFactory) -> P
 
 SAVED_TRAIN_KEYS = (
     "mode epochs batch lr weight_decay step_epochs gamma task backbone head kd text_encoder "
-    "device seed max_steps w_att w_geo"
+    "device seed max_steps w_att w_geo augment cache att_points patience teacher_arch"
 ).split()
 
 
@@ -109,10 +110,11 @@ def test_point_loss_ignores_held_out_points() -> None:
 
 def test_loss_decreases_over_a_few_steps(tiny_data: Path) -> None:
     split = load_split(tiny_data, split="train", task="full")
-    data = prepare(split.points[:4], seen_targets(split.labels[:4]))
-    text = get_text_encoder("minilm").encode(list(SEEN))
-    torch.manual_seed(0)
     net = AffordanceNet(ModelConfig.default(backbone="student", dim=384)).train()
+    data = prepare_split(
+        split.points[:4], seen_targets(split.labels[:4]), net=net.backbone, root=None
+    )
+    text = get_text_encoder("minilm").encode(list(SEEN))
     opt = torch.optim.Adam(net.parameters(), lr=5e-3)
     xyz, target = torch.from_numpy(data.points), torch.from_numpy(data.targets)
     losses = []
@@ -149,14 +151,17 @@ def test_teacher_gets_no_gradient_in_distillation(tiny_data: Path, teacher_ckpt:
     before = {k: v.clone() for k, v in teacher.state_dict().items()}
     assert not any(p.requires_grad for p in teacher.parameters())
     split = load_split(tiny_data, split="train", task="full")
-    data = prepare(split.points[:4], seen_targets(split.labels[:4]))
-    xyz = torch.from_numpy(data.points)
     net = AffordanceNet(ModelConfig.default(backbone="student", dim=384)).train()
+    data = prepare_split(
+        split.points[:4], seen_targets(split.labels[:4]), net=net.backbone, root=None
+    )
+    xyz = torch.from_numpy(data.points)
     distiller = Distiller(teacher.feat_dim, 384)
     text = get_text_encoder("minilm").encode(list(SEEN))
     log_probs, feats = net(xyz, text, fps_sorted=True)
+    idx = anchor_neighbours(xyz)
     f_t = teacher.features(xyz, fps_sorted=True)
-    losses = distiller(xyz, f_t, feats)
+    losses = distiller(feats, teacher_targets(f_t, idx, distiller.cfg), idx)
     assert losses["geo"] > 0 and losses["att"] > 0
     (point_loss(log_probs, torch.from_numpy(data.targets)) + losses["kd"]).backward()
     assert all(p.grad is None for p in teacher.parameters())

@@ -29,7 +29,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
 import torch
+from numpy.typing import NDArray
 from torch import Tensor
 
 
@@ -92,3 +94,21 @@ def augment(xyz: Tensor, cfg: AugmentConfig, *, generator: torch.Generator) -> T
         noise = torch.randn(b, n, 3, generator=generator) * cfg.jitter
         out = out + noise.clamp_(-3 * cfg.jitter, 3 * cfg.jitter).to(xyz.device, xyz.dtype)
     return out
+
+
+def cloud_generators(seed: int, epoch: int, rows: NDArray[np.int64]) -> list[torch.Generator]:
+    """One generator per cloud, seeded by (seed, epoch, cloud): augmentation that does not
+    depend on how the batch was split over processes, nor on where a run was resumed."""
+    return [
+        torch.Generator().manual_seed(int(seed) * 1_000_003 + epoch * 100_003 + int(r))
+        for r in rows
+    ]
+
+
+def augment_clouds(
+    xyz: torch.Tensor, rows: NDArray[np.int64], *, seed: int, epoch: int
+) -> torch.Tensor:
+    """Augment each cloud of ``xyz`` (B, N, 3) with its own (seed, epoch, cloud) draw."""
+    cfg = AugmentConfig()
+    gens = cloud_generators(seed, epoch, rows)
+    return torch.cat([augment(xyz[i : i + 1], cfg, generator=g) for i, g in enumerate(gens)])

@@ -30,15 +30,17 @@ Total: ``L = L_point + w_att L_att + w_geo L_geo`` with OpenKD's 0.9 and 0.7 by 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
+import numpy as np
 import torch
 import torch.nn.functional as F
+from numpy.typing import NDArray
 from torch import Tensor, nn
 
+from afford_logs.labels import IGNORE_INDEX
+from afford_logs.model.parallel import DistContext, all_reduce_sum
 from afford_logs.model.pointnet2 import square_distance
-
-IGNORE_INDEX = -100
-"""Target of points the loss ignores (the held-out labels)."""
 
 
 @dataclass
@@ -112,6 +114,23 @@ def teacher_targets(f_teacher: Tensor, anchor_idx: Tensor, cfg: DistillConfig) -
     return TeacherTargets(features=f_teacher[:, :m], relations=relations(f_teacher, anchor_idx))
 
 
+def teacher_target_arrays(
+    teacher: nn.Module, points: NDArray[np.float32], start: int, stop: int, cfg: DistillConfig
+) -> dict[str, NDArray[Any]]:
+    """Anchor neighbours and :class:`TeacherTargets` of FPS-ordered ``points[start:stop]``, as
+    compact numpy arrays for the cache (indices int16, teacher values float16)."""
+    xyz = torch.from_numpy(np.ascontiguousarray(points[start:stop]))
+    with torch.no_grad():
+        idx = anchor_neighbours(xyz, ratio=cfg.anchor_ratio, k=cfg.k)
+        t = teacher_targets(teacher.features(xyz, fps_sorted=True), idx, cfg)
+    small = np.int16 if points.shape[1] <= np.iinfo(np.int16).max else np.int32
+    return {
+        "anchor_idx": idx.numpy().astype(small),
+        "t_features": t.features.numpy().astype(np.float16),
+        "t_relations": t.relations.numpy().astype(np.float16),
+    }
+
+
 class AttentionTransfer(nn.Module):
     """MHSA projector over teacher features -> student width (trained with the student)."""
 
@@ -165,3 +184,57 @@ class Distiller(nn.Module):
         m = targets.features.shape[1]
         att = F.mse_loss(f_student[:, :m], self.att(targets.features.to(f_student.dtype)))
         return {"geo": geo, "att": att, "kd": cfg.w_att * att + cfg.w_geo * geo}
+
+
+class Objective(torch.nn.Module):
+    """The trained modules (network, distiller) and the loss of one shard of a batch.
+
+    One module, so DistributedDataParallel wraps and averages all trained weights at once.
+    The weighted NLL is normalised by the weight sum of the *global* batch (all-reduced) and
+    the distillation means by the shard's share of it, then multiplied by the number of
+    processes, which DDP divides by: N processes give the gradients of one process on the
+    whole batch.
+    """
+
+    def __init__(self, net: torch.nn.Module, distiller: Distiller | None, weight: torch.Tensor):
+        super().__init__()
+        self.net, self.distiller = net, distiller
+        self.register_buffer("weight", weight)
+
+    def forward(
+        self,
+        xyz: torch.Tensor,
+        target: torch.Tensor,
+        *,
+        text: torch.Tensor | None,
+        structure: dict[str, torch.Tensor] | None,
+        targets: TeacherTargets | None,
+        anchor_idx: torch.Tensor | None,
+        ctx: DistContext,
+    ) -> tuple[torch.Tensor, dict[str, float]]:
+        """Return (the loss to back-propagate, this shard's parts of the batch's losses).
+
+        Every rank holds an equal shard (``DistributedSampler``), 1 / world of the batch.
+        """
+        share = 1.0 / ctx.world
+        if text is None:
+            log_probs, feats = self.net(xyz, fps_sorted=True, structure=structure)
+        else:
+            log_probs, feats = self.net(xyz, text, fps_sorted=True, structure=structure)
+        flat_t = target.reshape(-1)
+        valid = flat_t != IGNORE_INDEX
+        w = self.weight[flat_t.clamp_min(0)] * valid
+        nll = -log_probs.reshape(-1, log_probs.shape[-1]).gather(1, flat_t.clamp_min(0)[:, None])
+        total_w = all_reduce_sum(w.sum().detach(), ctx).clamp_min(1e-12)
+        point = (nll[:, 0] * w).sum() / total_w  # this shard's part of the batch's NLL
+        total = point
+        parts = {"point": float(point.detach())}
+        if self.distiller is not None and targets is not None and anchor_idx is not None:
+            kd = self.distiller(feats, targets, anchor_idx)
+            total = total + kd["kd"] * share
+            parts.update(
+                att=float(kd["att"].detach()) * share, geo=float(kd["geo"].detach()) * share
+            )
+        parts["loss"] = float(total.detach())
+        # ``parts`` summed over the ranks are the batch's values; DDP averages the gradients
+        return total * ctx.world, parts

@@ -205,3 +205,31 @@ __all__ = [
     "save_checkpoint",
     "torch_device",
 ]
+
+
+TRAIN_STATE_FORMAT = "afford-logs-train-state"
+
+
+def save_train_state(path: str | Path, state: dict[str, Any]) -> None:
+    """Write a training run's resumable state (atomically: temporary name, then rename)."""
+    from afford_logs.atomic import atomic_output
+
+    with atomic_output(Path(path), force=True) as tmp:
+        torch.save({"format": TRAIN_STATE_FORMAT, **state}, tmp)
+
+
+def read_train_state(path: str | Path) -> dict[str, Any]:
+    """Read what :func:`save_train_state` wrote; :class:`CheckpointError` otherwise."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(
+            f"--resume: no training state {path} (it is written after every epoch); "
+            "start the run without --resume"
+        )
+    try:  # our own file: optimiser state holds plain Python objects, not only tensors
+        state = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as err:  # torch raises many types on a damaged file
+        raise CheckpointError(f"--resume: {path} is not readable ({type(err).__name__})") from err
+    if not isinstance(state, dict) or state.get("format") != TRAIN_STATE_FORMAT:
+        raise CheckpointError(f"--resume: {path} is not an afford-logs training state")
+    return state

@@ -16,9 +16,12 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from typing import Any
 
+import numpy as np
 import torch
 import torch.distributed as dist
+from numpy.typing import NDArray
 from torch import Tensor, nn
 
 
@@ -49,7 +52,26 @@ def init_from_env(device: str) -> DistContext:
     if not dist.is_initialized():
         backend = "nccl" if device.startswith("cuda") else "gloo"
         dist.init_process_group(backend=backend)
+    global _STATS_GROUP
+    # BatchNorm's statistics travel on a group of their own: its all-reduce in the backward
+    # pass must not interleave with DistributedDataParallel's gradient buckets on the default
+    # group, which issue in an order of their own on each rank
+    _STATS_GROUP = dist.new_group(list(range(world)))
     return DistContext(rank=rank, world=world, local_rank=local_rank)
+
+
+_STATS_GROUP: Any = None
+
+
+def device_for(name: str, ctx: DistContext) -> torch.device:
+    """The torch device of this process: ``name``, one GPU per local rank under torchrun."""
+    from afford_logs.model.network import torch_device
+
+    device = torch_device(name)
+    if device.type == "cuda" and ctx.enabled:
+        torch.cuda.set_device(ctx.local_rank)
+        return torch.device("cuda", ctx.local_rank)
+    return device
 
 
 def shutdown(ctx: DistContext) -> None:
@@ -93,13 +115,18 @@ class SyncBatchNorm(nn.modules.batchnorm._BatchNorm):
             return super().forward(x)
         c = x.shape[1]
         dims = [0, *range(2, x.dim())]
-        count = x.new_tensor([x.numel() // c], dtype=x.dtype)
+        shape = [1, c] + [1] * (x.dim() - 2)
         import torch.distributed.nn.functional as dist_fn
 
-        stats = dist_fn.all_reduce(torch.cat([x.sum(dims), (x * x).sum(dims), count]))
-        n = stats[-1]
-        mean = stats[:c] / n
-        var = (stats[c : 2 * c] / n - mean * mean).clamp_min(0.0)  # biased, as BN normalises
+        group = _STATS_GROUP or dist.group.WORLD
+        count = x.new_tensor([x.numel() // c])
+        first = dist_fn.all_reduce(torch.cat([x.sum(dims), count]), group=group)
+        n = first[-1]
+        mean = first[:c] / n
+        # two passes (mean, then squared deviations): E[x^2] - E[x]^2 loses the variance of
+        # features whose mean is large against their spread
+        centred = x - mean.view(shape)
+        var = dist_fn.all_reduce((centred * centred).sum(dims), group=group) / n  # biased
         if self.track_running_stats and self.running_mean is not None:
             with torch.no_grad():
                 m = self.momentum if self.momentum is not None else 0.1
@@ -107,8 +134,7 @@ class SyncBatchNorm(nn.modules.batchnorm._BatchNorm):
                 self.running_mean.mul_(1 - m).add_(m * mean.detach())
                 self.running_var.mul_(1 - m).add_(m * var.detach() * n / (n - 1).clamp_min(1))
                 self.num_batches_tracked.add_(1)
-        shape = [1, c] + [1] * (x.dim() - 2)
-        y = (x - mean.view(shape)) * torch.rsqrt(var + self.eps).view(shape)
+        y = centred * torch.rsqrt(var + self.eps).view(shape)
         if self.affine:
             y = y * self.weight.view(shape) + self.bias.view(shape)
         return y
@@ -133,3 +159,28 @@ def convert_sync_batchnorm(module: nn.Module) -> nn.Module:
         else:
             convert_sync_batchnorm(child)
     return module
+
+
+def epoch_batches(
+    n: int, batch: int, *, seed: int, epoch: int, ctx: DistContext
+) -> list[NDArray[np.int64]]:
+    """This rank's batches of one epoch: a ``DistributedSampler`` with ``set_epoch``.
+
+    The global order is the same for every number of processes (torch's permutation seeded by
+    seed + epoch); each global batch of ``batch`` clouds is split into ``world`` shards. A last
+    global batch of fewer than 2 clouds is dropped (BatchNorm).
+    """
+    from torch.utils.data import DistributedSampler
+
+    if batch % ctx.world:
+        raise ValueError(f"batch {batch} does not split over {ctx.world} processes")
+    sampler = DistributedSampler(
+        range(n), num_replicas=ctx.world, rank=ctx.rank, shuffle=True, seed=seed
+    )
+    sampler.set_epoch(epoch)
+    local = np.fromiter(iter(sampler), dtype=np.int64)
+    size = batch // ctx.world
+    out = [local[s : s + size] for s in range(0, len(local), size)]
+    if len(out) > 1 and len(out[-1]) * ctx.world < 2:
+        out = out[:-1]
+    return out

@@ -25,6 +25,7 @@ import os
 import shutil
 import uuid
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -196,3 +197,103 @@ def sampling_settings(net: nn.Module) -> dict[str, Any]:
         elif any(s in field for s in ("npoint", "radius", "radii", "nsample")):
             keep[field] = value
     return {"backbone": type(net).__name__, **keep}
+
+
+# ---------------------------------------------------------------------------------------------
+# Training splits
+
+
+def fps_order_arrays(points: NDArray[np.float32], start: int, stop: int) -> dict[str, NDArray[Any]]:
+    """FPS orders (B, N) of ``points[start:stop]``, compact (see ``model.sampling``)."""
+    from afford_logs.model.sampling import FPS_PREFIX, fps_order_batch
+
+    order = fps_order_batch(points[start:stop], FPS_PREFIX)
+    return {"order": order.astype(index_dtype(points.shape[1]))}
+
+
+@dataclass(frozen=True, eq=False)
+class TrainingSplit:
+    """Clouds ready for training: FPS-ordered points, targets, and per-cloud cached arrays.
+
+    ``points`` (M, N, 3) float32 in FPS order, ``targets`` (M, N) int64 in the same order;
+    ``structure`` the backbone's neighbourhoods (memory-mapped, empty when not cached: the
+    network then computes them each step); ``extra`` other per-cloud arrays (the frozen
+    teacher's distillation targets). ``digest`` identifies the clouds (cache keys).
+    """
+
+    points: NDArray[np.float32]
+    targets: NDArray[np.int64]
+    structure: dict[str, NDArray[Any]]
+    extra: dict[str, NDArray[Any]]
+    digest: str
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+
+def prepare_split(
+    points: NDArray[np.float32],
+    targets: NDArray[np.int64],
+    *,
+    net: nn.Module,
+    root: str | Path | None,
+    progress: bool = False,
+) -> TrainingSplit:
+    """FPS-order every cloud and compute its structure for ``net``, cached under ``root``.
+
+    ``root`` None keeps everything in memory and leaves the structure to the network (the
+    uncached path). Each cloud's arrays are computed once, whatever the number of epochs.
+    """
+    from afford_logs.model.sampling import FPS_PREFIX
+
+    digest = array_digest(points)
+    count = len(points)
+    if root is None:
+        order = fps_order_arrays(points, 0, count)["order"]
+    else:
+        order = cached_arrays(
+            root=root,
+            name="fps",
+            key={"data": digest, "fps_prefix": FPS_PREFIX},
+            count=count,
+            compute=lambda a, b: fps_order_arrays(points, a, b),
+            chunk=256,
+            progress=progress,
+        )["order"]
+    order = np.asarray(order, np.int64)
+    ordered = np.ascontiguousarray(np.take_along_axis(points, order[..., None], axis=1))
+    tgt = np.take_along_axis(targets, order, axis=1)
+    structure: dict[str, NDArray[Any]] = {}
+    if root is not None:
+        structure = cached_arrays(
+            root=root,
+            name="structure",
+            key={"data": digest, **sampling_settings(net)},
+            count=count,
+            compute=lambda a, b: structure_arrays(net, ordered, a, b),
+            progress=progress,
+        )
+    return TrainingSplit(points=ordered, targets=tgt, structure=structure, extra={}, digest=digest)
+
+
+def concat_splits(splits: list[TrainingSplit]) -> TrainingSplit:
+    """One split from several (datasets trained together); arrays are loaded into memory."""
+    if len(splits) == 1:
+        return splits[0]
+    keys = [set(s.structure) for s in splits] + [set(s.extra) for s in splits]
+    if any(k != keys[0] for k in keys[: len(splits)]) or any(
+        k != keys[len(splits)] for k in keys[len(splits) :]
+    ):
+        raise ValueError("splits to join must carry the same cached arrays")
+    n_points = {s.points.shape[1] for s in splits}
+    if len(n_points) != 1:
+        raise ValueError(f"splits to join have different point counts {sorted(n_points)}")
+    return TrainingSplit(
+        points=np.concatenate([s.points for s in splits]),
+        targets=np.concatenate([s.targets for s in splits]),
+        structure={
+            k: np.concatenate([s.structure[k] for s in splits]) for k in splits[0].structure
+        },
+        extra={k: np.concatenate([s.extra[k] for s in splits]) for k in splits[0].extra},
+        digest=hashlib.sha256("".join(s.digest for s in splits).encode()).hexdigest(),
+    )

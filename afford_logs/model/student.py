@@ -47,7 +47,9 @@ class _RowMLP(nn.Module):
             if self.training:
                 h = torch.relu(bn(lin(h)))
             else:  # BN folded into the linear layer: one matmul + bias per layer
-                assert isinstance(bn, nn.modules.batchnorm._BatchNorm) and isinstance(lin, nn.Linear)
+                assert isinstance(bn, nn.modules.batchnorm._BatchNorm) and isinstance(
+                    lin, nn.Linear
+                )
                 scale, shift = _bn_affine(bn)
                 h = torch.addmm(shift, h, (lin.weight * scale[:, None]).T).relu_()
         return h.reshape(*shape, h.shape[-1])
