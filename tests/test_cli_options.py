@@ -32,6 +32,7 @@ def _shape(param: click.Parameter) -> tuple[object, ...]:
     return (tuple(param.opts), kind, param.default, getattr(param, "is_flag", False))
 
 
+# (--data is not among them: eval reads one dataset folder, train several DIR[:TASK] sources)
 SHARED = [
     "stride",
     "max_frames",
@@ -39,7 +40,6 @@ SHARED = [
     "quiet",
     "seed",
     "clip_checkpoint",
-    "data",
     "as_json",
     "depth_topic",
     "model",

@@ -125,7 +125,16 @@ def test_two_processes_train_the_weights_of_one(data: Path, tmp_path: Path) -> N
     done = subprocess.run(dist_run, env=env, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr[-2000:]
     assert done.stdout.count("wrote ") == 1  # rank 0 speaks for the run
-    trainer = Trainer(TrainConfig(batch=4), data=data, out=tmp_path / "init.pt", progress=False)
+    trainer = Trainer(
+        TrainConfig(batch=4),
+        data=data,
+        out=tmp_path / "init.pt",
+        teacher=None,
+        clip_checkpoint=None,
+        log=None,
+        progress=False,
+        resume=False,
+    )
     trainer.load_data()
     trainer.build_model()  # the same seeds and order of construction as the runs
     init = trainer.objective.state_dict()
