@@ -21,20 +21,13 @@ PRIVATE_API = "open_clip.model._build_text_tower(embed_dim, text_cfg, quick_gelu
 """What this module relies on."""
 
 
-def build_text_tower(
-    *,
-    embed_dim: int,
-    context_length: int,
-    vocab_size: int,
-    width: int,
-    heads: int,
-    layers: int,
-    quick_gelu: bool,
-) -> nn.Module:
+def build_text_tower(*, embed_dim: int, quick_gelu: bool, **sizes: int) -> nn.Module:
     """Return an untrained CLIP text tower (token ids (L, context_length) -> (L, embed_dim)).
 
-    ``quick_gelu`` for OpenAI's original weights; the sizes are those of the checkpoint the
-    tower will load. :class:`CheckpointError` when the installed open_clip lacks the API.
+    ``sizes`` are ``open_clip.model.CLIPTextCfg`` fields (``context_length``, ``vocab_size``,
+    ``width``, ``heads``, ``layers``), those of the checkpoint the tower will load;
+    ``quick_gelu`` for OpenAI's original weights. :class:`CheckpointError` when the installed
+    open_clip lacks the API.
     """
     import open_clip
     from open_clip import model
@@ -51,12 +44,5 @@ def build_text_tower(
             f"open_clip {open_clip.__version__} has no {PRIVATE_API}, which the clip text "
             "encoder builds on: install open-clip-torch 2.24 to 4.3"
         )
-    cfg = config(
-        context_length=context_length,
-        vocab_size=vocab_size,
-        width=width,
-        heads=heads,
-        layers=layers,
-    )
-    tower: nn.Module = build(embed_dim, cfg, quick_gelu=quick_gelu)
+    tower: nn.Module = build(embed_dim, config(**sizes), quick_gelu=quick_gelu)
     return tower

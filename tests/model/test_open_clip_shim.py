@@ -33,15 +33,8 @@ def test_shim_tower_is_clip_encode_text(quick_gelu: bool) -> None:
         text_cfg=CLIPTextCfg(width=64, heads=1, layers=2),
         quick_gelu=quick_gelu,
     ).eval()
-    tower = build_text_tower(
-        embed_dim=48,
-        context_length=77,
-        vocab_size=49408,
-        width=64,
-        heads=1,
-        layers=2,
-        quick_gelu=quick_gelu,
-    ).eval()
+    sizes = {"context_length": 77, "vocab_size": 49408, "width": 64, "heads": 1, "layers": 2}
+    tower = build_text_tower(embed_dim=48, quick_gelu=quick_gelu, **sizes).eval()
     clip_text = {k: v for k, v in clip.state_dict().items() if k in tower.state_dict()}
     assert set(tower.state_dict()) - set(clip_text) <= {"attn_mask"}
     tower.load_state_dict(clip_text, strict=False)
@@ -55,12 +48,4 @@ def test_shim_says_which_open_clip_it_needs(monkeypatch: pytest.MonkeyPatch) -> 
 
     monkeypatch.delattr(model, "_build_text_tower")  # as a release without it would
     with pytest.raises(CheckpointError, match="install open-clip-torch 2.24 to 4.3"):
-        build_text_tower(
-            embed_dim=8,
-            context_length=77,
-            vocab_size=10,
-            width=8,
-            heads=1,
-            layers=1,
-            quick_gelu=False,
-        )
+        build_text_tower(embed_dim=8, quick_gelu=False, width=8, heads=1, layers=1)
