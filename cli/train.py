@@ -54,9 +54,10 @@ from afford_logs.data.datasets import AFFORDANCE_TASKS
 )
 @choice_option(
     "--head",
-    ["cosine", "tpc"],
+    ["cosine", "tpc", "tpc_literal"],
     default="cosine",
-    help="OpenAD cosine head or OpenKD text-point correlation.",
+    help="OpenAD cosine head or OpenKD text-point correlation (tpc_literal: the paper's "
+    "sigmoid over every channel of w_ij P_j, slower).",
 )
 @click.option("--tpc/--no-tpc", "tpc", default=None, help="Shorthand for --head tpc / cosine.")
 @click.option(

@@ -7,9 +7,10 @@
   j speaks for label i; the text-aware label feature is the weighted mean of the point
   features ``T^_i = sum_j w_ij P_j / sum_j w_ij``; the score is ``A_ji = cos(P_j, T^_i)``,
   softmax over the labels with the same learnable temperature. The paper writes
-  ``sum_j sigma(w_ij P_j)``; applying the sigmoid per point and channel would need a
-  (B, L, N, D) tensor (hundreds of MB per training batch), so the sigmoid is applied once, in
-  ``w_ij``, which is the reading that keeps ``T^_i`` a weighted mean of point features.
+  ``sum_j sigma(w_ij P_j)``; applying the sigmoid per point and channel needs a (B, L, N, D)
+  tensor (hundreds of MB per training batch), so the default applies the sigmoid once, in
+  ``w_ij``, the reading that keeps ``T^_i`` a weighted mean of point features;
+  ``tpc_literal`` is the paper's form, built one label at a time.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-HEADS: tuple[str, ...] = ("cosine", "tpc")
+HEADS: tuple[str, ...] = ("cosine", "tpc", "tpc_literal")
 LOGIT_SCALE_INIT = math.log(1.0 / 0.07)
 
 
@@ -63,10 +64,37 @@ class TPCHead(nn.Module):
         return torch.log_softmax(self.logit_scale * cos, dim=-1)
 
 
+class TPCLiteralHead(nn.Module):
+    """OpenKD's text-point correlation as the paper writes it: ``T^_i = sum_j sigma(w_ij P_j)
+    / sum_j w_ij``, the sigmoid applied to every channel of ``w_ij P_j``.
+
+    The (B, L, N, D) tensor of that form is built one label at a time (a (B, N, D) slice each),
+    so memory stays at the size of the point features times the label count kept for the
+    backward pass; it is several times slower than :class:`TPCHead` on a CPU. An option for the
+    ablation, to compare against the weighted-mean reading.
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.logit_scale = nn.Parameter(torch.tensor(LOGIT_SCALE_INIT))
+
+    def forward(self, feats: Tensor, text: Tensor) -> Tensor:
+        """``feats`` (B, N, D), ``text`` (L, D) -> log-probabilities (B, N, L)."""
+        t = F.normalize(text, dim=-1)
+        w = torch.sigmoid(torch.einsum("bnd,ld->bln", feats, t))  # (B, L, N)
+        t_hat = torch.stack(
+            [torch.sigmoid(w[:, i, :, None] * feats).sum(1) for i in range(t.shape[0])], dim=1
+        ) / w.sum(-1, keepdim=True).clamp_min(1e-6)  # (B, L, D)
+        cos = F.normalize(feats, dim=-1) @ F.normalize(t_hat, dim=-1).transpose(1, 2)  # (B, N, L)
+        return torch.log_softmax(self.logit_scale * cos, dim=-1)
+
+
 def build_head(name: str) -> nn.Module:
     """Return head ``name`` ("cosine" or "tpc")."""
     if name == "cosine":
         return CosineHead()
     if name == "tpc":
         return TPCHead()
+    if name == "tpc_literal":
+        return TPCLiteralHead()
     raise ValueError(f"unknown head {name!r}: use one of {', '.join(HEADS)}")

@@ -19,7 +19,7 @@ from afford_logs.model.backbones import (
     count_parameters,
     openkd_student_config,
 )
-from afford_logs.model.heads import CosineHead, TPCHead
+from afford_logs.model.heads import CosineHead, TPCHead, TPCLiteralHead
 from afford_logs.model.network import AffordanceNet, ModelConfig
 from afford_logs.model.pointnet2 import ball_query, farthest_point_sample, square_distance
 from afford_logs.model.sampling import fps_order_batch
@@ -132,3 +132,20 @@ def test_fps_order_is_a_permutation_with_few_distinct_points() -> None:
     n_distinct = len(np.unique(pts, axis=0))
     assert len(np.unique(pts[order[:n_distinct]], axis=0)) == n_distinct
     assert fps_order_batch(np.stack([pts, pts])).shape == (2, 2048)
+
+
+def test_tpc_literal_head_is_the_papers_formula() -> None:
+    """T^_i = sum_j sigma(w_ij P_j) / sum_j w_ij, against the (B, L, N, D) tensor built whole."""
+    torch.manual_seed(0)
+    feats, text = torch.randn(2, 50, 8), torch.randn(3, 8)
+    head = TPCLiteralHead()
+    t = torch.nn.functional.normalize(text, dim=-1)
+    w = torch.sigmoid(torch.einsum("bnd,ld->bln", feats, t))  # (B, L, N)
+    t_hat = torch.sigmoid(w[..., None] * feats[:, None]).sum(2) / w.sum(-1, keepdim=True)
+    cos = torch.nn.functional.normalize(feats, dim=-1) @ torch.nn.functional.normalize(
+        t_hat, dim=-1
+    ).transpose(1, 2)
+    expected = torch.log_softmax(head.logit_scale * cos, dim=-1)
+    torch.testing.assert_close(head(feats, text), expected)
+    # and it is not the weighted-mean reading of the default head
+    assert not torch.allclose(head(feats, text), TPCHead()(feats, text), atol=1e-3)
