@@ -133,6 +133,9 @@ def check_config(cfg: TrainConfig, *, teacher: str | Path | None = None) -> Trai
         raise ConfigError(f"--att-points {cfg.att_points}: must be at least 1")
     if not (math.isfinite(cfg.lr) and cfg.lr > 0):
         raise ConfigError(f"--lr {cfg.lr}: must be a positive number")
+    for name in ("w_att", "w_geo"):
+        if not (math.isfinite(getattr(cfg, name)) and getattr(cfg, name) >= 0):
+            raise ConfigError(f"--{name.replace('_', '-')} {getattr(cfg, name)}: must be >= 0")
     if cfg.teacher_arch not in TEACHER_ARCHS:
         raise ConfigError(f"--teacher-arch {cfg.teacher_arch!r}: use one of {TEACHER_ARCHS}")
     kd = cfg.kd

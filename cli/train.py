@@ -104,6 +104,20 @@ from afford_logs.data.datasets import AFFORDANCE_TASKS
     help="Stop when the val mIoU has not improved for this many epochs.",
 )
 @count_option("--att-points", default=128, help="KD: FPS anchors of the attention transfer.")
+@click.option(
+    "--w-att",
+    default=0.9,
+    show_default=True,
+    type=click.FloatRange(min=0.0),
+    help="KD: weight of the attention-transfer loss (OpenKD's 0.9).",
+)
+@click.option(
+    "--w-geo",
+    default=0.7,
+    show_default=True,
+    type=click.FloatRange(min=0.0),
+    help="KD: weight of the geometry-transfer loss (OpenKD's 0.7).",
+)
 @choice_option(
     "--teacher-arch",
     ["wide", "pn2_ssg"],
