@@ -48,7 +48,7 @@ def test_metric_keys_have_one_spelling() -> None:
 
 
 def test_results_table_reads_the_kept_logs() -> None:
-    """docs/results/make_table.py prints, from the logs kept there, the table docs/results.md
+    """docs/results/early/make_table.py prints, from the logs kept there, the table docs/results.md
     shows (the logs' keys are data written before the metric keys were unified)."""
     import contextlib
     import io
@@ -57,7 +57,9 @@ def test_results_table_reads_the_kept_logs() -> None:
     root = Path(__file__).resolve().parents[1]
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
-        runpy.run_path(str(root / "docs" / "results" / "make_table.py"), run_name="__main__")
+        runpy.run_path(
+            str(root / "docs" / "results" / "early" / "make_table.py"), run_name="__main__"
+        )
     lines = [line for line in buf.getvalue().splitlines() if line.strip()]
     assert len(lines) >= 10
     doc = (root / "docs" / "results.md").read_text(encoding="utf-8")
