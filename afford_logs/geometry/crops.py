@@ -77,12 +77,12 @@ class FrameCropper:
         stages.
         """
         from afford_logs.geometry.deproject import deproject
-        from afford_logs.geometry.localize import localize_objects
+        from afford_logs.geometry.localize import localize
 
         t0 = time.perf_counter()
         points, pixel_index = deproject(frame.depth_m, frame.intrinsics)
         t1 = time.perf_counter()
-        groups = localize_objects(points, config=self.config) if len(points) else []
+        groups = localize(points, config=self.config).objects if len(points) else ()
         centroids = np.array([points[g].mean(axis=0) for g in groups], np.float32).reshape(-1, 3)
         ids = self.tracker.assign(centroids)
         t2 = time.perf_counter()

@@ -8,6 +8,15 @@ of the point, so the full-resolution object points come out without any per-poin
 
 Points are in the camera optical frame (x right, y down, z forward), metres; the camera sits at
 the origin, which is how "the far side of the plane" is decided.
+
+:func:`localize` returns a :class:`Localization`: the objects and the plane they stand on
+(the support), which :mod:`afford_logs.geometry.frame` turns into the object frame's "up".
+The support is chosen among the structure planes found (table, floor, walls), not simply the
+largest: its normal must be within ``support_cone_deg`` of the camera's up (-y), the objects
+must stand above it, and of several such planes the one closest under the objects wins (a
+table top over the floor). A wall (normal near horizontal, 90 degrees or more from -y for a
+camera that looks level or down) never is the support, even when it is the biggest plane, as
+in a room corner.
 """
 
 from __future__ import annotations
@@ -36,6 +45,10 @@ class LocalizeConfig:
     plane has too few points to measure) or beyond it goes.
     ``cluster_min_voxels`` well above the count of a line of voxels keeps the streaks of
     "flying pixels" between a foreground edge and the wall behind it from bridging clusters.
+    A structure plane is a candidate support when its normal is within ``support_cone_deg``
+    of the camera's -y (generous: a camera looking down 70 degrees sees the table's normal 70
+    degrees from its -y; a wall seen by a level camera is at 90) and at least
+    ``support_above_fraction`` of an object's points lie above it.
     """
 
     voxel_m: float = 0.01
@@ -58,7 +71,34 @@ class LocalizeConfig:
     merge_gap_m: float = 0.06
     merge_max_points: int = 800
     merge_ratio: float = 0.2
+    support_cone_deg: float = 75.0
+    support_above_fraction: float = 0.9
     seed: int = 0
+
+
+@dataclass(frozen=True, eq=False)
+class Localization:
+    """What :func:`localize` found in one cloud: the objects and the plane they stand on.
+
+    ``objects``: the row indices (K_i,) int64 into the input points of each object, largest
+    first. ``support_normal`` (3,) float64: unit normal of the support plane in the camera
+    optical frame, pointing away from the table towards the side the camera (and the objects)
+    are on, i.e. "up"; ``support_offset`` its offset d (metres), the plane being
+    ``support_normal @ p + d = 0`` with d > 0 (the camera is above it). Both None when no
+    plane qualifies as a support (see the module docstring): the caller then takes "up" from
+    elsewhere (an accelerometer, the camera's -y).
+
+    Another localizer (the depth-image one) returns the same type; this is the whole contract.
+    """
+
+    objects: tuple[NDArray[np.int64], ...]
+    support_normal: NDArray[np.float64] | None = None
+    support_offset: float | None = None
+
+    @property
+    def has_support(self) -> bool:
+        """A support plane was found."""
+        return self.support_normal is not None
 
 
 def voxelize(
@@ -190,6 +230,13 @@ def localize_objects(
     points_cam: NDArray[np.float32], *, config: LocalizeConfig | None = None
 ) -> list[NDArray[np.int64]]:
     """Return the row indices into ``points_cam`` (N, 3) of each object found, largest first."""
+    return list(localize(points_cam, config=config).objects)
+
+
+def localize(
+    points_cam: NDArray[np.float32], *, config: LocalizeConfig | None = None
+) -> Localization:
+    """Find the objects of ``points_cam`` (N, 3) and the plane they stand on (see the module)."""
     import open3d as o3d
 
     cfg = config or LocalizeConfig()
@@ -201,7 +248,7 @@ def localize_objects(
         keep &= ((pts >= lo) & (pts <= hi)).all(axis=1)
     rows = np.flatnonzero(keep)
     if rows.size < cfg.min_points:
-        return []
+        return Localization(objects=())
     sub = pts[rows]
     voxels, inverse = voxelize(sub, cfg.voxel_m)
 
@@ -229,7 +276,7 @@ def localize_objects(
             voxel_keep &= np.abs(dist_vox) > band_vox
     kept_voxels = np.flatnonzero(voxel_keep)
     if kept_voxels.size < cfg.cluster_min_voxels:
-        return []
+        return _with_support((), removed, pts, cfg)
 
     pcd = o3d.geometry.PointCloud(
         o3d.utility.Vector3dVector(voxels[kept_voxels].astype(np.float64))
@@ -244,7 +291,7 @@ def localize_objects(
 
     labelled = np.flatnonzero(point_label >= 0)
     if labelled.size == 0:
-        return []
+        return _with_support((), removed, pts, cfg)
     order = labelled[np.argsort(point_label[labelled], kind="stable")]
     sorted_labels = point_label[order]
     starts = np.flatnonzero(np.r_[True, sorted_labels[1:] != sorted_labels[:-1]])
@@ -255,7 +302,42 @@ def localize_objects(
     good = (counts >= cfg.min_points) & (extent >= cfg.min_extent_m) & (extent <= cfg.max_extent_m)
     groups = np.split(rows[order], starts[1:])
     chosen = [i for i in np.argsort(-counts, kind="stable") if good[i]][: cfg.max_objects]
-    return [np.sort(groups[i]).astype(np.int64) for i in chosen]
+    objects = tuple(np.sort(groups[i]).astype(np.int64) for i in chosen)
+    return _with_support(objects, removed, pts, cfg)
+
+
+def _with_support(
+    objects: tuple[NDArray[np.int64], ...],
+    planes: list[NDArray[np.float64]],
+    points: NDArray[np.float32],
+    config: LocalizeConfig,
+) -> Localization:
+    """Pick the support of ``objects`` (rows of ``points``) among the structure ``planes``.
+
+    Candidates: normal within the cone of the camera's -y (see the module docstring).
+    With objects, a candidate must have ``support_above_fraction`` of some object's points
+    above it; the one with the most such objects wins, then the one closest under them (the
+    median height of their points). Without objects, the largest candidate is the support.
+    """
+    cos_cone = np.cos(np.radians(config.support_cone_deg))
+    candidates = [p for p in planes if -p[1] >= cos_cone]  # -p[1]: cosine to the camera's -y
+    if not candidates:
+        return Localization(objects=objects)
+    best = candidates[0]  # fitted first: the largest
+    if objects:
+        clouds = [points[o] for o in objects]
+        ranking = []
+        for k, plane in enumerate(candidates):
+            heights = [_signed_distance(c, plane) for c in clouds]
+            above = [h for h in heights if (h > 0).mean() >= config.support_above_fraction]
+            if above:
+                gap = float(np.mean([np.median(h) for h in above]))
+                ranking.append((-len(above), gap, k))
+        if not ranking:
+            return Localization(objects=objects)
+        best = candidates[min(ranking)[2]]
+    normal = best[:3] / np.linalg.norm(best[:3])
+    return Localization(objects=objects, support_normal=normal, support_offset=float(best[3]))
 
 
 def _merge_fragments(

@@ -8,6 +8,7 @@ import pytest
 from afford_logs.geometry.localize import (
     CentroidTracker,
     LocalizeConfig,
+    localize,
     localize_objects,
     voxelize,
 )
@@ -161,3 +162,72 @@ def test_small_fragment_next_to_a_big_object_joins_it() -> None:
     assert labels[0][1] > 0.9 * (truth == 1).sum()
     no_merge = localize_objects(pts, config=LocalizeConfig(merge_gap_m=0.0))
     assert len(no_merge) == 3
+
+
+def _rotation_about_z(deg: float) -> np.ndarray:
+    """Rotation about the optical axis (a camera roll) by ``deg`` degrees."""
+    a = np.radians(deg)
+    return np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]])
+
+
+def test_localization_returns_the_table_as_support_with_its_upward_normal() -> None:
+    rng = np.random.default_rng(7)
+    pts, truth = _table_scene(rng, [(-0.3, 0.8), (0.3, 1.2)])
+    loc = localize(pts, config=LocalizeConfig())
+    assert [int(np.bincount(truth[o]).argmax()) for o in loc.objects] in ([1, 2], [2, 1])
+    assert loc.has_support
+    # the table is y = 0.3 below the camera: normal -y (up, towards the camera), offset 0.3
+    np.testing.assert_allclose(loc.support_normal, [0.0, -1.0, 0.0], atol=0.01)
+    assert loc.support_offset == pytest.approx(0.3, abs=0.005)
+    old = localize_objects(pts)  # the list entry point: the same groups
+    assert len(old) == len(loc.objects)
+    assert all((a == b).all() for a, b in zip(old, loc.objects, strict=True))
+
+
+def test_a_wall_is_never_the_support_even_when_it_is_the_biggest_plane() -> None:
+    """A room corner: a big wall facing the camera and a smaller floor under a box."""
+    rng = np.random.default_rng(8)
+    n = 80_000
+    wall = np.c_[rng.uniform(-1.5, 1.5, n), rng.uniform(-1.0, 0.6, n), np.full(n, 2.0)]
+    m = 25_000
+    floor = np.c_[rng.uniform(-1.0, 1.0, m), np.full(m, 0.6), rng.uniform(0.8, 1.95, m)]
+    box = rng.uniform(-0.5, 0.5, (4000, 3)) * [0.2, 0.2, 0.2] + [0.0, 0.6 - 0.1 - 0.003, 1.4]
+    pts = np.vstack([wall, floor, box]).astype(np.float32)
+    pts += rng.normal(0, 0.001, pts.shape).astype(np.float32)
+    loc = localize(pts, config=LocalizeConfig())
+    assert len(loc.objects) == 1
+    np.testing.assert_allclose(loc.support_normal, [0.0, -1.0, 0.0], atol=0.01)
+    # without the floor, only the wall is left: no support at all (not the wall)
+    alone = np.vstack([wall, box]).astype(np.float32)
+    loc_wall = localize(alone, config=LocalizeConfig())
+    assert len(loc_wall.objects) == 1 and not loc_wall.has_support
+    assert loc_wall.support_offset is None
+
+
+def test_support_is_the_plane_under_the_objects_table_before_floor_and_rolled() -> None:
+    """A rolled camera sees table and floor tilted: the table (nearest under the boxes) wins."""
+    rng = np.random.default_rng(9)
+    pts, truth = _table_scene(rng, [(0.0, 1.0)])
+    roll = _rotation_about_z(25.0)
+    loc = localize((pts @ roll.T).astype(np.float32), config=LocalizeConfig())
+    assert len(loc.objects) == 1
+    np.testing.assert_allclose(loc.support_normal, roll @ [0.0, -1.0, 0.0], atol=0.01)
+    assert loc.support_offset == pytest.approx(0.3, abs=0.005)  # the table, not the floor
+    # a support is looked for in a cone around -y: the same scene upside down has none
+    flipped = localize((pts @ _rotation_about_z(180.0).T).astype(np.float32))
+    assert not flipped.has_support
+
+
+def test_support_of_the_real_recording_is_not_a_wall(real_bag: object) -> None:
+    """The real D435 room corner: the walls are the biggest planes and are never the support."""
+    from afford_logs.geometry.deproject import deproject
+    from afford_logs.io.bags import open_recording
+
+    with open_recording(real_bag) as rec:  # type: ignore[arg-type]
+        frame = next(iter(rec.depth_frames()))
+    pts, _ = deproject(frame.depth_m, frame.intrinsics)
+    loc = localize(pts)
+    assert loc.objects
+    if loc.has_support:
+        cone = np.degrees(np.arccos(-loc.support_normal[1]))
+        assert cone < 60.0  # a floor or seat seen from a level camera, never a wall (~90)
