@@ -21,3 +21,26 @@ def real_bag() -> Path:
     if not REAL_BAG.is_file():
         pytest.skip(f"real recording not present ({REAL_BAG.name} under ../shared/data/realsense)")
     return REAL_BAG
+
+
+@pytest.fixture(scope="session")
+def tiny_data(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """30 shapes of 512 points, affordance and part tasks (21 train / 3 val / 6 test)."""
+    from afford_logs.data.datasets import generate_dataset
+
+    out = tmp_path_factory.mktemp("tiny")
+    for task in ("affordance", "parts"):
+        generate_dataset(out, shapes=30, seed=0, task=task, points=512, views=1, progress=False)
+    return out
+
+
+@pytest.fixture(scope="session")
+def teacher_ckpt(tiny_data: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A teacher checkpoint trained for one step on :func:`tiny_data` (for KD plumbing)."""
+    from afford_logs.train import TrainConfig, train
+
+    out = tmp_path_factory.mktemp("teacher") / "teacher.pt"
+    train(
+        TrainConfig(mode="teacher", epochs=1, max_steps=1), data=tiny_data, out=out, progress=False
+    )
+    return out

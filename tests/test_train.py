@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 
-from afford_logs.data.datasets import generate_dataset, load_split
+from afford_logs.data.datasets import load_split
 from afford_logs.errors import ConfigError
 from afford_logs.evaluate import evaluate_checkpoint
 from afford_logs.labels import AFFORDANCES, HELD_OUT_IDS, IGNORE_INDEX, NONE_ID, SEEN, SYNONYMS
@@ -26,24 +26,6 @@ from afford_logs.model.network import (
 from afford_logs.model.structure import prepare_split
 from afford_logs.model.text import get_text_encoder
 from afford_logs.train import TrainConfig, check_config, seen_targets, train
-
-
-@pytest.fixture(scope="module")
-def tiny_data(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("tiny")
-    for task in ("affordance", "parts"):
-        generate_dataset(out, shapes=30, seed=0, task=task, points=512, views=1, progress=False)
-    return out
-
-
-@pytest.fixture(scope="module")
-def teacher_ckpt(tiny_data: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("teacher") / "teacher.pt"
-    train(
-        TrainConfig(mode="teacher", epochs=1, max_steps=1), data=tiny_data, out=out, progress=False
-    )
-    return out
-
 
 SAVED_TRAIN_KEYS = (
     "mode epochs batch lr weight_decay step_epochs gamma task backbone head kd text_encoder "

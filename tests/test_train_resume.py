@@ -11,25 +11,15 @@ from pathlib import Path
 import pytest
 import torch
 
-from afford_logs.data.datasets import generate_dataset, load_split
+from afford_logs.data.datasets import load_split
 from afford_logs.errors import CheckpointError, ConfigError
 from afford_logs.model.network import read_checkpoint
 from afford_logs.train import TrainConfig, Trainer, train
 
 
 @pytest.fixture(scope="module")
-def data(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("resume-data")
-    for task in ("affordance", "parts"):
-        generate_dataset(out, shapes=30, seed=3, task=task, points=512, views=1, progress=False)
-    return out
-
-
-@pytest.fixture(scope="module")
-def teacher_ckpt(data: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("resume-teacher") / "teacher.pt"
-    train(TrainConfig(mode="teacher", epochs=1, max_steps=1), data=data, out=out, progress=False)
-    return out
+def data(tiny_data: Path) -> Path:
+    return tiny_data
 
 
 def _weights(path: Path) -> dict[str, torch.Tensor]:

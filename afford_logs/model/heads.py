@@ -59,12 +59,17 @@ class TPCHead(nn.Module):
         """``feats`` (B, N, D), ``text`` (L, D) -> log-probabilities (B, N, L)."""
         t = F.normalize(text, dim=-1)
         w = torch.sigmoid(torch.einsum("bnd,ld->bln", feats, t))  # (B, L, N)
-        t_hat = torch.bmm(w, feats) / w.sum(-1, keepdim=True).clamp_min(1e-6)  # (B, L, D)
+        t_hat = self.pooled(w, feats) / w.sum(-1, keepdim=True).clamp_min(1e-6)  # (B, L, D)
         cos = F.normalize(feats, dim=-1) @ F.normalize(t_hat, dim=-1).transpose(1, 2)  # (B, N, L)
         return torch.log_softmax(self.logit_scale * cos, dim=-1)
 
+    @staticmethod
+    def pooled(w: Tensor, feats: Tensor) -> Tensor:
+        """``sum_j w_ij P_j`` (B, L, D) for ``w`` (B, L, N) and ``feats`` (B, N, D)."""
+        return torch.bmm(w, feats)
 
-class TPCLiteralHead(nn.Module):
+
+class TPCLiteralHead(TPCHead):
     """OpenKD's text-point correlation as the paper writes it: ``T^_i = sum_j sigma(w_ij P_j)
     / sum_j w_ij``, the sigmoid applied to every channel of ``w_ij P_j``.
 
@@ -74,23 +79,16 @@ class TPCLiteralHead(nn.Module):
     ablation, to compare against the weighted-mean reading.
     """
 
-    def __init__(self) -> None:
-        super().__init__()
-        self.logit_scale = nn.Parameter(torch.tensor(LOGIT_SCALE_INIT))
-
-    def forward(self, feats: Tensor, text: Tensor) -> Tensor:
-        """``feats`` (B, N, D), ``text`` (L, D) -> log-probabilities (B, N, L)."""
-        t = F.normalize(text, dim=-1)
-        w = torch.sigmoid(torch.einsum("bnd,ld->bln", feats, t))  # (B, L, N)
-        t_hat = torch.stack(
-            [torch.sigmoid(w[:, i, :, None] * feats).sum(1) for i in range(t.shape[0])], dim=1
-        ) / w.sum(-1, keepdim=True).clamp_min(1e-6)  # (B, L, D)
-        cos = F.normalize(feats, dim=-1) @ F.normalize(t_hat, dim=-1).transpose(1, 2)  # (B, N, L)
-        return torch.log_softmax(self.logit_scale * cos, dim=-1)
+    @staticmethod
+    def pooled(w: Tensor, feats: Tensor) -> Tensor:
+        """``sum_j sigma(w_ij P_j)`` (B, L, D), one label's (B, N, D) slice at a time."""
+        return torch.stack(
+            [torch.sigmoid(w[:, i, :, None] * feats).sum(1) for i in range(w.shape[1])], dim=1
+        )
 
 
 def build_head(name: str) -> nn.Module:
-    """Return head ``name`` ("cosine" or "tpc")."""
+    """Return head ``name`` (one of :data:`HEADS`)."""
     if name == "cosine":
         return CosineHead()
     if name == "tpc":

@@ -125,7 +125,7 @@ def gather_max(feats: Tensor, idx: Tensor) -> Tensor:
     return out.reshape(b, idx.shape[1], c)
 
 
-class MaxAggregation(nn.Module):
+class MaxAggregation(EdgeAggregation):
     """``MLP(relu(BN(max_k (W_n f_j + W_p (p_j - p_i)) + W_c f_i)))`` over the kNN of a centre.
 
     ``W_p (p_j - p_i) = (W_p p)_j - (W_p p)_i`` and the centre term does not depend on k, so
@@ -133,18 +133,10 @@ class MaxAggregation(nn.Module):
     per-edge work is that gather and its max (:func:`gather_max`), 10x cheaper than an
     activation and a BatchNorm over every edge (:class:`EdgeAggregation`). A max over linear
     functions of the neighbours' positions is the support function of the neighbourhood in
-    ``H`` learned directions: local extent and shape, with the features riding along.
+    ``H`` learned directions: local extent and shape, with the features riding along. The
+    weights are :class:`EdgeAggregation`'s; only the order of the max and the BatchNorm
+    differs.
     """
-
-    def __init__(self, in_ch: int, widths: tuple[int, ...]) -> None:
-        super().__init__()
-        h = widths[0]
-        self.w_nbr = nn.Linear(in_ch, h, bias=False)
-        self.w_ctr = nn.Linear(in_ch, h, bias=False)
-        self.w_pos = nn.Linear(3, h, bias=False)
-        self.bn0 = nn.BatchNorm1d(h)
-        self.rest = _RowMLP(h, widths[1:]) if len(widths) > 1 else None
-        self.out_channel = widths[-1]
 
     def forward(self, xyz: Tensor, feats: Tensor, n_centres: int, idx: Tensor) -> Tensor:
         """``xyz`` (B, N, 3), ``feats`` (B, N, C), ``idx`` (B, S, K) into N -> (B, S, C')."""
