@@ -60,10 +60,9 @@ def format_summary(s: BatchSummary) -> str:
     'Free-text affordance labels, comma separated, e.g. "grasp, pour, cut"; none is added.'
 )
 @model_option("Checkpoint from `afford-logs train` (default: the shipped model).")
-@click.option(
+@count_option(
     "--workers",
     default=None,
-    type=click.IntRange(min=1),
     help="Ray workers, each loads the model once (default: one per CPU of the machine or cluster).",
 )
 @count_option("--cpus-per-worker", default=1, help="CPUs (and torch threads) each worker holds.")

@@ -51,10 +51,16 @@ def choice_option(
     )
 
 
-def count_option(name: str, *, default: int, low: int = 1, help: str | None = None) -> Decorator:
-    """An integer option of at least ``low``, its default shown in --help."""
+def count_option(
+    name: str, *, default: int | None, low: int = 1, help: str | None = None
+) -> Decorator:
+    """An integer option of at least ``low``; its default, when it has one, shown in --help."""
     return click.option(
-        name, default=default, show_default=True, type=click.IntRange(min=low), help=help
+        name,
+        default=default,
+        show_default=True if default is not None else None,
+        type=click.IntRange(min=low),
+        help=help,
     )
 
 
@@ -98,7 +104,7 @@ def stride_option(help: str) -> Decorator:
 
 def max_frames_option(help: str) -> Decorator:
     """``--max-frames N``: stop after N frames (None: all)."""
-    return click.option("--max-frames", default=None, type=click.IntRange(min=1), help=help)
+    return count_option("--max-frames", default=None, help=help)
 
 
 def seed_option(help: str | None = None) -> Decorator:

@@ -78,11 +78,8 @@ from afford_logs.data.datasets import AFFORDANCE_TASKS
 )
 @device_option("cpu or cuda.")
 @seed_option()
-@click.option(
-    "--max-steps",
-    default=None,
-    type=click.IntRange(min=1),
-    help="Stop after this many optimiser steps (smoke runs).",
+@count_option(
+    "--max-steps", default=None, help="Stop after this many optimiser steps (smoke runs)."
 )
 @click.option(
     "--augment/--no-augment",
@@ -97,11 +94,8 @@ from afford_logs.data.datasets import AFFORDANCE_TASKS
     help="Compute FPS orders, neighbourhoods and teacher targets once per cloud and keep them "
     "beside the dataset (.afford-cache/).",
 )
-@click.option(
-    "--patience",
-    default=None,
-    type=click.IntRange(min=1),
-    help="Stop when the val mIoU has not improved for this many epochs.",
+@count_option(
+    "--patience", default=None, help="Stop when the val mIoU has not improved for this many epochs."
 )
 @count_option("--att-points", default=128, help="KD: FPS anchors of the attention transfer.")
 @click.option(
@@ -131,16 +125,7 @@ from afford_logs.data.datasets import AFFORDANCE_TASKS
 )
 @file_option("--log", help="JSON-lines log: one line of metrics and wall time per epoch.")
 @handle_errors
-def train(
-    data: tuple[str, ...],
-    out: str,
-    teacher: str | None,
-    clip_checkpoint: str | None,
-    log: str | None,
-    tpc: bool | None,
-    resume: bool,
-    **options: Any,
-) -> None:
+def train(data: tuple[str, ...], tpc: bool | None, **options: Any) -> None:
     """Train MODE on the dataset in --data and write the best checkpoint (by val mIoU) to --out.
 
     \b
@@ -162,16 +147,9 @@ def train(
 
     if tpc is not None:
         options["head"] = "tpc" if tpc else "cosine"
-    cfg = TrainConfig(**options)  # the other options are TrainConfig's fields, by name
-    summary = run_train(
-        cfg,
-        data=list(data),
-        out=out,
-        teacher=teacher,
-        clip_checkpoint=clip_checkpoint,
-        log=log,
-        resume=resume,
-    )
+    # these options are train()'s own keyword arguments; the others are TrainConfig's fields
+    run = {k: options.pop(k) for k in ("out", "teacher", "clip_checkpoint", "log", "resume")}
+    summary = run_train(TrainConfig(**options), data=list(data), **run)
     if summary["rank"] != 0:  # under torchrun, rank 0 speaks for the run
         return
     click.echo(
