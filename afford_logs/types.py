@@ -82,7 +82,9 @@ class ObjectCrop:
     the first 512 in greedy FPS order (S = 2048; rows repeat when K < S). ``normalised``
     (S, 3) float32: ``(points[sample] - centroid) / scale``, the training normalisation, which
     ``centroid`` (3,) float32 and ``scale`` undo. ``id``: the tracker's object id (1, 2, ...),
-    0 for a cloud that has none.
+    0 for a cloud that has none. ``nearest`` (K,) int64: the row of ``sample`` nearest to each
+    point, what carries the model's answers back; found with the sampling (geometry work, off
+    the model's path), None when the crop was cut without it.
     """
 
     id: int
@@ -92,6 +94,7 @@ class ObjectCrop:
     normalised: NDArray[np.float32]
     centroid: NDArray[np.float32]
     scale: float
+    nearest: NDArray[np.int64] | None = None
 
     @property
     def sample_count(self) -> int:

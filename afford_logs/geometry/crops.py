@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from afford_logs.geometry.localize import CentroidTracker, LocalizeConfig
-from afford_logs.geometry.sample import NUM_POINTS, farthest_point_sample, propagate_to_points
+from afford_logs.geometry.sample import NUM_POINTS, farthest_point_sample, nearest_index
 from afford_logs.types import DepthFrame, ObjectCrop
 
 
@@ -28,9 +28,12 @@ def crop_object(
     rows: NDArray[np.int64] | None = None,
     object_id: int = 0,
     num_points: int = NUM_POINTS,
+    map_back: bool = True,
 ) -> ObjectCrop:
     """Sample and normalise the object ``points[rows]`` (every row of ``points`` (N, 3) if None).
 
+    ``map_back``: also find each point's nearest sample (``ObjectCrop.nearest``), so that
+    :func:`map_to_points` is one gather; ``export`` has no answers to map and skips it.
     Raises ValueError when the object has no points.
     """
     from afford_logs.geometry.normalize import normalize_points
@@ -40,6 +43,7 @@ def crop_object(
     obj = cloud[rows]  # (K, 3)
     sample = farthest_point_sample(obj, num_points)  # (S,)
     normalised, centroid, scale = normalize_points(obj[sample])
+    nearest = nearest_index(obj, obj[sample]) if map_back else None
     return ObjectCrop(
         id=int(object_id),
         rows=rows,
@@ -48,12 +52,19 @@ def crop_object(
         normalised=normalised,
         centroid=centroid,
         scale=scale,
+        nearest=nearest,
     )
 
 
 def map_to_points(crop: ObjectCrop, values: NDArray) -> NDArray:
     """Give every point of ``crop`` (K,) the ``values`` (S, ...) of its nearest sampled point."""
-    return propagate_to_points(crop.points, crop.points[crop.sample], values)
+    vals = np.asarray(values)
+    if len(vals) != len(crop.sample):
+        raise ValueError(f"values has {len(vals)} rows, the crop has {len(crop.sample)} samples")
+    nearest = crop.nearest
+    if nearest is None:
+        nearest = nearest_index(crop.points, crop.points[crop.sample])
+    return vals[nearest]
 
 
 class FrameCropper:

@@ -45,13 +45,11 @@ def fps_order(points: NDArray[np.float32], n: int = FPS_PREFIX) -> NDArray[np.in
     return np.concatenate([first, np.flatnonzero(rest)])
 
 
-def farthest_point_sample(
-    points: NDArray[np.float32], n: int = NUM_POINTS, *, ordered_prefix: int = FPS_PREFIX
-) -> NDArray[np.int64]:
+def farthest_point_sample(points: NDArray[np.float32], n: int = NUM_POINTS) -> NDArray[np.int64]:
     """Return ``n`` row indices of ``points`` (N, 3) chosen by farthest point sampling.
 
-    The first ``ordered_prefix`` indices come in greedy FPS selection order (every prefix of
-    them is itself an FPS sample), which is the order the model's first level takes its
+    The indices come in greedy FPS selection order (every prefix of them is itself an FPS
+    sample, the first ``FPS_PREFIX`` included), which is the order the model's first level takes its
     centres from: pass ``fps_sorted=True`` to ``Predictor.predict``. When N < n every row is
     taken once, in FPS order, and the list is padded by repeating it from the start (the model
     needs exactly ``n`` points). Raises ValueError on an empty set.
@@ -65,8 +63,12 @@ def farthest_point_sample(
     if count <= n:
         return np.resize(fps_order(pts, count), n)
     height = 5 if count < 20_000 else 7
-    idx = np.asarray(fpsample.bucket_fps_kdline_sampling(pts, n, h=height, start_idx=0), np.int64)
-    return idx[fps_order(pts[idx], ordered_prefix)]
+    # QuickFPS returns its picks in selection order, which is a greedy FPS order of the picks
+    # themselves (pick k is the farthest from picks 0..k-1 of the whole set, so of the picks
+    # too): ordering the 2048 again (about 1.5 ms per object) gave back the same permutation.
+    return np.asarray(fpsample.bucket_fps_kdline_sampling(pts, n, h=height, start_idx=0), np.int64)[
+        :n
+    ]
 
 
 def nearest_index(

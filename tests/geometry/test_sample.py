@@ -56,7 +56,7 @@ def test_propagation_gives_each_point_its_nearest_sample() -> None:
         propagate_to_points(pts, sampled, values[:10])
 
 
-@pytest.mark.parametrize("count", [700, 5000])
+@pytest.mark.parametrize("count", [700, 5000, 25_000])
 def test_fps_prefix_is_in_greedy_selection_order(count: int) -> None:
     """Every prefix of the first 512 indices is an FPS sample (what the model's levels take)."""
     pts = np.random.default_rng(4).uniform(-1, 1, (count, 3)).astype(np.float32)
