@@ -8,7 +8,11 @@ unchanged, in log-time order, with the two new channels next to the depth images
 from (header stamp = the depth image's, log time = the depth message's).
 
 Two readers of the same recording run side by side: one streams the depth frames, one every
-message, so memory stays flat however long the recording is.
+message, so memory stays flat however long the recording is. The frames go through a
+pipeline (:mod:`afford_logs.pipeline`): reading and decoding, the geometry (deproject,
+localize, sample) and the model run on threads of their own, a few frames apart, while the
+calling thread copies the messages and writes; ``pipelined=False`` does every step in turn on
+the calling thread. Both write the same output.
 """
 
 from __future__ import annotations
@@ -18,7 +22,6 @@ import time
 from collections import Counter
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, replace
-from functools import partial
 from itertools import islice
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -31,7 +34,7 @@ from afford_logs.geometry.crops import FrameCropper
 from afford_logs.geometry.localize import LocalizeConfig
 from afford_logs.labels import parse_labels
 from afford_logs.summary import summarize_object
-from afford_logs.types import STAGES, DepthFrame, FramePrediction, Prediction
+from afford_logs.types import STAGES, DepthFrame, FramePrediction, ObjectCrop, Prediction
 
 if TYPE_CHECKING:
     from afford_logs.model.predictor import Predictor
@@ -87,10 +90,53 @@ def predict_frame(
 
     ``timings_ms`` of the result has the deproject, localize, sample and model stages.
     """
-    timings: dict[str, float] = {}
-    _, pixel_index, crops = cropper.crops(frame, timings)
-    preds = predictor.predict_crops(crops, labels, timings=timings)
-    return _frame_prediction(frame, tuple(labels), preds, pixel_index, timings)
+    steps = _FrameSteps(cropper=cropper, predictor=predictor, labels=tuple(labels))
+    return steps.predict(steps.crop(frame))[1]
+
+
+@dataclass
+class _Cropped:
+    """A frame between the geometry and the model: its crops and the stage timings so far."""
+
+    frame: DepthFrame
+    pixel_index: NDArray[np.int64]
+    crops: list[ObjectCrop]
+    timings: dict[str, float]
+
+
+@dataclass
+class _FrameSteps:
+    """The two per-frame steps of infer, as pipeline stages: geometry, then the model.
+
+    ``crop`` keeps the tracker's state from frame to frame, so frames must reach it in order
+    (one pipeline stage is one thread: they do).
+    """
+
+    cropper: FrameCropper
+    predictor: Predictor
+    labels: tuple[str, ...]
+
+    def crop(self, frame: DepthFrame) -> _Cropped:
+        timings: dict[str, float] = {}
+        _, pixel_index, crops = self.cropper.crops(frame, timings)
+        return _Cropped(frame, pixel_index, crops, timings)
+
+    def predict(self, cropped: _Cropped) -> tuple[DepthFrame, FramePrediction]:
+        preds = self.predictor.predict_crops(cropped.crops, self.labels, timings=cropped.timings)
+        pred = _frame_prediction(
+            cropped.frame, self.labels, preds, cropped.pixel_index, cropped.timings
+        )
+        return cropped.frame, pred
+
+    def run(
+        self, frames: Iterator[DepthFrame], *, pipelined: bool
+    ) -> contextlib.AbstractContextManager[Iterator[tuple[DepthFrame, FramePrediction]]]:
+        """``(frame, prediction)`` of every frame, in order: on pipeline threads, or in turn."""
+        if not pipelined:
+            return contextlib.nullcontext(self.predict(self.crop(f)) for f in frames)
+        from afford_logs.pipeline import staged
+
+        return contextlib.closing(staged(frames, [self.crop, self.predict], depth=2))
 
 
 def _frame_prediction(
@@ -134,11 +180,10 @@ def _frame_prediction(
 
 
 class _Run:
-    """One infer run: predict each frame (``predict``), write its two messages, log it, count."""
+    """One infer run: write each predicted frame's two messages, log it, count."""
 
     def __init__(
         self,
-        predict: Callable[[DepthFrame], FramePrediction],
         labels: tuple[str, ...],
         *,
         writer: Any,
@@ -146,7 +191,6 @@ class _Run:
         on_frame: Callable[[FramePrediction], None] | None,
         bar: Any,
     ) -> None:
-        self.predict = predict
         self.labels = labels
         self.writer = writer
         self.logger = logger
@@ -158,7 +202,9 @@ class _Run:
         self.dominant: dict[int, list[tuple[str, float]]] = {}
         self.messages_in = self.messages_out = 0
 
-    def replay(self, messages: Iterator[Any], frames: Iterator[DepthFrame]) -> None:
+    def replay(
+        self, messages: Iterator[Any], frames: Iterator[tuple[DepthFrame, FramePrediction]]
+    ) -> None:
         """Copy every input message, each frame's predictions after the messages before it."""
         from afford_logs.io.afford_msgs import FRAME_TOPIC, POINTS_TOPIC
 
@@ -167,21 +213,20 @@ class _Run:
             if msg.topic in (POINTS_TOPIC, FRAME_TOPIC):
                 continue  # an earlier infer's output: replaced by this run's
             # Frames go out after every message up to their own log time.
-            while pending is not None and pending.log_time_ns < msg.log_time_ns:
-                self.process(pending)
+            while pending is not None and pending[1].log_time_ns < msg.log_time_ns:
+                self.process(*pending)
                 pending = next(frames, None)
             self.writer.write_message(msg)
             self.messages_in += 1
             self.messages_out += 1
         while pending is not None:
-            self.process(pending)
+            self.process(*pending)
             pending = next(frames, None)
 
-    def process(self, frame: DepthFrame) -> None:
-        """Predict one frame, write /afford/points and /afford/frame, log and count it."""
+    def process(self, frame: DepthFrame, pred: FramePrediction) -> None:
+        """Write one frame's /afford/points and /afford/frame, log and count it."""
         from afford_logs.io import afford_msgs as msgs
 
-        pred = self.predict(frame)
         t0 = time.perf_counter()
         for topic, msgtype, cdr in (
             (msgs.POINTS_TOPIC, msgs.POINTS_MSGTYPE, msgs.encode_points(pred)),
@@ -277,6 +322,7 @@ def infer_recording(
     localize: LocalizeConfig | None = None,
     on_frame: Callable[[FramePrediction], None] | None = None,
     predictor: Any | None = None,
+    pipelined: bool = True,
 ) -> InferSummary:
     """Run localization and the affordance model over a recording and write the output MCAP.
 
@@ -287,7 +333,9 @@ def infer_recording(
     ``spawn`` (a new native viewer) streams the frames live as they are computed.
     ``on_frame`` gets each frame's :class:`FramePrediction`. ``predictor``: one already
     loaded by ``load_predictor`` (then ``model`` and ``device`` are not used), so that
-    ``batch`` workers load the model once for many recordings. Raises LabelError,
+    ``batch`` workers load the model once for many recordings. ``pipelined``: reading, the
+    geometry and the model overlap on threads (the default; same output as False, which runs
+    them in turn, for debugging). Raises LabelError,
     CheckpointError, RecordingError / LayoutError, OutputError (output exists without
     ``force``, or is the input).
     """
@@ -305,7 +353,8 @@ def infer_recording(
     if predictor is None:
         predictor = load_predictor(model, device=device)
     cropper = FrameCropper(localize=localize, num_points=predictor.num_points)
-    predict = partial(predict_frame, cropper=cropper, predictor=predictor, labels=query)
+    steps = _FrameSteps(cropper=cropper, predictor=predictor, labels=query)
+    predictor.embed(query)  # the labels' text, encoded once per run before the frames
     with (
         open_recording(src) as rec_frames,
         open_recording(src, layout=rec_frames.layout) as rec_msgs,
@@ -317,9 +366,13 @@ def infer_recording(
             writer.add_schema_text(msgs.FRAME_MSGTYPE, msgs.frame_msgdef())
             writer.add_schema_text(msgs.POINTS_MSGTYPE, POINTCLOUD2_MSGDEF)
             with _progress(progress, _frame_total(rec_frames, stride, max_frames)) as bar:
-                run = _Run(predict, query, writer=writer, logger=logger, on_frame=on_frame, bar=bar)
+                run = _Run(query, writer=writer, logger=logger, on_frame=on_frame, bar=bar)
                 frames = islice(rec_frames.depth_frames(stride=stride), max_frames)
-                run.replay(rec_msgs.messages(), frames)
+                with (
+                    _model_threads(pipelined),
+                    steps.run(frames, pipelined=pipelined) as predicted,
+                ):
+                    run.replay(rec_msgs.messages(), predicted)
         if not run.objects_per_frame:
             raise RecordingError(
                 f"{src} has no depth frames to run on (depth topic "
@@ -335,6 +388,26 @@ def infer_recording(
         viewer=logger.url if logger is not None else None,
         wall_s=time.perf_counter() - started,
     )
+
+
+@contextlib.contextmanager
+def _model_threads(pipelined: bool) -> Iterator[None]:
+    """One torch thread for the model while the pipeline runs the geometry next to it.
+
+    On a machine of a few cores, torch's default (a thread per core) spins against the
+    geometry thread for the same cores and the forward pass gets several times slower.
+    """
+    if not pipelined:
+        yield
+        return
+    from afford_logs.model.threads import limit_threads, torch_threads
+
+    before = torch_threads()
+    limit_threads(1)
+    try:
+        yield
+    finally:
+        limit_threads(before)
 
 
 def _check_live(*, connect: str | None, spawn: bool) -> None:

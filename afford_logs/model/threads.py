@@ -13,3 +13,10 @@ def limit_threads(n: int) -> int:
 
     torch.set_num_threads(max(1, int(n)))
     return int(torch.get_num_threads())
+
+
+def torch_threads() -> int:
+    """Return the intra-op threads torch uses now."""
+    import torch
+
+    return int(torch.get_num_threads())

@@ -1,0 +1,85 @@
+"""infer pipelined (reading, geometry and model on threads) writes what infer in turn writes."""
+
+from __future__ import annotations
+
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_infer import tiny_model  # noqa: F401  (a module fixture shared with test_infer)
+from test_output_digest import output_digest
+
+from afford_logs.infer import infer_recording
+
+LABELS = "grasp, contain, cut"
+
+
+@pytest.fixture(scope="module")
+def small_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """4 frames of 256x192, 3 objects: several frames in flight at once."""
+    from afford_logs.data.scenes import synth_recording
+
+    path = tmp_path_factory.mktemp("pipe") / "scene.bag"
+    synth_recording(
+        path, layout="realsense-ros1", frames=4, objects=3, seed=2, width=256, height=192,
+        progress=False,
+    )  # fmt: skip
+    return path
+
+
+def _run(src: Path, dst: Path, model: Path, **kw: object) -> object:
+    return infer_recording(src=src, dst=dst, labels=LABELS, model=model, progress=False, **kw)
+
+
+def test_pipelined_and_in_turn_write_the_same_output(
+    small_bag: Path,
+    tiny_model: Path,  # noqa: F811
+    tmp_path: Path,
+) -> None:
+    a, b = tmp_path / "pipelined.mcap", tmp_path / "in_turn.mcap"
+    sa = _run(small_bag, a, tiny_model, pipelined=True)
+    sb = _run(small_bag, b, tiny_model, pipelined=False)
+    assert sa.frames == sb.frames == 4
+    assert sa.objects_per_frame == sb.objects_per_frame and sum(sa.objects_per_frame) >= 8
+    digest_a, scores_a = output_digest(a)
+    digest_b, scores_b = output_digest(b)
+    # every message, points, object ids, labels per point; scores to float rounding
+    assert digest_a == digest_b
+    for fa, fb in zip(scores_a, scores_b, strict=True):
+        assert fa.keys() == fb.keys()
+        for k in fa:
+            np.testing.assert_allclose(fa[k], fb[k], rtol=1e-5, atol=1e-4)
+    assert not [t for t in threading.enumerate() if t.name.startswith("afford-")]
+
+
+def test_stride_and_max_frames_through_the_pipeline(
+    small_bag: Path,
+    tiny_model: Path,  # noqa: F811
+    tmp_path: Path,
+) -> None:
+    seen: list[int] = []
+    summary = _run(
+        small_bag, tmp_path / "o.mcap", tiny_model, stride=2, max_frames=2,
+        on_frame=lambda p: seen.append(p.frame_index),
+    )  # fmt: skip
+    assert summary.frames == 2 and seen == [0, 2]
+    # every input message is still carried over
+    assert summary.messages_out == summary.messages_in + 2 * 2
+
+
+def test_an_interrupt_leaves_no_output_and_no_thread(
+    small_bag: Path,
+    tiny_model: Path,  # noqa: F811
+    tmp_path: Path,
+) -> None:
+    """Ctrl-C lands in the main thread while the stages work ahead: all of it stops."""
+
+    def press_ctrl_c(pred: object) -> None:
+        raise KeyboardInterrupt
+
+    dst = tmp_path / "out.mcap"
+    with pytest.raises(KeyboardInterrupt):
+        _run(small_bag, dst, tiny_model, on_frame=press_ctrl_c)
+    assert list(tmp_path.iterdir()) == []  # neither the output nor its temporary file
+    assert not [t for t in threading.enumerate() if t.name.startswith("afford-")]
