@@ -4,6 +4,8 @@ Per depth stream a PointCloud2 per frame (built on a few threads, numpy releases
 ROS 2 CameraInfo where the recording's own cannot be carried, ``/tf_static`` with the depth ->
 colour extrinsics, and every input message carried over as its ROS 2 type, merged in log-time
 order. The topic rules (which CameraInfo to write, where) live in :mod:`afford_logs.io.layouts`.
+The MCAP chunks (lz4 by default, zstd or none) are compressed on threads too
+(:mod:`afford_logs.io.mcap_chunks`); the file's bytes do not depend on the thread count.
 """
 
 from __future__ import annotations
@@ -12,32 +14,31 @@ import heapq
 import os
 import sys
 import time
-from collections import deque
-from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import Future, ThreadPoolExecutor
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from functools import partial
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, TypeVar
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from afford_logs.errors import OutputError, RecordingError
 from afford_logs.geometry.deproject import colorize, deproject, voxel_downsample
+from afford_logs.pipeline import ordered_map
 from afford_logs.types import DepthFrame, Intrinsics
 
 if TYPE_CHECKING:
     from afford_logs.io.bags import Recording
     from afford_logs.io.layouts import Layout
+    from afford_logs.io.mcap_chunks import Compression
     from afford_logs.io.mcap_out import McapRos2Writer
     from afford_logs.io.messages import RosMessage
     from afford_logs.io.ros_msgs import TfEdge
 
-_T = TypeVar("_T")
-
 
 def default_workers() -> int:
-    """Threads that build clouds next to the main thread: cores - 1, at most 4 (>= 1)."""
+    """Threads that build clouds (and as many compress chunks) next to the main thread:
+    cores - 1, at most 4 (>= 1)."""
     return max(1, min(4, (os.cpu_count() or 2) - 1))
 
 
@@ -85,6 +86,8 @@ def frame_cloud(
     """
     from afford_logs.io.pointcloud2 import encode_pointcloud2
 
+    if not voxel_m:
+        return _frame_cloud_columns(frame)
     points, _ = deproject(frame.depth_m, frame.intrinsics)
     rgb = None
     if frame.color is not None and frame.color_intrinsics is not None:
@@ -94,17 +97,53 @@ def frame_cloud(
             color_intrinsics=frame.color_intrinsics,
             T_color_depth=frame.T_color_depth,
         )
-    if voxel_m:
-        if rgb is not None:
-            points, rgb = voxel_downsample(points, voxel_m, rgb)
-        else:
-            (points,) = voxel_downsample(points, voxel_m)
+    if rgb is not None:
+        points, rgb = voxel_downsample(points, voxel_m, rgb)
+    else:
+        (points,) = voxel_downsample(points, voxel_m)
     cdr = encode_pointcloud2(
         points=points, fields=None, frame_id=frame.frame_id, stamp_ns=frame.stamp_ns, rgb=rgb
     )
     if not len(points):
         return cdr, 0, np.inf, -np.inf
     return cdr, len(points), float(points[:, 2].min()), float(points[:, 2].max())
+
+
+def _frame_cloud_columns(frame: DepthFrame) -> tuple[bytes, int, float, float]:
+    """:func:`frame_cloud` without thinning, column by column (the same bytes, 3x faster).
+
+    Colour is looked up as one packed uint32 per pixel, so a point's colour is one gather.
+    """
+    from afford_logs.geometry.deproject import color_pixels, deproject_columns
+    from afford_logs.io.pointcloud2 import cloud_array_from_columns, encode_cloud_array
+
+    x, y, z, _ = deproject_columns(frame.depth_m, frame.intrinsics)
+    rgb = None
+    if frame.color is not None and frame.color_intrinsics is not None:
+        flat, ok = color_pixels(
+            x,
+            y,
+            z,
+            color_shape=frame.color.shape[:2],
+            color_intrinsics=frame.color_intrinsics,
+            T_color_depth=frame.T_color_depth,
+        )
+        rgb = _packed_image(frame.color)[flat]
+        rgb[~ok] = 0  # colorize's fill (0, 0, 0)
+    arr = cloud_array_from_columns(x, y, z, rgb_packed=rgb)
+    cdr = encode_cloud_array(arr, frame_id=frame.frame_id, stamp_ns=frame.stamp_ns)
+    if not len(z):
+        return cdr, 0, np.inf, -np.inf
+    return cdr, len(z), float(z.min()), float(z.max())
+
+
+def _packed_image(color: np.ndarray) -> np.ndarray:
+    """(H*W,) uint32 ``0x00RRGGBB`` of an (H, W, 3+) uint8 image, as ``pack_rgb`` packs."""
+    c = color.reshape(-1, color.shape[-1])
+    packed = c[:, 0].astype(np.uint32) << 16
+    packed |= c[:, 1].astype(np.uint32) << 8
+    packed |= c[:, 2]
+    return packed
 
 
 def convert_recording(
@@ -122,6 +161,7 @@ def convert_recording(
     intrinsics: Sequence[float] | Intrinsics | None = None,
     progress: bool = True,
     workers: int | None = None,
+    compression: Compression | str = "lz4",
 ) -> dict[str, Any]:
     """Convert a recording into an MCAP (ROS 2 profile, CDR, ros2msg schemas).
 
@@ -130,19 +170,23 @@ def convert_recording(
     extrinsics; unless ``points_only`` every input message carried over as its ROS 2 type
     (CameraInfo with P filled from K where the SDK left it zero). ``start_ns`` / ``end_ns``:
     offsets from the recording start; ``stride``: every n-th frame. Log times and header
-    stamps are preserved. ``workers``: threads building clouds (default
-    :func:`default_workers`; 0 builds them on the calling thread). Returns a summary dict.
+    stamps are preserved. ``workers``: threads building clouds, and as many compressing
+    the MCAP chunks (default :func:`default_workers`; 0 does both on the calling thread); the
+    output is byte for byte the same for any count. ``compression``: of the MCAP chunks,
+    lz4 (default), zstd or none. Returns a summary dict.
 
     Raises:
         RecordingError / LayoutError: bad input. OutputError: output exists, is the input,
-        or is not an .mcap.
+        or is not an .mcap. ConfigError: an unknown compression.
     """
     from afford_logs.atomic import atomic_output
     from afford_logs.io.bags import open_recording
-    from afford_logs.io.mcap_out import McapRos2Writer
+    from afford_logs.io.mcap_out import McapRos2Writer, compression_of
 
     src, dst = Path(src), Path(dst)
     _check_options(dst=dst, stride=stride, voxel_m=voxel_m)
+    chunks = compression_of(compression)
+    threads = default_workers() if workers is None else max(0, int(workers))
     started = time.perf_counter()
     stats = _Stats()
     with (
@@ -160,12 +204,13 @@ def convert_recording(
             frames, total=_frame_total(rec, stride), enabled=progress, desc=f"converting {src.name}"
         )
         build = partial(_timed_cloud, voxel_m=voxel_m)
-        built = _ordered_map(
-            build, frames, workers=default_workers() if workers is None else workers
-        )
+        built = ordered_map(build, frames, workers=threads)
         clouds = _cloud_messages(built, rec=rec, plan=plan, stats=stats)
         carried = None if points_only else _carried(rec_msgs, start_ns, end_ns, skip=plan.generated)
-        with tmp.open("wb") as stream, McapRos2Writer(stream) as writer:
+        with (
+            tmp.open("wb") as stream,
+            McapRos2Writer(stream, compression=chunks, workers=threads) as writer,
+        ):
             stats.written += _write_statics(writer, rec, plan=plan, points_only=points_only)
             _write_streams(writer, clouds, carried, stats=stats)
         if stats.frames == 0:
@@ -185,6 +230,7 @@ def convert_recording(
         "messages_carried": stats.carried,
         "messages_out": stats.written,
         "median_ms": {"cloud": float(np.median(stats.cloud_ms))},
+        "compression": chunks.value,
         "wall_s": wall,
         "fps": stats.frames / wall if wall > 0 else None,
     }
@@ -267,30 +313,6 @@ def _write_streams(
         writer.write_message(out.msg)
         stats.carried += out.order == 0
         stats.written += 1
-
-
-def _ordered_map(
-    fn: Callable[[DepthFrame], _T], items: Iterator[DepthFrame], *, workers: int
-) -> Iterator[tuple[DepthFrame, _T]]:
-    """Yield ``(item, fn(item))`` in input order, ``fn`` running on a few threads.
-
-    numpy releases the GIL on whole-frame array work, so cloud building overlaps with reading
-    and writing on the main thread. At most ``2 * workers`` frames are in flight.
-    """
-    if workers <= 0:
-        for item in items:
-            yield item, fn(item)
-        return
-    pending: deque[tuple[DepthFrame, Future[_T]]] = deque()
-    with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="afford-cloud") as pool:
-        for item in items:
-            pending.append((item, pool.submit(fn, item)))
-            if len(pending) >= 2 * workers:
-                done, fut = pending.popleft()
-                yield done, fut.result()
-        while pending:
-            done, fut = pending.popleft()
-            yield done, fut.result()
 
 
 def _timed_cloud(

@@ -18,6 +18,7 @@ from afford_logs.cli.common import (
     stride_option,
 )
 from afford_logs.io.layouts import Layout
+from afford_logs.io.mcap_chunks import Compression
 
 
 def _intrinsics(
@@ -68,6 +69,13 @@ def _seconds_option(name: str, help: str) -> Decorator:
     callback=_intrinsics,
     help="fx,fy,cx,cy for recordings without camera_info.",
 )
+@click.option(
+    "--compression",
+    type=click.Choice([c.value for c in Compression]),
+    default=Compression.LZ4.value,
+    show_default=True,
+    help="Compression of the MCAP chunks.",
+)
 @quiet_option
 @json_option(RUN_JSON_HELP)
 @handle_errors
@@ -83,6 +91,7 @@ def convert(
     layout: str | None,
     depth_topic: str | None,
     intrinsics: tuple[float, ...] | None,
+    compression: str,
     quiet: bool,
     as_json: bool,
 ) -> None:
@@ -112,6 +121,7 @@ def convert(
         depth_topic=depth_topic,
         intrinsics=intrinsics,
         progress=not quiet,
+        compression=Compression(compression),
     )
     text = (
         f"wrote {summary['dst']}: {summary['frames']} clouds on {', '.join(summary['points_topics'])} "

@@ -1,7 +1,7 @@
 """Depth images -> points in the camera optical frame (x right, y down, z forward), vectorised.
 
 The per-pixel ray grid depends only on the intrinsics and is cached, so a 640x480 frame costs
-one multiply and one mask.
+one mask, two gathers and two multiplies (about 1.5 ms).
 """
 
 from __future__ import annotations
@@ -18,15 +18,44 @@ from afford_logs.types import Intrinsics
 @lru_cache(maxsize=16)
 def _rays(
     width: int, height: int, fx: float, fy: float, cx: float, cy: float
-) -> NDArray[np.float32]:
-    """Return the (H*W, 2) float32 grid of (x/z, y/z) per pixel, row-major."""
-    u = (np.arange(width, dtype=np.float64) - cx) / fx
-    v = (np.arange(height, dtype=np.float64) - cy) / fy
-    grid = np.empty((height, width, 2), dtype=np.float32)
-    grid[:, :, 0] = u[None, :]
-    grid[:, :, 1] = v[:, None]
-    grid.setflags(write=False)
-    return grid.reshape(-1, 2)
+) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """Return the (H*W,) float32 x/z and y/z of every pixel, row-major, as two arrays.
+
+    Two contiguous columns rather than one (H*W, 2) grid: gathering and scaling each is about
+    6x faster than the strided (N, 2) gather and the (N, 3) writes.
+    """
+    u = ((np.arange(width, dtype=np.float64) - cx) / fx).astype(np.float32)
+    v = ((np.arange(height, dtype=np.float64) - cy) / fy).astype(np.float32)
+    x_over_z = np.broadcast_to(u[None, :], (height, width)).reshape(-1).copy()
+    y_over_z = np.broadcast_to(v[:, None], (height, width)).reshape(-1).copy()
+    x_over_z.setflags(write=False)
+    y_over_z.setflags(write=False)
+    return x_over_z, y_over_z
+
+
+def deproject_columns(
+    depth_m: NDArray[np.float32], intrinsics: Intrinsics
+) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32], NDArray[np.int64]]:
+    """Return (x (N,), y (N,), z (N,), pixel_index (N,)) of the valid pixels, as :func:`deproject`.
+
+    Contiguous columns, for callers that pack them into their own layout (a PointCloud2).
+    """
+    depth = np.asarray(depth_m, dtype=np.float32)
+    h, w = depth.shape
+    flat = depth.reshape(-1)
+    index = np.flatnonzero(flat > 0)  # NaN > 0 is False; +inf is excluded below
+    z = flat[index]
+    finite = np.isfinite(z)
+    if not finite.all():
+        index, z = index[finite], z[finite]
+    x_over_z, y_over_z = _rays(
+        w, h, float(intrinsics.fx), float(intrinsics.fy), float(intrinsics.cx), float(intrinsics.cy)
+    )
+    x = x_over_z[index]
+    x *= z
+    y = y_over_z[index]
+    y *= z
+    return x, y, z, index.astype(np.int64, copy=False)
 
 
 def deproject(
@@ -37,21 +66,10 @@ def deproject(
     Valid: finite and > 0. ``pixel_index`` is the flat row-major index into ``depth_m``.
     Distortion is ignored (RealSense depth streams are rectified).
     """
-    depth = np.asarray(depth_m, dtype=np.float32)
-    h, w = depth.shape
-    flat = depth.reshape(-1)
-    index = np.flatnonzero(flat > 0)  # NaN > 0 is False; +inf is excluded below
-    z = flat[index]
-    finite = np.isfinite(z)
-    if not finite.all():
-        index, z = index[finite], z[finite]
-    rays = _rays(
-        w, h, float(intrinsics.fx), float(intrinsics.fy), float(intrinsics.cx), float(intrinsics.cy)
-    )
+    x, y, z, index = deproject_columns(depth_m, intrinsics)
     points = np.empty((len(index), 3), dtype=np.float32)
-    points[:, :2] = rays[index] * z[:, None]
-    points[:, 2] = z
-    return points, index.astype(np.int64, copy=False)
+    points[:, 0], points[:, 1], points[:, 2] = x, y, z
+    return points, index
 
 
 def project(
@@ -81,38 +99,70 @@ def colorize(
     ``T_color_depth`` (4, 4) maps depth optical frame points into the colour optical frame
     (identity when None). Points outside the colour image get ``fill``.
     """
-    pts = np.asarray(points, dtype=np.float32)
-    x, y, z = pts[:, 0], pts[:, 1], pts[:, 2]
+    pts = np.asarray(points, dtype=np.float32).reshape(-1, 3)
+    flat, ok = color_pixels(
+        np.ascontiguousarray(pts[:, 0]),
+        np.ascontiguousarray(pts[:, 1]),
+        np.ascontiguousarray(pts[:, 2]),
+        color_shape=color.shape[:2],
+        color_intrinsics=color_intrinsics,
+        T_color_depth=T_color_depth,
+    )
+    out = np.take(np.ascontiguousarray(color[:, :, :3]).reshape(-1, 3), flat, axis=0)
+    out[~ok] = fill
+    return out
+
+
+def color_pixels(
+    x: NDArray[np.float32],
+    y: NDArray[np.float32],
+    z: NDArray[np.float32],
+    *,
+    color_shape: tuple[int, int],
+    color_intrinsics: Intrinsics,
+    T_color_depth: NDArray[np.float64] | None,
+) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
+    """Return the flat colour-image pixel (N,) of depth-frame points and whether it exists (N,).
+
+    ``x``, ``y``, ``z`` (N,) float32 columns. A pixel that does not exist is 0 (so the index
+    is always valid: the caller overwrites those points). float32 throughout, in-place
+    where it can (300k points per 640x480 frame).
+    """
     if T_color_depth is not None:
         # nine scaled adds instead of a (N, 3) @ (3, 3) matmul: BLAS is slow (and threads)
         # for an inner dimension of 3
         T = np.asarray(T_color_depth, dtype=np.float32)
-        x, y, z = (
-            T[i, 0] * pts[:, 0] + T[i, 1] * pts[:, 1] + T[i, 2] * pts[:, 2] + T[i, 3]
-            for i in range(3)
-        )
-    h, w = color.shape[:2]
+        tmp = np.empty_like(z)
+        cols = []
+        for i in range(3):
+            c = np.multiply(x, T[i, 0])
+            c += np.multiply(y, T[i, 1], out=tmp)
+            c += np.multiply(z, T[i, 2], out=tmp)
+            c += T[i, 3]
+            cols.append(c)
+        x, y, z = cols
+    h, w = color_shape
     ok = z > 1e-6
     inv_z = np.divide(1.0, z, out=np.zeros_like(z), where=ok)
-    # floor(x + 0.5): nearest pixel; float32 throughout (300k points per 640x480 frame)
-    u = np.floor(
-        x * inv_z * np.float32(color_intrinsics.fx) + np.float32(color_intrinsics.cx + 0.5)
-    )
-    v = np.floor(
-        y * inv_z * np.float32(color_intrinsics.fy) + np.float32(color_intrinsics.cy + 0.5)
-    )
+    # floor(x + 0.5): nearest pixel
+    u = np.multiply(x, inv_z)
+    u *= np.float32(color_intrinsics.fx)
+    u += np.float32(color_intrinsics.cx + 0.5)
+    np.floor(u, out=u)
+    v = np.multiply(y, inv_z)
+    v *= np.float32(color_intrinsics.fy)
+    v += np.float32(color_intrinsics.cy + 0.5)
+    np.floor(v, out=v)
     # a colour image whose size differs from its camera_info: clip to what exists
-    ok &= (
-        (u >= 0)
-        & (u < min(w, color_intrinsics.width))
-        & (v >= 0)
-        & (v < min(h, color_intrinsics.height))
-    )
-    flat = v.astype(np.int64) * w + u.astype(np.int64)
-    out = np.empty((len(pts), 3), dtype=np.uint8)
-    out[:] = fill
-    out[ok] = np.take(np.ascontiguousarray(color[:, :, :3]).reshape(-1, 3), flat[ok], axis=0)
-    return out
+    ok &= u >= 0
+    ok &= u < min(w, color_intrinsics.width)
+    ok &= v >= 0
+    ok &= v < min(h, color_intrinsics.height)
+    flat = v.astype(np.int64)
+    flat *= w
+    flat += u.astype(np.int64)
+    flat[~ok] = 0
+    return flat, ok
 
 
 def voxel_downsample(

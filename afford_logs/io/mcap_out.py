@@ -10,10 +10,9 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import IO, TYPE_CHECKING
 
-from mcap.writer import CompressionType, Writer
-
-from afford_logs.errors import OutputError
+from afford_logs.errors import ConfigError, OutputError
 from afford_logs.io.layouts import METADATA_NAME
+from afford_logs.io.mcap_chunks import ChunkedWriter, Compression
 from afford_logs.io.ros import ros2_msgdef, shared_ros2_store
 
 if TYPE_CHECKING:
@@ -23,6 +22,7 @@ if TYPE_CHECKING:
 __all__ = [
     "CAMERA_INFO_MSGDEF",
     "METADATA_NAME",
+    "Compression",
     "POINTCLOUD2_MSGDEF",
     "TF_MESSAGE_MSGDEF",
     "McapRos2Writer",
@@ -45,6 +45,8 @@ class McapRos2Writer:
 
     Schemas and channels are registered on first use: ``write(topic=..., msgtype=..., cdr=...)``
     is all a caller needs. ``msgdef`` is only needed for types the ROS 2 Humble typestore lacks.
+    ``workers``: threads compressing the chunks (:class:`afford_logs.io.mcap_chunks.ChunkedWriter`;
+    the bytes written are the same for any count, 0 compresses on the calling thread).
     """
 
     def __init__(
@@ -53,14 +55,12 @@ class McapRos2Writer:
         *,
         profile: str = "ros2",
         library: str = "afford-logs",
-        compression: str = "lz4",
+        compression: Compression | str = Compression.LZ4,
+        workers: int = 0,
     ) -> None:
-        comp = {
-            "zstd": CompressionType.ZSTD,
-            "lz4": CompressionType.LZ4,
-            "none": CompressionType.NONE,
-        }
-        self._writer = Writer(stream, compression=comp[compression])
+        self._writer = ChunkedWriter(
+            stream, compression=compression_of(compression), workers=workers
+        )
         self._writer.start(profile=profile, library=library)
         self._schemas: dict[str, int] = {}
         self._channels: dict[tuple[str, str], int] = {}
@@ -147,8 +147,21 @@ class McapRos2Writer:
         return self
 
     def __exit__(self, exc_type: type[BaseException] | None, *_: object) -> None:
-        if exc_type is None:  # a failed write leaves the stream to the caller's clean-up
+        if exc_type is None:
             self.finish()
+        else:  # a failed run leaves the stream to the caller's clean-up
+            self._writer.close()
+
+
+def compression_of(value: Compression | str) -> Compression:
+    """The :class:`Compression` named ``value`` (lz4, zstd, none); ConfigError otherwise."""
+    if isinstance(value, Compression):
+        return value
+    try:
+        return Compression(str(value).lower())
+    except ValueError:
+        names = ", ".join(c.value for c in Compression)
+        raise ConfigError(f"--compression {value}: not one of {names}") from None
 
 
 _LATCHED_QOS = (

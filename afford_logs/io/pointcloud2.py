@@ -7,6 +7,7 @@ whole: :func:`cloud_array_from_points` packs points and per-point fields for wri
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Mapping
 from typing import Any
 
@@ -82,6 +83,29 @@ def cloud_array_from_points(
     return arr
 
 
+def cloud_array_from_columns(
+    x: NDArray[np.float32],
+    y: NDArray[np.float32],
+    z: NDArray[np.float32],
+    *,
+    rgb_packed: NDArray[np.uint32] | None = None,
+) -> NDArray[Any]:
+    """The array :func:`cloud_array_from_points` builds for x, y, z (+ rgb), from (N,) columns.
+
+    ``rgb_packed`` (N,) uint32 ``0x00RRGGBB`` (see :func:`pack_rgb`). Columns written straight
+    into the records: no (N, 3) points or (N, 3) colours in between.
+    """
+    names = [("x", "<f4"), ("y", "<f4"), ("z", "<f4")]
+    if rgb_packed is not None:
+        names.append(("rgb", "<f4"))
+    arr = np.empty(len(x), dtype=np.dtype(names))
+    raw = arr.view(np.float32).reshape(len(x), len(names))
+    raw[:, 0], raw[:, 1], raw[:, 2] = x, y, z
+    if rgb_packed is not None:
+        raw[:, 3] = np.asarray(rgb_packed, np.uint32).view(np.float32)
+    return arr
+
+
 def cloud_array_from_msg(msg: Any, *, topic: str = "") -> NDArray[np.void]:
     """Return a decoded PointCloud2 as a structured array of ``width * height`` points.
 
@@ -146,6 +170,17 @@ def encode_pointcloud2(
     Fields as :func:`cloud_array_from_points` packs them.
     """
     arr = cloud_array_from_points(points, fields=fields, rgb=rgb)
+    return encode_cloud_array(arr, frame_id=frame_id, stamp_ns=stamp_ns)
+
+
+def encode_cloud_array(arr: NDArray[Any], *, frame_id: str, stamp_ns: int) -> bytes:
+    """Return the PointCloud2 CDR of ``arr`` (N,), a packed structured array, one field per
+    PointField (as :func:`cloud_array_from_points` builds it).
+
+    The message is serialised without its data, which is then spliced in: the CDR of
+    ``uint8[] data`` is a uint32 length and the bytes, and only ``bool is_dense`` (no
+    alignment) follows, so the clouds (5 MB at 640x480) are copied once, not three times.
+    """
     b = ros2()
     dt = arr.dtype
     layout: Mapping[str, Any] = dt.fields or {}
@@ -166,10 +201,12 @@ def encode_pointcloud2(
         is_bigendian=False,
         point_step=dt.itemsize,
         row_step=dt.itemsize * len(arr),
-        data=np.frombuffer(arr.tobytes(), dtype=np.uint8),
+        data=np.zeros(0, dtype=np.uint8),
         is_dense=True,
     )
-    return b.serialize(msg, POINTCLOUD2)
+    empty = b.serialize(msg, POINTCLOUD2)  # ... | uint32 0 | is_dense
+    data = np.ascontiguousarray(arr).view(np.uint8).reshape(-1)
+    return b"".join((empty[:-5], struct.pack("<I", data.size), data, empty[-1:]))
 
 
 def decode_pointcloud2(cdr: bytes | memoryview) -> tuple[NDArray[Any], str, int]:

@@ -240,13 +240,38 @@ def test_cli_info_synthetic(tmp_path, scene):
     assert "sdk-db3" in text and "/device_0/sensor_0/option/Depth_Units/value" in text
 
 
-def test_threaded_clouds_match_serial(tmp_path, scene):
+@pytest.mark.parametrize("compression", ["lz4", "zstd", "none"])
+def test_output_is_byte_identical_whatever_the_parallelism(tmp_path, scene, compression):
+    """Clouds built and chunks compressed on 0, 1 or 3 threads: the same file, byte for byte."""
     src = tmp_path / "rec.bag"
     write_recording(src, layout="sdk-bag-249", frames=scene.make_frames(5), progress=False)
     outs = []
-    for workers in (0, 2):
+    for workers in (0, 1, 3):
         dst = tmp_path / f"out{workers}.mcap"
-        convert_recording(src=src, dst=dst, progress=False, workers=workers)
-        outs.append([(m[0], m[3], m[4]) for m in read_mcap(dst)])
-    assert outs[0] == outs[1]
-    assert [m[1] for m in outs[0]] == sorted(m[1] for m in outs[0])  # log-time order
+        convert_recording(
+            src=src, dst=dst, progress=False, workers=workers, compression=compression
+        )
+        outs.append(dst.read_bytes())
+    assert outs[0] == outs[1] == outs[2]
+    messages = read_mcap(tmp_path / "out0.mcap")  # CRCs validated
+    assert [m[3] for m in messages] == sorted(m[3] for m in messages)  # log-time order
+    with (tmp_path / "out0.mcap").open("rb") as f:
+        chunks = make_reader(f).get_summary().chunk_indexes
+    assert {c.compression for c in chunks} == {"" if compression == "none" else compression}
+
+
+def test_cli_convert_compression(tmp_path, scene):
+    src = tmp_path / "rec.bag"
+    write_recording(src, layout="realsense-ros1", frames=scene.make_frames(2), progress=False)
+    sizes = {}
+    for compression in ("zstd", "none"):
+        dst = tmp_path / f"{compression}.mcap"
+        args = ["convert", str(src), "-o", str(dst), "--compression", compression, "--quiet"]
+        result = CliRunner().invoke(main, args)
+        assert result.exit_code == 0, result.output
+        assert len([m for m in read_mcap(dst) if m[0].endswith("/points")]) == 2
+        sizes[compression] = dst.stat().st_size
+    assert sizes["zstd"] < sizes["none"]
+    result = CliRunner().invoke(main, ["convert", str(src), "-o", str(tmp_path / "x.mcap"),
+                                       "--compression", "gzip"])  # fmt: skip
+    assert result.exit_code == 2 and "gzip" in result.output
