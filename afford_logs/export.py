@@ -3,9 +3,10 @@
 Each tracked object becomes one record of OpenAD's partial-view schema (a partial view is what
 one camera sees of an object, which is what a crop is): ``shape_id`` ``<recording>/obj<id>``,
 ``semantic class`` ``unknown``, and one view per frame it was seen in, keyed ``f<frame index>``,
-holding the 2048 sampled points normalised exactly as for the model and labels all ``none``
-until someone annotates them. Beside the pickle, ``export_index.json`` says where every view
-came from (frame, stamps, object id, centroid and scale to undo the normalisation) so that
+holding the 2048 sampled points in the object frame, normalised exactly as for the model, and
+labels all ``none`` until someone annotates them. Beside the pickle, ``export_index.json`` says
+where every view came from (frame, stamps, object id, and centroid, scale and ``R_cam_object``
+to undo the normalisation: ``p_cam = centroid + scale * R_cam_object @ p``) so that
 annotations can be carried back to the recording.
 """
 
@@ -154,6 +155,8 @@ class _Dataset:
                     "point_count": len(crop.rows),
                     "centroid": [float(v) for v in crop.centroid],
                     "scale": float(crop.scale),
+                    "R_cam_object": np.asarray(crop.R_cam_object).round(7).tolist(),
+                    "up_source": str(crop.up_source),
                     "pixel_index": pixel_index[crop.rows[crop.sample]].tolist(),
                 }
             )

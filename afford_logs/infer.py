@@ -34,7 +34,7 @@ from afford_logs.geometry.crops import FrameCropper
 from afford_logs.geometry.localize import LocalizeConfig
 from afford_logs.labels import parse_labels
 from afford_logs.summary import summarize_object
-from afford_logs.types import STAGES, DepthFrame, FramePrediction, ObjectCrop, Prediction
+from afford_logs.types import STAGES, DepthFrame, FramePrediction, ObjectCrop, Prediction, UpSource
 
 if TYPE_CHECKING:
     from afford_logs.model.predictor import Predictor
@@ -102,6 +102,7 @@ class _Cropped:
     pixel_index: NDArray[np.int64]
     crops: list[ObjectCrop]
     timings: dict[str, float]
+    up: tuple[NDArray[np.float64], UpSource]
 
 
 @dataclass
@@ -119,12 +120,14 @@ class _FrameSteps:
     def crop(self, frame: DepthFrame) -> _Cropped:
         timings: dict[str, float] = {}
         _, pixel_index, crops = self.cropper.crops(frame, timings)
-        return _Cropped(frame, pixel_index, crops, timings)
+        # read now: on pipeline threads the cropper is on the next frame when predict runs
+        up = (self.cropper.last_up, self.cropper.last_up_source)
+        return _Cropped(frame, pixel_index, crops, timings, up)
 
     def predict(self, cropped: _Cropped) -> tuple[DepthFrame, FramePrediction]:
         preds = self.predictor.predict_crops(cropped.crops, self.labels, timings=cropped.timings)
         pred = _frame_prediction(
-            cropped.frame, self.labels, preds, cropped.pixel_index, cropped.timings
+            cropped.frame, self.labels, preds, cropped.pixel_index, cropped.timings, up=cropped.up
         )
         return cropped.frame, pred
 
@@ -145,6 +148,8 @@ def _frame_prediction(
     preds: Sequence[Prediction],
     pixel_index: NDArray[np.int64],
     timings: dict[str, float],
+    *,
+    up: tuple[NDArray[np.float64], UpSource],
 ) -> FramePrediction:
     """Gather a frame's per-object predictions into one (points object after object)."""
     objects = tuple(
@@ -155,6 +160,8 @@ def _frame_prediction(
             label_ids=p.label_ids,
             labels=labels,
             sample_count=p.crop.sample_count,
+            R_cam_object=p.crop.R_cam_object,
+            up_source=p.crop.up_source,
         )
         for p in preds
     )
@@ -176,6 +183,8 @@ def _frame_prediction(
         scores=scores,
         pixel_index=cat([pixel_index[p.crop.rows] for p in preds], np.zeros(0, np.int64)),
         timings_ms={k: timings[k] for k in STAGES if k in timings},
+        up=up[0],
+        up_source=up[1],
     )
 
 

@@ -1,7 +1,9 @@
 """Run the affordance model on one object point cloud file and write per-point answers.
 
-Any number of points at any scale: the cloud is sampled to 2048 points by farthest point
-sampling, normalised as in training (centroid, unit sphere), scored for the query labels, and
+Any number of points at any scale, in any frame whose up is known (``up``, z by default): the
+cloud is turned z-up (the object frame the model is trained in), sampled to 2048 points by
+farthest point sampling, normalised as in training (centroid, unit sphere), scored for the
+query labels, and
 every input point gets the scores of its nearest sampled point. Output by suffix: ``.npz``
 (``label_ids`` (N,), ``scores`` (N, L), ``labels`` (L,), in input order) or ``.ply`` (the
 points coloured by label, with ``label_id`` and ``score`` per vertex).
@@ -31,10 +33,14 @@ def predict_cloud_file(
     device: str = "cpu",
     clip_checkpoint: str | Path | None = None,
     force: bool = False,
+    up: str | Sequence[float] = (0.0, 0.0, 1.0),
 ) -> dict[str, Any]:
     """Predict affordances for every point of ``src`` and write ``out``; return a summary.
 
-    The summary has ``points`` (N), ``labels`` and ``shares`` (fraction of points per label).
+    ``up``: the cloud's up direction, three numbers or ``"x,y,z"`` text (the cloud is turned
+    z-up, the frame the model knows: see :meth:`Predictor.predict_points`). The summary has
+    ``points`` (N), ``labels``, ``up`` and ``shares`` (fraction of points per label). Raises
+    ConfigError on a bad ``up``.
     """
     from afford_logs.atomic import atomic_output
     from afford_logs.geometry.cloud_io import read_cloud, write_colored_ply
@@ -44,9 +50,10 @@ def predict_cloud_file(
     if out.suffix.lower() not in OUTPUT_SUFFIXES:
         raise OutputError(f"output {out.name}: use a .npz or .ply file name")
     query = parse_labels(labels if isinstance(labels, str) else list(labels))
+    up_vec = parse_up(up)
     points = read_cloud(src)  # (N, 3)
     predictor = load_predictor(model, device=device, clip_checkpoint=clip_checkpoint)
-    prediction = predictor.predict_points(points, query)
+    prediction = predictor.predict_points(points, query, up=up_vec)
     scores, label_ids = prediction.scores, prediction.label_ids  # (N, L), (N,)
     with atomic_output(out, force=force, inputs=[src]) as tmp:
         with open(tmp, "wb") as fh:
@@ -67,8 +74,24 @@ def predict_cloud_file(
         "out": str(out),
         "points": int(len(points)),
         "labels": query,
+        "up": [float(v) for v in up_vec],
         "shares": {lab: float(c) / len(points) for lab, c in zip(query, counts, strict=True)},
     }
+
+
+def parse_up(up: str | Sequence[float]) -> NDArray[np.float64]:
+    """Return ``up`` ("x,y,z" or three numbers) as a unit vector (3,); ConfigError when bad."""
+    from afford_logs.errors import ConfigError
+    from afford_logs.geometry.frame import unit_vector
+
+    try:
+        values = [float(v) for v in (up.split(",") if isinstance(up, str) else up)]
+        return unit_vector(values, what="--up")
+    except ValueError as err:
+        raise ConfigError(
+            f"--up {up if isinstance(up, str) else ','.join(map(str, up))!r}: give three "
+            "numbers x,y,z, not all zero (the direction away from what the object stands on)"
+        ) from err
 
 
 def class_id_predictor(

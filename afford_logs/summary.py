@@ -13,7 +13,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from afford_logs.types import ObjectPrediction
+from afford_logs.types import ObjectPrediction, UpSource
 
 
 def dominant_ids(counts: NDArray[np.integer], labels: Sequence[str]) -> NDArray[np.int64]:
@@ -55,8 +55,13 @@ def summarize_object(
     label_ids: NDArray[np.integer],
     labels: Sequence[str],
     sample_count: int,
+    R_cam_object: NDArray[np.float64] | None = None,
+    up_source: UpSource | None = None,
 ) -> ObjectPrediction:
-    """Summarise one object: ``points`` (K, 3), ``scores`` (K, L), ``label_ids`` (K,)."""
+    """Summarise one object: ``points`` (K, 3), ``scores`` (K, L), ``label_ids`` (K,).
+
+    ``R_cam_object`` (3, 3) and ``up_source``: the object frame it was predicted in, if known.
+    """
     n_labels = len(labels)
     counts = np.bincount(np.asarray(label_ids, np.int64), minlength=n_labels)[:n_labels]
     fraction = (counts / max(len(label_ids), 1)).astype(np.float32)
@@ -75,4 +80,6 @@ def summarize_object(
         label_max_score=max_score,
         dominant_label=labels[best],
         dominant_fraction=float(fraction[best]),
+        R_cam_object=R_cam_object,
+        up_source=up_source,
     )

@@ -9,9 +9,22 @@ are not copied on construction.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from enum import StrEnum
 
 import numpy as np
 from numpy.typing import NDArray
+
+
+class UpSource(StrEnum):
+    """Where the object frame's "up" (z) came from (see :mod:`afford_logs.geometry.frame`).
+
+    A closed set, written as its value into ``/afford/frame`` (``up_source``).
+    """
+
+    SUPPORT_PLANE = "support_plane"  # the normal of the plane the objects stand on
+    ACCELEROMETER = "accelerometer"  # the recording's accelerometer (gravity's reaction)
+    CAMERA = "camera"  # the camera's -y: no support plane and no accelerometer
+    GIVEN = "given"  # given by the caller (``predict --up``)
 
 
 @dataclass(frozen=True)
@@ -54,7 +67,9 @@ class DepthFrame:
     ``depth_m`` (H, W) float32 metres, invalid pixels 0. ``stamp_ns`` is the header stamp
     (device clock for SDK bags), ``log_time_ns`` the recording's own time of the message.
     ``T_color_depth`` (4, 4) maps points of the depth optical frame into the colour optical
-    frame, when known.
+    frame, when known. ``accel_mps2`` (3,): the recording's accelerometer around this frame
+    (mean of its samples), in the depth optical frame, m/s^2; at rest it is the reaction to
+    gravity and points up. None when the recording has no accelerometer stream.
     """
 
     index: int
@@ -70,6 +85,7 @@ class DepthFrame:
     color_frame_id: str | None = None
     T_color_depth: NDArray[np.float64] | None = None
     ground_truth: GroundTruth | None = None
+    accel_mps2: NDArray[np.float64] | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -80,11 +96,13 @@ class ObjectCrop:
     points; every row for a lone cloud). ``points`` (K, 3) float32: those points, camera
     optical frame. ``sample`` (S,) int64: rows of ``points`` chosen by farthest point sampling,
     the first 512 in greedy FPS order (S = 2048; rows repeat when K < S). ``normalised``
-    (S, 3) float32: ``(points[sample] - centroid) / scale``, the training normalisation, which
-    ``centroid`` (3,) float32 and ``scale`` undo. ``id``: the tracker's object id (1, 2, ...),
-    0 for a cloud that has none. ``nearest`` (K,) int64: the row of ``sample`` nearest to each
-    point, what carries the model's answers back; found with the sampling (geometry work, off
-    the model's path), None when the crop was cut without it.
+    (S, 3) float32: ``R_cam_object.T @ (points[sample] - centroid) / scale``, the sample in the
+    object frame (:mod:`afford_logs.geometry.frame`) with the training normalisation, which
+    ``centroid`` (3,) float32, ``scale`` and ``R_cam_object`` (3, 3) float64 undo.
+    ``up_source`` says where the object frame's z came from. ``id``: the tracker's object id
+    (1, 2, ...), 0 for a cloud that has none. ``nearest`` (K,) int64: the row of ``sample``
+    nearest to each point, what carries the model's answers back; found with the sampling
+    (geometry work, off the model's path), None when the crop was cut without it.
     """
 
     id: int
@@ -94,6 +112,8 @@ class ObjectCrop:
     normalised: NDArray[np.float32]
     centroid: NDArray[np.float32]
     scale: float
+    R_cam_object: NDArray[np.float64]
+    up_source: UpSource
     nearest: NDArray[np.int64] | None = None
 
     @property
@@ -134,6 +154,9 @@ class ObjectPrediction:
     whose arg-max is each label; ``label_max_score`` (L,) float32: the highest probability of
     each label on any point. ``dominant_label``: the label with the largest share among those
     other than ``none`` (``none`` when no point prefers another), ``dominant_fraction`` its share.
+    ``R_cam_object`` (3, 3): the object frame the model saw the object in (columns: its axes in
+    the camera frame, origin the centroid), ``up_source`` where its z came from; None when not
+    known (an output written before the object frame).
     """
 
     id: int
@@ -146,6 +169,8 @@ class ObjectPrediction:
     label_max_score: NDArray[np.float32]
     dominant_label: str
     dominant_fraction: float
+    R_cam_object: NDArray[np.float64] | None = None
+    up_source: UpSource | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -158,7 +183,9 @@ class FramePrediction:
     frame, ``object_ids`` (M,) int64, ``affordance_ids`` (M,) int64 into ``labels``, ``scores``
     (M, L) float32 over ``labels`` (each row sums to 1), ``pixel_index`` (M,) int64 flat index
     into the depth image (None when unknown). ``objects`` in the order found (largest first);
-    ``timings_ms`` stage -> milliseconds in :data:`STAGES` order.
+    ``timings_ms`` stage -> milliseconds in :data:`STAGES` order. ``up`` (3,): the frame's
+    "up" in the camera frame (the z of its objects' frames) and ``up_source`` where it came
+    from; None when not known.
     """
 
     frame_index: int
@@ -173,6 +200,8 @@ class FramePrediction:
     scores: NDArray[np.float32]
     pixel_index: NDArray[np.int64] | None = None
     timings_ms: dict[str, float] = field(default_factory=dict)
+    up: NDArray[np.float64] | None = None
+    up_source: UpSource | None = None
 
     def select(self, keep: NDArray[np.bool_]) -> FramePrediction:
         """Return the same frame with only the points where ``keep`` (M,) is true."""

@@ -32,13 +32,22 @@ from afford_logs.cli.common import (
 @model_option("Checkpoint [the shipped default].")
 @device_option()
 @clip_checkpoint_option
+@click.option(
+    "--up",
+    default="0,0,1",
+    show_default=True,
+    metavar="X,Y,Z",
+    help="The cloud's up (away from what the object stands on), in its own frame; the "
+    "cloud is turned z-up before the model, the frame it was trained in.",
+)
 @force_option("Overwrite OUT if it exists.")
 @handle_errors
 def predict(cloud: str, **options: Any) -> None:
     """Label every point of CLOUD (.ply, .pcd or .npy (N, 3); any size, any scale).
 
-    The cloud is sampled to 2048 points, normalised as in training, scored, and each input
-    point takes the answer of its nearest sampled point. Prints the share of points per label.
+    The cloud is turned so that --up is z (a cloud in a camera's optical frame, y down: --up
+    0,-1,0), sampled to 2048 points, normalised as in training, scored, and each input point
+    takes the answer of its nearest sampled point. Prints the share of points per label.
     """
     from afford_logs.predict import predict_cloud_file
 

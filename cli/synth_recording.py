@@ -45,6 +45,13 @@ def _parse_size(ctx: click.Context, param: click.Parameter, value: str) -> tuple
     "--noise/--no-noise", default=True, show_default=True, help="D435-like depth noise and holes."
 )
 @click.option(
+    "--accel/--no-accel",
+    default=True,
+    show_default=True,
+    help="A D435i's accelerometer stream (realsense-ros <ns>/accel/sample, SDK "
+    "Accel_0/imu/data; sdk-db3 has none).",
+)
+@click.option(
     "--size",
     default="640x480",
     show_default=True,
@@ -61,6 +68,7 @@ def recording(
     seed: int,
     noise: bool,
     size: tuple[int, int],
+    accel: bool,
     force: bool,
 ) -> None:
     """Render a tabletop scene into a RealSense-style recording OUT with ground truth.
@@ -69,7 +77,8 @@ def recording(
     smooth arc 0.6-1.4 m away: ray-cast depth (16-bit mm, noise growing with depth squared,
     holes at edges), shaded colour through realistic depth-to-colour extrinsics, and per-pixel
     object ids and affordance ids on extra topics (<ns>/afford_gt/object_ids and
-    <ns>/afford_gt/affordance_ids), so `afford-logs eval-recording` needs nothing else.
+    <ns>/afford_gt/affordance_ids), so `afford-logs eval-recording` needs nothing else. A
+    D435i's accelerometer (gravity, with bias and noise) is recorded too unless --no-accel.
 
     OUT's extension picks the container: .bag for realsense-ros1 and the sdk-bag layouts;
     .db3, .mcap or none (a rosbag2 folder) for realsense-ros2; .db3 for sdk-db3.
@@ -90,6 +99,7 @@ def recording(
         width=width,
         height=height,
         force=force,
+        accelerometer=accel,
     )
     names = ", ".join(o["category"] for o in summary["objects"])
     click.echo(

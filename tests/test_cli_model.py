@@ -150,3 +150,42 @@ def test_cli_predict_without_default_model_is_clear(tmp_path: Path) -> None:
     np.save(src, np.random.default_rng(2).random((100, 3)))
     res = CliRunner().invoke(main, ["predict", str(src), "-o", str(tmp_path / "o.npz")])
     assert res.exit_code == 1 and "--model" in res.output
+
+
+def test_cli_predict_up_turns_the_cloud_z_up(trained: tuple[Path, Path], tmp_path: Path) -> None:
+    """A z-up object turned into a camera's optical frame (y down) and given --up 0,-1,0 is
+    answered as the z-up original with the default --up; without it, not."""
+    from afford_logs.data.shapes import make_shape, sample_full
+    from afford_logs.geometry.frame import object_rotation
+
+    _, ck = trained
+    rng = np.random.default_rng(4)
+    z_up = sample_full(make_shape("mug", rng), n=3000, rng=rng)["coordinate"]
+    R = object_rotation(up=(0.0, -1.0, 0.0))  # object frame -> camera frame, as infer builds it
+    cam = (z_up.astype(np.float64) @ R.T + [0.1, 0.2, 1.1]).astype(np.float32)
+    np.save(tmp_path / "z_up.npy", z_up)
+    np.save(tmp_path / "cam.npy", cam)
+    runs = {
+        "ref": ["z_up.npy"],
+        "up": ["cam.npy", "--up", "0,-1,0"],
+        "plain": ["cam.npy"],
+    }
+    scores = {}
+    for name, args in runs.items():
+        out = tmp_path / f"{name}.npz"
+        res = CliRunner().invoke(
+            main,
+            ["predict", str(tmp_path / args[0]), "-o", str(out), "--model", str(ck), *args[1:]],
+        )
+        assert res.exit_code == 0, res.output
+        scores[name] = np.load(out)["scores"]
+    # the FPS sample of a turned cloud differs a little (its KD-line buckets follow the axes)
+    up_diff = float(np.abs(scores["up"] - scores["ref"]).mean())
+    plain_diff = float(np.abs(scores["plain"] - scores["ref"]).mean())
+    assert up_diff < 0.2 * plain_diff, (up_diff, plain_diff)
+    res = CliRunner().invoke(
+        main, ["predict", str(tmp_path / "cam.npy"), "-o", str(tmp_path / "bad.npz"), "--up", "0,0"]
+    )
+    assert (
+        res.exit_code == 1 and res.output.startswith("error: --up") and res.output.count("\n") == 1
+    )

@@ -169,6 +169,56 @@ def test_frame_prediction_round_trip_through_mcap(tmp_path: Path) -> None:
     np.testing.assert_array_equal(alone.scores, want.scores)
 
 
+def test_object_frame_round_trips_and_old_frames_decode_without_it() -> None:
+    """orientation / up_source per object and up / up_source per frame survive CDR; a frame of
+    an older schema (without them) decodes with the frame unknown."""
+    from afford_logs.geometry.frame import object_rotation
+    from afford_logs.types import UpSource
+
+    labels = ("grasp", "none")
+    plain = _prediction(labels)
+    up = np.array([0.1, -0.9, -0.42])
+    up /= np.linalg.norm(up)
+    R = object_rotation(up=up)
+    objects = tuple(
+        dataclasses.replace(o, R_cam_object=R, up_source=UpSource.ACCELEROMETER)
+        for o in plain.objects
+    )
+    want = dataclasses.replace(plain, objects=objects, up=up, up_source=UpSource.ACCELEROMETER)
+    store = afford_msgs.afford_typestore()
+    frame = store.deserialize_cdr(afford_msgs.encode_frame(want), afford_msgs.FRAME_MSGTYPE)
+    points = store.deserialize_cdr(afford_msgs.encode_points(want), afford_msgs.POINTS_MSGTYPE)
+    assert frame.up_source == "accelerometer" and frame.objects[0].up_source == "accelerometer"
+    got = afford_msgs.decode_prediction(points, frame)
+    assert got.up_source is UpSource.ACCELEROMETER
+    np.testing.assert_allclose(got.up, up)
+    for o in got.objects:
+        assert o.up_source is UpSource.ACCELEROMETER
+        np.testing.assert_allclose(o.R_cam_object, R, atol=1e-6)
+    # an object written without a frame: identity orientation, empty source, decoded as unknown
+    unknown = afford_msgs.decode_prediction(
+        points,
+        store.deserialize_cdr(afford_msgs.encode_frame(plain), afford_msgs.FRAME_MSGTYPE),
+    )
+    assert unknown.up is None and unknown.up_source is None
+    assert all(o.R_cam_object is None and o.up_source is None for o in unknown.objects)
+
+    class OldObject:  # a decoded AffordanceObject of the schema before the object frame
+        def __init__(self, new: object) -> None:
+            for name in afford_msgs._object_fields(new, point=lambda p: p):
+                setattr(self, name, getattr(new, name))
+
+    class OldFrame:
+        def __init__(self, new: object) -> None:
+            for name in ("header", "frame_index", "labels", "label_fields", "timings"):
+                setattr(self, name, getattr(new, name))
+            self.objects = [OldObject(o) for o in new.objects]  # type: ignore[attr-defined]
+
+    old = afford_msgs.decode_prediction(points, OldFrame(frame))
+    assert old.up is None and len(old.objects) == 2
+    assert all(o.R_cam_object is None for o in old.objects)
+
+
 def test_object_summary_and_dominant_label() -> None:
     from afford_logs.summary import dominant_labels, summarize_object
 
@@ -459,7 +509,7 @@ def test_infer_predict_and_export_see_the_same_object(
     scene_bag: Path, scene_out: Any, tiny_model: Path, tmp_path: Path
 ) -> None:
     """The three jobs crop an object alike: infer's per-point labels are predict's on the
-    object's points, and export's sample is what the model saw in infer."""
+    object's points given the frame's up, and export's sample is what the model saw in infer."""
     from afford_logs.data.datasets import read_records
     from afford_logs.export import export_recording
     from afford_logs.model.predictor import load_predictor
@@ -475,13 +525,14 @@ def test_infer_predict_and_export_see_the_same_object(
     index = json.loads((tmp_path / "ds" / "export_index.json").read_text())["views"]
     predictor = load_predictor(tiny_model)
     assert len(first.objects) == 3
+    assert first.up_source == "support_plane" and first.up is not None
     for obj in first.objects:
         mine = first.object_ids == obj.id
         points = first.points[mine]
         np.save(tmp_path / "obj.npy", points)
         predict_cloud_file(
             src=tmp_path / "obj.npy", out=tmp_path / "obj.npz", labels=labels, model=tiny_model,
-            force=True,
+            force=True, up=first.up,
         )  # fmt: skip
         with np.load(tmp_path / "obj.npz") as got:
             assert (got["label_ids"] == first.affordance_ids[mine]).all()

@@ -21,8 +21,11 @@ DEMO_LABELS = "grasp, contain, wrap_grasp, pourable, support, cut"
 
 # Recorded on the behaviour of commit 7fe37b8 (before the code-health refactor of issue 10);
 # the score sums were re-recorded from the same behaviour when the scores left the digest.
-CONVERT_DIGEST = "9b7891c94f17feee11ca4b603b9761b281e4f91d063cd096217957ec90fa9974"
-INFER_DIGEST = "03e8998e09738a734fb2798b2a3aedd50784e0f750d355ab7a9c02649b7b0109"
+# Re-recorded for issue 11 (same shipped model): synthetic recordings carry a D435i
+# accelerometer stream (convert and infer carry it), and infer gives the model each object in
+# the gravity-aligned object frame and writes orientation / up / up_source in /afford/frame.
+CONVERT_DIGEST = "03e3f4f654593548484abb782dae3567647321a068a7fa8bd21313ed4d5c489e"
+INFER_DIGEST = "3dfd6740a46f15aba4c8a6ad90de527e2e54762fc9e4c4a269cef7ac6e8741f8"
 INFER_SCORES = Path(__file__).parent / "digests" / "infer_scores.json"
 
 _FIELD_DTYPES = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}

@@ -8,7 +8,8 @@ see it: z-depth of the left imager in metres (D435-like intrinsics), the colour 
 camera through realistic depth-to-colour extrinsics, and per-pixel ground truth (object id 1..K,
 0 for table/floor/walls, and the affordance class id of the hit part).
 
-Noise (``SceneConfig.noise``) is the stereo sensor's, see :mod:`afford_logs.data.sensor`; the
+Noise (``SceneConfig.noise``) is the stereo sensor's, and ``SceneConfig.accelerometer`` adds a
+D435i's accelerometer reading to each frame, see :mod:`afford_logs.data.sensor`; the
 camera path and clock are in :mod:`afford_logs.data.camera_path`, the colour shading in
 :mod:`afford_logs.data.shading`.
 
@@ -36,6 +37,7 @@ from afford_logs.data.sensor import (
     MIN_RANGE_M,
     NOISE_K_PER_M,
     STEREO_BASELINE_M,
+    accelerometer_reading,
     apply_depth_noise,
     color_depth_extrinsics,
     scaled_intrinsics,
@@ -59,20 +61,10 @@ from afford_logs.labels import NONE_ID
 from afford_logs.types import DepthFrame, GroundTruth, Intrinsics
 
 __all__ = [
-    "COLOR_INTRINSICS_640",
-    "DEPTH_INTRINSICS_640",
-    "MAX_RANGE_M",
-    "MIN_RANGE_M",
-    "NOISE_K_PER_M",
-    "STEREO_BASELINE_M",
-    "PlacedObject",
-    "RenderedFrame",
-    "Scene",
-    "SceneConfig",
-    "build_scene",
-    "render_frames",
-    "synth_recording",
-]
+    "COLOR_INTRINSICS_640", "DEPTH_INTRINSICS_640", "MAX_RANGE_M", "MIN_RANGE_M",
+    "NOISE_K_PER_M", "STEREO_BASELINE_M", "PlacedObject", "RenderedFrame", "Scene",
+    "SceneConfig", "build_scene", "render_frames", "synth_recording",
+]  # fmt: skip
 
 DEPTH_FRAME_ID = "camera_depth_optical_frame"
 COLOR_FRAME_ID = "camera_color_optical_frame"
@@ -94,6 +86,7 @@ class SceneConfig:
     height: int = 480
     noise: bool = True
     categories: tuple[str, ...] = TABLETOP_CATEGORIES
+    accelerometer: bool = True
 
 
 @dataclass(frozen=True, eq=False)
@@ -393,8 +386,12 @@ class Scene:
         dirs = rays.numpy().reshape(-1, 6)[:, 3:]
         return hit["t_hit"].numpy().reshape(-1), gid, prim, normals, dirs
 
-    def render(self, index: int) -> RenderedFrame:
-        """Render frame ``index``: depth (noisy per config), colour, ground truth."""
+    def set_poses(self, poses: NDArray[np.float64]) -> None:
+        """Replace the camera path by ``poses`` (frames, 4, 4) T_world_depth (scan views)."""
+        self.poses = np.asarray(poses, np.float64).reshape(self.cfg.frames, 4, 4).copy()
+
+    def render(self, index: int, *, color: bool = True) -> RenderedFrame:
+        """Render frame ``index``: depth, colour (unless not ``color``), ground truth, accel."""
         cfg, intr = self.cfg, self.depth_intrinsics
         if not 0 <= index < cfg.frames:
             raise IndexError(f"frame {index} out of range 0..{cfg.frames - 1}")
@@ -415,7 +412,12 @@ class Scene:
         affordance_ids = np.where(
             valid, self._tri_aff[self._gid_offset[gid] + prim], np.uint8(NONE_ID)
         )
-        color = self._render_color(T_world_depth @ self._T_depth_color, index)
+        rgb = self._render_color(T_world_depth @ self._T_depth_color, index) if color else None
+        accel = (
+            accelerometer_reading(T_world_depth[:3, :3], seed=(cfg.seed, index), noise=cfg.noise)
+            if cfg.accelerometer
+            else None
+        )
         frame = DepthFrame(
             index=index,
             topic=DEPTH_TOPIC,
@@ -425,10 +427,11 @@ class Scene:
             depth_m=depth,
             intrinsics=intr,
             depth_scale=0.001,
-            color=color,
-            color_intrinsics=self.color_intrinsics,
-            color_frame_id=COLOR_FRAME_ID,
-            T_color_depth=self.T_color_depth.copy(),
+            color=rgb,
+            color_intrinsics=self.color_intrinsics if color else None,
+            color_frame_id=COLOR_FRAME_ID if color else None,
+            T_color_depth=self.T_color_depth.copy() if color else None,
+            accel_mps2=accel,
             ground_truth=GroundTruth(
                 object_ids=object_ids.reshape(intr.height, intr.width),
                 affordance_ids=affordance_ids.reshape(intr.height, intr.width),
@@ -559,14 +562,14 @@ def synth_recording(
     width: int = 640,
     height: int = 480,
     force: bool = False,
+    accelerometer: bool = True,
 ) -> dict[str, Any]:
     """Render a synthetic tabletop recording and write it in a RealSense ``layout``.
 
-    The container follows ``out``'s extension where the layout allows several (``.bag``;
-    ``.db3``, ``.mcap`` or none = a rosbag2 folder for realsense-ros2), see
-    :func:`afford_logs.io.writers.write_recording`; the ground truth goes on its
-    ``afford_gt`` topics. Returns a JSON-able summary: path, layout, frames, objects
-    (id, category, position), table, seconds, milliseconds of rendering per frame.
+    The container follows ``out``'s extension where the layout allows several (see
+    :func:`afford_logs.io.writers.write_recording`); ground truth goes on its ``afford_gt``
+    topics, the ``accelerometer`` on the layout's own. Returns a JSON-able summary: path,
+    layout, frames, objects (id, category, position), table, seconds, ms of rendering per frame.
 
     Raises:
         ConfigError: bad scene parameters or layout. OutputError: an extension the layout
@@ -581,8 +584,9 @@ def synth_recording(
     if (out.exists() or out.is_symlink()) and not force:
         raise OutputError(f"{out} exists: pass --force to overwrite it or choose another name")
     cfg = SceneConfig(
-        frames=frames, objects=objects, seed=seed, width=width, height=height, noise=noise
-    )
+        frames=frames, objects=objects, seed=seed, width=width, height=height, noise=noise,
+        accelerometer=accelerometer,
+    )  # fmt: skip
     t_start = time.perf_counter()
     stream = _FrameStream(build_scene(cfg))
     write_recording(out, layout=layout, frames=stream, progress=progress, force=force)

@@ -11,6 +11,11 @@ model follows the stereo matcher:
   background (as wide as the disparity step fx B (1/z_near - 1/z_far)),
 - holes next to depth discontinuities and at grazing angles, a few random dropouts,
 - the 0.2-6 m range.
+
+A D435i also has an accelerometer (:func:`accelerometer_reading`): at rest it reads the
+reaction to gravity, 9.81 m/s^2 pointing up, with a bias of up to 0.1 m/s^2 per axis (one per
+recording) and a noise of 0.02 m/s^2 (BMI055-like; together under a degree on the direction of
+up).
 """
 
 from __future__ import annotations
@@ -36,6 +41,9 @@ T_COLOR_DEPTH_T = (0.01475, 0.00012, 0.00031)
 MIN_RANGE_M = 0.2
 MAX_RANGE_M = 6.0
 NOISE_K_PER_M = 0.0015  # sigma_z = k z^2: 1.5 mm at 1 m, 6 mm at 2 m
+GRAVITY_MPS2 = 9.80665
+ACCEL_BIAS_MPS2 = 0.1  # per axis, one per recording
+ACCEL_NOISE_MPS2 = 0.02
 
 
 def scaled_intrinsics(
@@ -117,3 +125,21 @@ def apply_depth_noise(
     noisy = np.round(noisy * np.float32(1000.0)) * np.float32(0.001)  # the 1 mm depth unit
     keep = valid & ~holes & (noisy >= MIN_RANGE_M) & (noisy <= MAX_RANGE_M)
     return np.where(keep, noisy, np.float32(0))
+
+
+def accelerometer_reading(
+    R_world_depth: NDArray[np.float64], *, seed: tuple[int, int], noise: bool = True
+) -> NDArray[np.float64]:
+    """Return what a still D435i reads (3,) m/s^2 in its depth optical frame.
+
+    ``R_world_depth`` (3, 3): the depth optical frame's axes in a z-up world. The reaction to
+    gravity (up, :data:`GRAVITY_MPS2`) plus, with ``noise``, a bias uniform in
+    +-:data:`ACCEL_BIAS_MPS2` (from ``seed[0]``, the recording's) and Gaussian noise of
+    :data:`ACCEL_NOISE_MPS2` per axis (from ``seed``, the recording's and the frame's).
+    """
+    up_depth = np.asarray(R_world_depth, np.float64).T @ np.array([0.0, 0.0, GRAVITY_MPS2])
+    if not noise:
+        return up_depth
+    bias = np.random.default_rng([seed[0], 0xB1A5]).uniform(-ACCEL_BIAS_MPS2, ACCEL_BIAS_MPS2, 3)
+    sample = np.random.default_rng([seed[0], 0xACCE1, seed[1]]).normal(0.0, ACCEL_NOISE_MPS2, 3)
+    return up_depth + bias + sample

@@ -1,12 +1,13 @@
 """Object crops: the one path from points to what the model sees, and back.
 
-:func:`crop_object` samples an object's points by farthest point sampling (2048, FPS order)
-and normalises the sample as the training data (centroid, unit sphere); :func:`map_to_points`
-carries per-sample values (the model's scores) back to every point of the object.
-:class:`FrameCropper` does the per-frame part in front of it: deproject the depth image,
-localize the objects, give them tracker ids, crop each. ``infer`` and ``export`` crop frames
-with it, ``predict`` crops a lone cloud with :func:`crop_object` (through
-``Predictor.predict_points``), so all three see the same samples.
+:func:`crop_object` samples an object's points by farthest point sampling (2048, FPS order),
+rotates the sample into the object frame (:mod:`afford_logs.geometry.frame`) and normalises it
+as the training data (centroid, unit sphere); :func:`map_to_points` carries per-sample values
+(the model's scores) back to every point of the object. :class:`FrameCropper` does the
+per-frame part in front of it: deproject the depth image, localize the objects and their
+support plane, give them tracker ids, pick the frame's "up", crop each. ``infer``, ``export``
+and ``synth dataset --task scan`` crop frames with it, ``predict`` crops a lone cloud with
+:func:`crop_object` (through ``Predictor.predict_points``), so all of them see the same samples.
 """
 
 from __future__ import annotations
@@ -15,11 +16,12 @@ import time
 from collections.abc import MutableMapping
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from afford_logs.geometry.localize import CentroidTracker, LocalizeConfig
 from afford_logs.geometry.sample import NUM_POINTS, farthest_point_sample, nearest_index
-from afford_logs.types import DepthFrame, ObjectCrop
+from afford_logs.labels import NONE_ID
+from afford_logs.types import DepthFrame, GroundTruth, ObjectCrop, UpSource
 
 
 def crop_object(
@@ -28,22 +30,31 @@ def crop_object(
     rows: NDArray[np.int64] | None = None,
     object_id: int = 0,
     num_points: int = NUM_POINTS,
+    rotation: ArrayLike | None = None,
+    up_source: UpSource = UpSource.GIVEN,
     map_back: bool = True,
 ) -> ObjectCrop:
     """Sample and normalise the object ``points[rows]`` (every row of ``points`` (N, 3) if None).
 
-    ``map_back``: also find each point's nearest sample (``ObjectCrop.nearest``), so that
-    :func:`map_to_points` is one gather; ``export`` has no answers to map and skips it.
-    Raises ValueError when the object has no points.
+    ``rotation``: ``R_cam_object`` (3, 3) of the object frame
+    (:func:`afford_logs.geometry.frame.object_rotation`); None keeps the cloud's own axes (a
+    cloud already z-up). ``up_source`` is recorded in the crop. ``map_back``: also find each
+    point's nearest sample (``ObjectCrop.nearest``), so that :func:`map_to_points` is one
+    gather; ``export`` has no answers to map and skips it. Raises ValueError when the object
+    has no points.
     """
     from afford_logs.geometry.normalize import normalize_points
 
     cloud = np.asarray(points, np.float32).reshape(-1, 3)
     rows = np.arange(len(cloud), dtype=np.int64) if rows is None else np.asarray(rows, np.int64)
+    R = np.eye(3) if rotation is None else np.asarray(rotation, np.float64).reshape(3, 3)
     obj = cloud[rows]  # (K, 3)
     sample = farthest_point_sample(obj, num_points)  # (S,)
     normalised, centroid, scale = normalize_points(obj[sample])
     nearest = nearest_index(obj, obj[sample]) if map_back else None
+    if rotation is not None:
+        # a rotation about the centroid keeps the mean at 0 and the radius at 1
+        normalised = (normalised.astype(np.float64) @ R).astype(np.float32)  # rows: R.T @ p
     return ObjectCrop(
         id=int(object_id),
         rows=rows,
@@ -52,6 +63,8 @@ def crop_object(
         normalised=normalised,
         centroid=centroid,
         scale=scale,
+        R_cam_object=R,
+        up_source=UpSource(up_source),
         nearest=nearest,
     )
 
@@ -67,15 +80,40 @@ def map_to_points(crop: ObjectCrop, values: NDArray) -> NDArray:
     return vals[nearest]
 
 
+def sample_labels(
+    crop: ObjectCrop, *, pixel_index: NDArray[np.int64], ground_truth: GroundTruth
+) -> NDArray[np.uint8]:
+    """Return the ground-truth class (S,) uint8 of each sampled point of ``crop``.
+
+    ``pixel_index`` (N,) is the depth pixel of each row of the frame's cloud (as
+    :meth:`FrameCropper.crops` returns it); the class is the frame's ground-truth affordance
+    image at that pixel, ``none`` for table, floor and walls.
+    """
+    flat = np.asarray(ground_truth.affordance_ids).reshape(-1)
+    pix = np.asarray(pixel_index, np.int64)[crop.rows[crop.sample]]
+    labels = flat[pix].astype(np.uint8)
+    background = np.asarray(ground_truth.object_ids).reshape(-1)[pix] == 0
+    labels[background] = NONE_ID
+    return labels
+
+
 class FrameCropper:
-    """Crop the objects of successive depth frames; object ids are tracked across calls."""
+    """Crop the objects of successive depth frames; object ids are tracked across calls.
+
+    ``last_up`` / ``last_up_source``: the "up" (camera frame) and its source of the last
+    frame cropped, which every crop of that frame shares.
+    """
 
     def __init__(
         self, *, localize: LocalizeConfig | None = None, num_points: int = NUM_POINTS
     ) -> None:
+        from afford_logs.geometry.frame import CAMERA_UP
+
         self.config = localize or LocalizeConfig()
         self.num_points = num_points
         self.tracker = CentroidTracker()
+        self.last_up: NDArray[np.float64] = CAMERA_UP.copy()
+        self.last_up_source = UpSource.CAMERA
 
     def crops(
         self, frame: DepthFrame, timings: MutableMapping[str, float] | None = None
@@ -84,26 +122,55 @@ class FrameCropper:
 
         ``points`` (N, 3) are the frame's valid points, ``pixel_index`` (N,) the flat index of
         each into the depth image, ``crops`` one per object, largest first, ``rows`` into
-        ``points``. ``timings`` gets the milliseconds of the deproject, localize and sample
-        stages.
+        ``points``, each in the frame's object frame (the support plane's normal, else the
+        frame's accelerometer, else the camera's -y). ``timings`` gets the milliseconds of the
+        deproject, localize and sample stages.
         """
         from afford_logs.geometry.deproject import deproject
-        from afford_logs.geometry.localize import localize
 
         t0 = time.perf_counter()
         points, pixel_index = deproject(frame.depth_m, frame.intrinsics)
+        if timings is not None:
+            timings["deproject"] = (time.perf_counter() - t0) * 1e3
+        crops = self.crop_points(points, accel_mps2=frame.accel_mps2, timings=timings)
+        return points, pixel_index, crops
+
+    def crop_points(
+        self,
+        points: NDArray[np.float32],
+        *,
+        accel_mps2: ArrayLike | None = None,
+        timings: MutableMapping[str, float] | None = None,
+    ) -> list[ObjectCrop]:
+        """Localize and crop the objects of one frame's cloud ``points`` (N, 3), camera frame.
+
+        ``accel_mps2`` (3,): the frame's accelerometer reading in the same frame, if any.
+        ``timings`` gets the milliseconds of the localize and sample stages.
+        """
+        from afford_logs.geometry.frame import frame_up, object_rotation
+        from afford_logs.geometry.localize import Localization, localize
+
         t1 = time.perf_counter()
-        groups = localize(points, config=self.config).objects if len(points) else ()
-        centroids = np.array([points[g].mean(axis=0) for g in groups], np.float32).reshape(-1, 3)
-        ids = self.tracker.assign(centroids)
+        found = localize(points, config=self.config) if len(points) else Localization(())
+        centroids = np.array([points[g].mean(axis=0) for g in found.objects], np.float32)
+        ids = self.tracker.assign(centroids.reshape(-1, 3))
+        up, source = frame_up(found, accel_mps2=accel_mps2)
+        self.last_up, self.last_up_source = up, source
+        rotation = object_rotation(up=up)
         t2 = time.perf_counter()
         crops = [
-            crop_object(points, rows=rows, object_id=oid, num_points=self.num_points)
-            for rows, oid in zip(groups, ids, strict=True)
+            crop_object(
+                points,
+                rows=rows,
+                object_id=oid,
+                num_points=self.num_points,
+                rotation=rotation,
+                up_source=source,
+            )
+            for rows, oid in zip(found.objects, ids, strict=True)
         ]
         t3 = time.perf_counter()
         if timings is not None:
-            timings["deproject"] = (t1 - t0) * 1e3
             timings["localize"] = (t2 - t1) * 1e3
             timings["sample"] = (t3 - t2) * 1e3
-        return points, pixel_index, crops
+        return crops

@@ -24,8 +24,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from afford_logs.io.ros import ros2_msgdef, ros2_store
-from afford_logs.io.ros_msgs import header_stamp_ns, split_ns
-from afford_logs.types import FramePrediction, ObjectPrediction
+from afford_logs.io.ros_msgs import header_stamp_ns, matrix_to_quat, quat_to_matrix, split_ns
+from afford_logs.types import FramePrediction, ObjectPrediction, UpSource
 
 FRAME_TOPIC = "/afford/frame"
 POINTS_TOPIC = "/afford/points"
@@ -62,6 +62,11 @@ AffordanceObject[] objects
 
 # milliseconds spent on this frame, one entry per pipeline stage
 StageTiming[] timings
+
+# this frame's up in header.frame_id (unit vector: the z of every object frame), and where it
+# came from: support_plane, accelerometer or camera (see AffordanceObject.up_source)
+geometry_msgs/Vector3 up
+string up_source
 """,
     "afford_logs/msg/AffordanceObject": """\
 # One localized object of one frame, with its affordance summary (afford-logs).
@@ -87,6 +92,15 @@ float32[] label_max_score
 # prefers another label), and that share
 string dominant_label
 float32 dominant_fraction
+
+# the object frame the model saw this object in (schemas/README.md): z up, away from the
+# support; x the camera's horizontal view direction; origin the centroid. Its orientation in
+# header.frame_id: the rotation from the object frame to the camera optical frame
+geometry_msgs/Quaternion orientation
+
+# where the object frame's up (z) came from: support_plane (the plane the objects stand on),
+# accelerometer (the recording's), camera (the camera's -y: neither was available)
+string up_source
 """,
     "afford_logs/msg/StageTiming": """\
 # Wall-clock time of one pipeline stage for one frame (afford-logs).
@@ -118,6 +132,8 @@ def frame_msgdef() -> str:
         "std_msgs/msg/Header",
         "builtin_interfaces/msg/Time",
         "geometry_msgs/msg/Point",
+        "geometry_msgs/msg/Quaternion",
+        "geometry_msgs/msg/Vector3",
     ):
         text = ros2_msgdef(std, msgtype).split(_SEPARATOR)[0].rstrip("\n")
         parts.append(_dependency_block(msgtype, text))
@@ -179,8 +195,18 @@ def _object_fields(obj: Any, *, point: Any) -> dict[str, Any]:
     }
 
 
+def _up_source(value: Any) -> UpSource | None:
+    """The UpSource of a decoded ``up_source`` string; None for "" or an unknown word."""
+    text = str(value or "")
+    return UpSource(text) if text in set(UpSource) else None
+
+
 def encode_frame(prediction: FramePrediction) -> bytes:
-    """Return the ROS 2 CDR bytes of the ``/afford/frame`` AffordanceFrame of a prediction."""
+    """Return the ROS 2 CDR bytes of the ``/afford/frame`` AffordanceFrame of a prediction.
+
+    An object (or frame) whose object frame is not known is written with the identity
+    orientation, a zero ``up`` and an empty ``up_source``.
+    """
     store = afford_typestore()
     t = store.types
     sec, nanosec = split_ns(prediction.stamp_ns)
@@ -189,15 +215,39 @@ def encode_frame(prediction: FramePrediction) -> bytes:
     def point(v: NDArray[np.float32]) -> Any:
         return t["geometry_msgs/msg/Point"](x=float(v[0]), y=float(v[1]), z=float(v[2]))
 
+    def obj(o: ObjectPrediction) -> Any:
+        R = np.eye(3) if o.R_cam_object is None else np.asarray(o.R_cam_object, np.float64)
+        x, y, z, w = matrix_to_quat(R)
+        return t[OBJECT_MSGTYPE](
+            **_object_fields(o, point=point),
+            orientation=t["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w),
+            up_source=str(o.up_source or ""),
+        )
+
+    up = np.zeros(3) if prediction.up is None else np.asarray(prediction.up, np.float64)
     msg = t[FRAME_MSGTYPE](
         header=t["std_msgs/msg/Header"](stamp=stamp, frame_id=prediction.frame_id),
         frame_index=int(prediction.frame_index),
         labels=list(prediction.labels),
         label_fields=label_field_names(prediction.labels),
-        objects=[t[OBJECT_MSGTYPE](**_object_fields(o, point=point)) for o in prediction.objects],
+        objects=[obj(o) for o in prediction.objects],
         timings=[t[TIMING_MSGTYPE](name=k, ms=float(v)) for k, v in prediction.timings_ms.items()],
+        up=t["geometry_msgs/msg/Vector3"](x=float(up[0]), y=float(up[1]), z=float(up[2])),
+        up_source=str(prediction.up_source or ""),
     )
     return bytes(store.serialize_cdr(msg, FRAME_MSGTYPE))
+
+
+def _decode_object(o: Any) -> ObjectPrediction:
+    """An ObjectPrediction from a decoded AffordanceObject (older ones lack the object frame)."""
+
+    def vec(p: Any) -> NDArray[np.float32]:
+        return np.array([p.x, p.y, p.z], np.float32)
+
+    source = _up_source(getattr(o, "up_source", ""))
+    q = getattr(o, "orientation", None)
+    R = None if q is None or source is None else quat_to_matrix(q.x, q.y, q.z, q.w)
+    return ObjectPrediction(**_object_fields(o, point=vec), R_cam_object=R, up_source=source)
 
 
 def encode_points(prediction: FramePrediction) -> bytes:
@@ -260,17 +310,16 @@ def decode_prediction(
             f"{POINTS_TOPIC} lacks fields {missing}: not written by afford-logs infer"
         )
 
-    def vec(p: Any) -> NDArray[np.float32]:
-        return np.array([p.x, p.y, p.z], np.float32)
-
     objects = () if frame_msg is None else frame_msg.objects
+    up_source = _up_source(getattr(frame_msg, "up_source", ""))
+    up_msg = getattr(frame_msg, "up", None)
     return FramePrediction(
         frame_index=int(frame_msg.frame_index) if frame_msg is not None else -1,
         stamp_ns=header_stamp_ns(header),
         log_time_ns=int(log_time_ns),
         frame_id=str(header.frame_id),
         labels=tuple(str(x) for x in labels),
-        objects=tuple(ObjectPrediction(**_object_fields(o, point=vec)) for o in objects),
+        objects=tuple(_decode_object(o) for o in objects),
         points=np.stack([cloud["x"], cloud["y"], cloud["z"]], axis=1).astype(np.float32),
         object_ids=cloud["object_id"].astype(np.int64),
         affordance_ids=cloud["affordance_id"].astype(np.int64),
@@ -281,4 +330,6 @@ def decode_prediction(
         timings_ms={}
         if frame_msg is None
         else {str(s.name): float(s.ms) for s in frame_msg.timings},
+        up=np.array([up_msg.x, up_msg.y, up_msg.z]) if up_source and up_msg else None,
+        up_source=up_source,
     )

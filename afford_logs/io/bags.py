@@ -26,12 +26,13 @@ from afford_logs.io.containers import Container
 from afford_logs.io.images import (
     color_to_rgb,
     depth_to_metres,
-    image_array,
+    ground_truth_of,
     image_from_msg,
     is_color_encoding,
     parse_ros1_image,
     trailing_depth_units,
 )
+from afford_logs.io.imu import AccelSamples, accel_rotation
 from afford_logs.io.layouts import (
     METADATA_NAME,
     Layout,
@@ -51,7 +52,7 @@ from afford_logs.io.ros_msgs import (
     tf_edges,
     transform_matrix,
 )
-from afford_logs.types import DepthFrame, GroundTruth, Intrinsics
+from afford_logs.types import DepthFrame, Intrinsics
 
 #: colour frames further than this from a depth frame (log time) are not paired with it
 COLOR_PAIR_MAX_NS = 200_000_000
@@ -63,6 +64,7 @@ class _Static:
     depth_scale: float
     color_intrinsics: Intrinsics | None
     T_color_depth: NDArray[np.float64] | None
+    R_depth_accel: NDArray[np.float64] | None = None
 
 
 class Recording:
@@ -189,6 +191,7 @@ class Recording:
             depth_scale=scale,
             color_intrinsics=self._intrinsics_of(spec.color_info_topic, spec),
             T_color_depth=self._extrinsics(spec),
+            R_depth_accel=accel_rotation(spec, self._first, self._tf_lookup, sdk=self.from_sdk),
         )
         self._statics[spec.depth_topic] = static
         return static
@@ -227,14 +230,16 @@ class Recording:
         color = self._first_image(spec.color_topic)
         if depth is None or color is None or not depth.frame_id or not color.frame_id:
             return None
+        return self._tf_lookup(target=color.frame_id, source=depth.frame_id)
+
+    def _tf_lookup(self, *, target: str, source: str) -> NDArray[np.float64] | None:
+        """T_target_source through the recording's ``/tf_static`` tree, or None."""
         edges = [
             edge
             for _, msgtype, _, raw in self._c.messages(["/tf_static"])
             for edge in tf_edges(self._c.decode(msgtype, raw, topic="/tf_static"))
         ]
-        return lookup_transform(
-            edges, target=color.frame_id.lstrip("/"), source=depth.frame_id.lstrip("/")
-        )
+        return lookup_transform(edges, target=target.lstrip("/"), source=source.lstrip("/"))
 
     def _frame_name(self, spec_topic: str, header_frame: str) -> str:
         if self.from_sdk:
@@ -340,9 +345,11 @@ class Recording:
                     spec.color_topic,
                     spec.gt_object_topic,
                     spec.gt_affordance_topic,
+                    spec.accel_topic,
                 )
                 if t
             }
+        accels = AccelSamples(s.accel_topic for s, _, _ in ctx.values())
         colors: dict[str, deque[tuple[int, str, bytes]]] = {}
         gts: dict[str, deque[tuple[int, ImageMsg]]] = {}
         pending: dict[str, tuple[int, int, str, bytes]] = {}
@@ -353,9 +360,12 @@ class Recording:
                 if topic in ctx:
                     counts[topic] = counts.get(topic, 0) + 1
                 continue
+            if topic in accels.topics:
+                accels.add(topic, t_ns, self._c.decode(msgtype, raw, topic=topic))
+                continue
             if topic in ctx:
                 if topic in pending:
-                    yield self._make_frame(pending.pop(topic), ctx[topic], colors, gts)
+                    yield self._make_frame(pending.pop(topic), ctx[topic], colors, gts, accels)
                 index = counts.get(topic, 0)
                 counts[topic] = index + 1
                 if start is not None and t_ns < start:
@@ -370,7 +380,7 @@ class Recording:
                 img = self._image(topic, msgtype, raw, spec0)
                 gts.setdefault(topic, deque(maxlen=8)).append((img.stamp_ns, img))
         for topic in list(pending):
-            yield self._make_frame(pending.pop(topic), ctx[topic], colors, gts)
+            yield self._make_frame(pending.pop(topic), ctx[topic], colors, gts, accels)
 
     def _make_frame(
         self,
@@ -378,6 +388,7 @@ class Recording:
         context: tuple[StreamSpec, Intrinsics, _Static],
         colors: dict[str, deque[tuple[int, str, bytes]]],
         gts: dict[str, deque[tuple[int, ImageMsg]]],
+        accels: AccelSamples,
     ) -> DepthFrame:
         index, t_ns, msgtype, raw = item
         spec, intr, static = context
@@ -404,19 +415,7 @@ class Recording:
                     color_frame = spec.color_frame_id or self._frame_name(
                         spec.color_topic, cimg.frame_id
                     )
-        gt = None
-        if spec.gt_object_topic and spec.gt_affordance_topic:
-            obj = next((g for s, g in gts.get(spec.gt_object_topic, ()) if s == img.stamp_ns), None)
-            aff = next(
-                (g for s, g in gts.get(spec.gt_affordance_topic, ()) if s == img.stamp_ns), None
-            )
-            if obj is not None and aff is not None:
-                gt = GroundTruth(
-                    object_ids=image_array(obj, channels=1, dtype="u2", topic=spec.gt_object_topic),
-                    affordance_ids=image_array(
-                        aff, channels=1, dtype="u1", topic=spec.gt_affordance_topic
-                    ),
-                )
+        gt = ground_truth_of(spec.gt_object_topic, spec.gt_affordance_topic, gts, img.stamp_ns)
         return DepthFrame(
             index=index,
             topic=spec.depth_topic,
@@ -431,6 +430,7 @@ class Recording:
             color_frame_id=color_frame,
             T_color_depth=static.T_color_depth if color is not None else None,
             ground_truth=gt,
+            accel_mps2=accels.mean(spec.accel_topic, t_ns, static.R_depth_accel),
         )
 
     def messages(self) -> Iterator[RosMessage]:
@@ -468,8 +468,9 @@ class Recording:
                     extrinsics="given" if T is not None else "none",
                     depth_units_topic=None,
                     depth_scale=static.depth_scale,
-                    T_color_depth=tuple(float(x) for x in T.ravel()) if T is not None else None,
+                    T_color_depth=_flat(T),
                     color_frame_id=color_frame,
+                    R_depth_accel=_flat(static.R_depth_accel),  # resolved: the topics are not read
                 ).to_dict()
             )
         return {
@@ -535,6 +536,7 @@ class Recording:
         out["last_stamp_ns"] = stamps[-1] if stamps else None
         out["color_topic"] = spec.color_topic
         out["ground_truth"] = bool(spec.gt_object_topic and spec.gt_affordance_topic)
+        out["accel_topic"] = spec.accel_topic
         return out
 
     def color_edge(self, topic: str | None = None) -> TfEdge | None:
@@ -568,6 +570,10 @@ class Recording:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _flat(a: NDArray[np.float64] | None) -> tuple[float, ...] | None:
+    return None if a is None else tuple(float(x) for x in np.asarray(a).ravel())
 
 
 def open_recording(

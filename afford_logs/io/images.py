@@ -8,6 +8,7 @@ declaring the standard ``sensor_msgs/Image`` definition (a strict deserializer f
 from __future__ import annotations
 
 import struct
+from collections.abc import Iterable, Mapping
 from typing import Any
 
 import numpy as np
@@ -15,6 +16,7 @@ from numpy.typing import NDArray
 
 from afford_logs.errors import RecordingError
 from afford_logs.io.ros_msgs import ImageMsg, header_stamp_ns, join_ns
+from afford_logs.types import GroundTruth
 
 
 def uint8_data(data: Any) -> NDArray[np.uint8]:
@@ -172,3 +174,23 @@ def image_arrays(
     if rgb is not None:
         return "color", rgb
     return None
+
+
+def ground_truth_of(
+    object_topic: str | None,
+    affordance_topic: str | None,
+    recent: Mapping[str, Iterable[tuple[int, ImageMsg]]],
+    stamp_ns: int,
+) -> GroundTruth | None:
+    """The ground truth of the depth image stamped ``stamp_ns``: the object-id and affordance
+    images of the same stamp among the ``recent`` (stamp, image) of each topic, or None."""
+    if not object_topic or not affordance_topic:
+        return None
+    obj = next((g for s, g in recent.get(object_topic, ()) if s == stamp_ns), None)
+    aff = next((g for s, g in recent.get(affordance_topic, ()) if s == stamp_ns), None)
+    if obj is None or aff is None:
+        return None
+    return GroundTruth(
+        object_ids=image_array(obj, channels=1, dtype="u2", topic=object_topic),
+        affordance_ids=image_array(aff, channels=1, dtype="u1", topic=affordance_topic),
+    )

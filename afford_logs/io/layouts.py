@@ -67,6 +67,11 @@ _SDK_DEPTH = re.compile(
     r"^(?P<prefix>/device_(?P<dev>\d+)/sensor_(?P<sensor>\d+)/Depth_\d+)/image/data$"
 )
 _SDK_COLOR = re.compile(r"^(?P<prefix>/device_\d+/sensor_\d+/Color_\d+)/image/data$")
+_SDK_ACCEL = re.compile(r"^(?P<prefix>/device_\d+/sensor_\d+/Accel_\d+)/imu/data$")
+IMU_MSGTYPE = "sensor_msgs/msg/Imu"
+#: realsense-ros accelerometer topics under the camera namespace, preferred first
+#: (``accel/sample`` with separate streams, ``imu`` with ``unite_imu_method``)
+ROS_ACCEL_SUFFIXES = ("/accel/sample", "/imu")
 #: the SDK's depth-units option as its versions spell it (``.../option/<name>/value``)
 DEPTH_UNITS_OPTIONS = ("Depth Units", "Depth_Units", "Depth units", "depth_units")
 _SDK_OPTION = re.compile(r"^/device_\d+/sensor_\d+/option/(?P<name>[^/]+)/value$")
@@ -93,6 +98,11 @@ class StreamSpec:
     or ``tolerant`` (SDK >= 2.49 trailing float32). ``extrinsics``: ``sdk-tf`` (SDK Transform
     per stream to a reference), ``sdk-string``, ``ros`` (realsense-ros ``extrinsics/depth_to_color``
     or ``/tf_static``), ``identity`` (depth aligned to colour) or ``none``.
+    ``accel_topic``: the accelerometer's ``sensor_msgs/Imu`` stream (realsense-ros
+    ``accel/sample`` or ``imu``, SDK ``Accel_N/imu/data``), with its extrinsics on
+    ``accel_tf_topic`` (SDK) or ``accel_extrinsics_topic`` (realsense-ros
+    ``extrinsics/depth_to_accel``; else ``/tf_static``); ``R_depth_accel`` (9 values, row-major)
+    once resolved (afford-mcap): rotation from the accelerometer's axes into the depth frame.
     """
 
     depth_topic: str
@@ -113,6 +123,10 @@ class StreamSpec:
     camera_info_out: str = ""
     color_frame_id: str | None = None
     T_color_depth: tuple[float, ...] | None = field(default=None)
+    accel_topic: str | None = None
+    accel_tf_topic: str | None = None
+    accel_extrinsics_topic: str | None = None
+    R_depth_accel: tuple[float, ...] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """Return a JSON-able dict (for the afford-mcap metadata record)."""
@@ -123,8 +137,9 @@ class StreamSpec:
         """Rebuild from :meth:`to_dict` output, ignoring unknown keys."""
         names = set(cls.__dataclass_fields__)
         kwargs = {k: v for k, v in data.items() if k in names}
-        if kwargs.get("T_color_depth") is not None:
-            kwargs["T_color_depth"] = tuple(float(x) for x in kwargs["T_color_depth"])
+        for key in ("T_color_depth", "R_depth_accel"):
+            if kwargs.get(key) is not None:
+                kwargs[key] = tuple(float(x) for x in kwargs[key])
         return cls(**kwargs)
 
 
@@ -142,6 +157,15 @@ def _sdk_specs(
     by_name = _index(topics)
     colors = sorted(t.topic for t in topics if _SDK_COLOR.match(t.topic))
     color = colors[0] if colors else None
+    accels = sorted(
+        t.topic for t in topics if _SDK_ACCEL.match(t.topic) and t.msgtype == IMU_MSGTYPE
+    )
+    accel = accels[0] if accels else None
+    accel_prefix = accel[: -len("/imu/data")] if accel else None
+    accel_tf = next(
+        (t.topic for t in topics if accel_prefix and t.topic.startswith(f"{accel_prefix}/tf/")),
+        None,
+    )
     color_prefix = color[: -len("/image/data")] if color else None
     db3 = layout is Layout.SDK_DB3
     specs = []
@@ -183,6 +207,8 @@ def _sdk_specs(
                 points_topic=f"{prefix}/points",
                 camera_info_out=f"{prefix}/camera_info",
                 color_frame_id=None,
+                accel_topic=accel,
+                accel_tf_topic=accel_tf,
             )
         )
     return specs
@@ -210,6 +236,14 @@ def _ros_specs(topics: Sequence[Topic], depth_topics: Sequence[str]) -> list[Str
         else:
             extrinsics = "none"
         primary = kind == "depth/image_rect_raw"
+        accel = next(
+            (
+                ns + s
+                for s in ROS_ACCEL_SUFFIXES
+                if ns + s in by_name and by_name[ns + s].msgtype == IMU_MSGTYPE
+            ),
+            None,
+        )
         specs.append(
             StreamSpec(
                 depth_topic=depth,
@@ -226,6 +260,8 @@ def _ros_specs(topics: Sequence[Topic], depth_topics: Sequence[str]) -> list[Str
                 if not aligned
                 else f"{ns}/aligned_depth_to_color/points",
                 camera_info_out=info or f"{stream_ns}/camera_info",
+                accel_topic=accel,
+                accel_extrinsics_topic=_present(by_name, f"{ns}/extrinsics/depth_to_accel"),
             )
         )
     return specs

@@ -196,6 +196,28 @@ class MessageBuilder:
             ]
         )
 
+    def imu(self, accel: NDArray[np.float64], *, stamp_ns: int, frame_id: str, seq: int = 0) -> Any:
+        """Return a ``sensor_msgs/Imu`` with ``linear_acceleration`` (3,) m/s^2 only.
+
+        Orientation and angular velocity unknown (covariance[0] = -1), as realsense-ros writes
+        its ``accel/sample`` stream.
+        """
+        t = self.types
+        unknown = np.zeros(9)
+        unknown[0] = -1.0
+        a = np.asarray(accel, np.float64)
+        return t["sensor_msgs/msg/Imu"](
+            header=self.header(stamp_ns=stamp_ns, frame_id=frame_id, seq=seq),
+            orientation=t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+            orientation_covariance=unknown,
+            angular_velocity=t["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
+            angular_velocity_covariance=unknown.copy(),
+            linear_acceleration=t["geometry_msgs/msg/Vector3"](
+                x=float(a[0]), y=float(a[1]), z=float(a[2])
+            ),
+            linear_acceleration_covariance=np.zeros(9),
+        )
+
     def string(self, text: str) -> Any:
         """Return a ``std_msgs/String``."""
         return self.types["std_msgs/msg/String"](data=text)

@@ -54,7 +54,21 @@ ROS1_NS = "/camera"
 ROS2_NS = "/camera/camera"
 SDK_DEPTH = "/device_0/sensor_0/Depth_0"
 SDK_COLOR = "/device_0/sensor_1/Color_0"
+SDK_ACCEL = "/device_0/sensor_2/Accel_0"
 SDK_FILE_VERSION = 3
+ACCEL_FRAME_ID = "camera_accel_optical_frame"
+
+
+def accel_extrinsics() -> NDArray[np.float64]:
+    """``T_accel_depth`` (4, 4) of a D435i: depth optical frame -> accelerometer frame.
+
+    The IMU's axes are the depth optical frame's (realsense-ros and the SDK report them so),
+    the chip a few millimetres off the left imager.
+    """
+    T = np.eye(4)
+    T[:3, 3] = (-0.0059, 0.0052, 0.0117)
+    return T
+
 
 # Message definitions of the vendor types, field for field as realsense-ros and librealsense
 # declare them (the real tools store these texts in their bags).
@@ -161,7 +175,26 @@ def _progress(frames: Iterable[DepthFrame], progress: bool, desc: str) -> Iterat
 # ---------------------------------------------------------------- realsense-ros
 
 
-def _write_realsense_ros(sink: _Sink, frames: Iterator[DepthFrame], ns: str) -> int:
+def _write_ros_extrinsics(
+    sink: _Sink, topic: str, T: NDArray[np.float64], *, first: DepthFrame, frame_id: str
+) -> None:
+    """A realsense-ros ``extrinsics/depth_to_*`` message (latched) of ``T`` (4, 4)."""
+    m = sink.m
+    ext_type = (
+        "realsense2_camera_msgs/msg/Extrinsics" if m.ros2 else "realsense2_camera/msg/Extrinsics"
+    )
+    register_msgdef(m.store, ext_type, EXTRINSICS_ROS2_MSG if m.ros2 else EXTRINSICS_ROS1_MSG)
+    rotation, translation = rs_extrinsics_of(T)
+    fields = {"rotation": rotation, "translation": translation}
+    if not m.ros2:
+        fields["header"] = m.header(stamp_ns=first.stamp_ns, frame_id=frame_id)
+    ext = m.types[ext_type](**fields)
+    sink.write(topic, ext_type, first.log_time_ns, ext, latched=True)
+
+
+def _write_realsense_ros(
+    sink: _Sink, frames: Iterator[DepthFrame], ns: str, T_accel_depth: NDArray[np.float64]
+) -> int:
     m = sink.m
     first = next(frames, None)
     if first is None:
@@ -169,23 +202,23 @@ def _write_realsense_ros(sink: _Sink, frames: Iterator[DepthFrame], ns: str) -> 
     depth_frame = first.frame_id or "camera_depth_optical_frame"
     color_frame = first.color_frame_id or "camera_color_optical_frame"
     t0 = first.log_time_ns
+    edges = []  # /tf_static: the pose of each other optical frame in the depth optical frame
     if first.color is not None and first.T_color_depth is not None:
         T = np.asarray(first.T_color_depth, dtype=np.float64)
-        ext_type = (
-            "realsense2_camera_msgs/msg/Extrinsics"
-            if m.ros2
-            else "realsense2_camera/msg/Extrinsics"
+        _write_ros_extrinsics(
+            sink, f"{ns}/extrinsics/depth_to_color", T, first=first, frame_id=depth_frame
         )
-        register_msgdef(m.store, ext_type, EXTRINSICS_ROS2_MSG if m.ros2 else EXTRINSICS_ROS1_MSG)
-        rotation, translation = rs_extrinsics_of(T)
-        fields = {"rotation": rotation, "translation": translation}
-        if not m.ros2:
-            fields["header"] = m.header(stamp_ns=first.stamp_ns, frame_id=depth_frame)
-        ext = m.types[ext_type](**fields)
-        sink.write(f"{ns}/extrinsics/depth_to_color", ext_type, t0, ext, latched=True)
-        # tf: the pose of the colour optical frame in the depth optical frame
-        tf = m.tf_message([(depth_frame, color_frame, _pose_inv(T))], stamp_ns=first.stamp_ns)
+        edges.append((depth_frame, color_frame, _pose_inv(T)))
+    if first.accel_mps2 is not None:
+        _write_ros_extrinsics(
+            sink, f"{ns}/extrinsics/depth_to_accel", T_accel_depth, first=first,
+            frame_id=depth_frame,
+        )  # fmt: skip
+        edges.append((depth_frame, ACCEL_FRAME_ID, _pose_inv(T_accel_depth)))
+    if edges:
+        tf = m.tf_message(edges, stamp_ns=first.stamp_ns)
         sink.write("/tf_static", "tf2_msgs/msg/TFMessage", t0, tf, latched=True)
+    R_accel_depth = T_accel_depth[:3, :3]
     n = 0
     for f in chain([first], frames):
         t, stamp, seq = f.log_time_ns, f.stamp_ns, f.index
@@ -217,6 +250,10 @@ def _write_realsense_ros(sink: _Sink, frames: Iterator[DepthFrame], ns: str) -> 
                 t,
                 _camera_info(m, f.color_intrinsics, stamp_ns=stamp, frame_id=cfid, seq=seq),
             )
+        if f.accel_mps2 is not None:
+            imu = m.imu(R_accel_depth @ f.accel_mps2, stamp_ns=stamp, frame_id=ACCEL_FRAME_ID,
+                        seq=seq)  # fmt: skip
+            sink.write(f"{ns}/accel/sample", "sensor_msgs/msg/Imu", t, imu)
         _write_gt(sink, f, ns, fid)
         n += 1
     return n
@@ -282,7 +319,13 @@ def _write_sdk_bag_image(
     sink.write_raw(topic, "sensor_msgs/msg/Image", t_ns, raw)
 
 
-def _write_sdk_bag(sink: _Sink, frames: Iterator[DepthFrame], *, trailing: bool) -> int:
+def _write_sdk_bag(
+    sink: _Sink,
+    frames: Iterator[DepthFrame],
+    *,
+    trailing: bool,
+    T_accel_depth: NDArray[np.float64],
+) -> int:
     first = next(frames, None)
     if first is None:
         raise OutputError("no frames to write")
@@ -305,6 +348,18 @@ def _write_sdk_bag(sink: _Sink, frames: Iterator[DepthFrame], *, trailing: bool)
         T = first.T_color_depth if first.T_color_depth is not None else np.eye(4)
         # librealsense stores the extrinsics reference (depth) -> stream (colour)
         sink.write(f"{SDK_COLOR}/tf/0", "geometry_msgs/msg/Transform", 0, m.transform(T))
+    if first.accel_mps2 is not None:  # a D435i's motion module: sensor 2, the accelerometer
+        sink.write(
+            "/device_0/sensor_2/info", "diagnostic_msgs/msg/KeyValue", 0,
+            m.key_value("Name", "Motion Module"),
+        )  # fmt: skip
+        info = m.types["realsense_msgs/msg/StreamInfo"](
+            fps=63, encoding="MOTION_XYZ32F", is_recommended=True
+        )
+        sink.write(f"{SDK_ACCEL}/info", "realsense_msgs/msg/StreamInfo", 0, info)
+        sink.write(
+            f"{SDK_ACCEL}/tf/0", "geometry_msgs/msg/Transform", 0, m.transform(T_accel_depth)
+        )
     n = 0
     for f in chain([first], frames):
         t, scale = f.log_time_ns, _sdk_units(f)
@@ -329,6 +384,10 @@ def _write_sdk_bag(sink: _Sink, frames: Iterator[DepthFrame], *, trailing: bool)
             _write_sdk_bag_image(
                 sink, f"{SDK_COLOR}/image/data", cimg, t, trailing=0.0 if trailing else None
             )
+        if f.accel_mps2 is not None:
+            imu = m.imu(T_accel_depth[:3, :3] @ f.accel_mps2, stamp_ns=f.stamp_ns, frame_id="0",
+                        seq=f.index)  # fmt: skip
+            sink.write(f"{SDK_ACCEL}/imu/data", "sensor_msgs/msg/Imu", t, imu)
         _write_gt(sink, f, SDK_DEPTH, "0")
         n += 1
     return n
@@ -411,12 +470,16 @@ def write_recording(
     frames: Iterable[DepthFrame],
     progress: bool = True,
     force: bool = False,
+    T_accel_depth: NDArray[np.float64] | None = None,
 ) -> int:
     """Write ``frames`` as a recording in ``layout``; return the number of frames written.
 
     The container follows the extension: ``.bag`` (ROS 1 layouts), ``.db3`` / ``.mcap`` / none
     (a rosbag2 folder) for realsense-ros2, ``.db3`` for sdk-db3. Written under a temporary name
-    and renamed when complete.
+    and renamed when complete. Frames with ``accel_mps2`` get an accelerometer sample each (a
+    D435i's: realsense-ros ``<ns>/accel/sample``, SDK bags ``/device_0/sensor_2/Accel_0``; the
+    sdk-db3 writer has no motion stream), in the accelerometer frame ``T_accel_depth`` (4, 4)
+    (default :func:`accel_extrinsics`), which the recording's extrinsics state.
 
     Raises:
         OutputError: unknown layout, extension the layout does not allow, existing output.
@@ -429,14 +492,16 @@ def write_recording(
     path = Path(path)
     suffix = _container(path, layout)
     it = iter(_progress(frames, progress, f"writing {path.name}"))
+    T_accel = accel_extrinsics() if T_accel_depth is None else np.asarray(T_accel_depth, float)
     with atomic_output(path, force=force) as tmp:
         if suffix == ".bag":
             with Writer1(tmp) as w1:
                 sink = _Sink(w1, MessageBuilder(ros1_store(), ros2=False))
                 if layout is Layout.REALSENSE_ROS1:
-                    return_n = _write_realsense_ros(sink, it, ROS1_NS)
+                    return_n = _write_realsense_ros(sink, it, ROS1_NS, T_accel)
                 else:
-                    return_n = _write_sdk_bag(sink, it, trailing=layout is Layout.SDK_BAG_249)
+                    trailing = layout is Layout.SDK_BAG_249
+                    return_n = _write_sdk_bag(sink, it, trailing=trailing, T_accel_depth=T_accel)
             return return_n
         plugin = StoragePlugin.MCAP if suffix == ".mcap" else StoragePlugin.SQLITE3
         folder = tmp if suffix == "" else tmp.with_name(tmp.name + ".rosbag2")
@@ -444,7 +509,7 @@ def write_recording(
             with Writer2(folder, version=8, storage_plugin=plugin) as w2:
                 sink = _Sink(w2, MessageBuilder(ros2_store(), ros2=True))
                 if layout is Layout.REALSENSE_ROS2:
-                    return_n = _write_realsense_ros(sink, it, ROS2_NS)
+                    return_n = _write_realsense_ros(sink, it, ROS2_NS, T_accel)
                 else:
                     return_n = _write_sdk_db3(sink, it)
             if suffix:

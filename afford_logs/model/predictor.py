@@ -22,11 +22,12 @@ from numpy.typing import NDArray
 
 from afford_logs.errors import CheckpointError, LabelError
 from afford_logs.geometry.crops import crop_object, map_to_points
+from afford_logs.geometry.frame import object_rotation
 from afford_logs.geometry.sample import NUM_POINTS
 from afford_logs.model.network import AffordanceNet, load_network, torch_device
 from afford_logs.model.sampling import FPS_PREFIX, fps_order_batch
 from afford_logs.model.text import get_text_encoder
-from afford_logs.types import ObjectCrop, Prediction
+from afford_logs.types import ObjectCrop, Prediction, UpSource
 
 DEFAULT_CHECKPOINT = "student_minilm.pt"
 MAX_BATCH = 4  # clouds per forward: larger batches fall out of the CPU caches (slower per cloud)
@@ -142,13 +143,30 @@ class Predictor:
             timings["sample"] = timings.get("sample", 0.0) + (time.perf_counter() - t1) * 1e3
         return out
 
-    def predict_points(self, points: NDArray[np.float32], labels: Sequence[str]) -> Prediction:
+    def predict_points(
+        self,
+        points: NDArray[np.float32],
+        labels: Sequence[str],
+        *,
+        up: Sequence[float] | NDArray[np.float64] = (0.0, 0.0, 1.0),
+    ) -> Prediction:
         """Predict every point of one object's ``points`` (N, 3), as they are (any N, any scale).
 
-        The cloud is sampled to :attr:`num_points` by farthest point sampling, normalised as in
-        training, scored for ``labels``, and each point gets the scores of its nearest sample.
+        ``up`` (3,): the direction in the cloud's frame that points away from what the object
+        stands on; the cloud is turned into the object frame with z = ``up`` and x the cloud's
+        own z projected on the plane normal to it (for a cloud in a camera's optical frame its
+        view direction, as ``infer`` does), or the cloud's x when ``up`` is within 10 degrees
+        of its z: so the default (0, 0, 1) leaves a z-up cloud as it is. The cloud is sampled to
+        :attr:`num_points` by farthest point sampling, normalised as in training, scored for
+        ``labels``, and each point gets the scores of its nearest sample.
         """
-        crop = crop_object(np.asarray(points, np.float32), num_points=self.num_points)
+        rotation = object_rotation(up=up, forward=(0.0, 0.0, 1.0), fallback=(1.0, 0.0, 0.0))
+        crop = crop_object(
+            np.asarray(points, np.float32),
+            num_points=self.num_points,
+            rotation=rotation,
+            up_source=UpSource.GIVEN,
+        )
         return self.predict_crops([crop], labels)[0]
 
 

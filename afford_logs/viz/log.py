@@ -6,6 +6,7 @@ Entity tree (camera optical frame as the world: x right, y down, z forward)::
     world/cloud               raw cloud, grey
     world/objects/points      object points, class_ids = affordance id (index into labels)
     world/objects/boxes       one Boxes3D per object: "#id label share%"
+    world/objects/axes        the object frame of each object: x red, y green, z (up) blue
     world/scores/<label>      object points coloured by that label's score (viridis)
     world/camera/depth        Pinhole (static) + image: DepthImage
     world/camera/color        Transform3D + Pinhole (static) + image: Image
@@ -192,6 +193,37 @@ def log_boxes(
             labels=text,
             class_ids=dom.astype(np.uint16),
             show_labels=True,
+        ),
+    )
+
+
+AXIS_COLORS = np.array([[230, 40, 40], [40, 190, 40], [40, 90, 230]], np.uint8)
+"""Colours of the object frame's x, y and z arrows (Rerun's own axis colours)."""
+
+
+def log_object_axes(
+    rec: rr.RecordingStream,
+    *,
+    centroids: NDArray[np.floating],
+    rotations: NDArray[np.floating],
+    lengths: NDArray[np.floating],
+    entity: str = "world/objects/axes",
+) -> None:
+    """Log the object frame of each object (K,): three arrows from its centroid (K, 3).
+
+    ``rotations`` (K, 3, 3) are ``R_cam_object`` (columns: the frame's x, y, z in the camera
+    frame), ``lengths`` (K,) the arrows' lengths in metres. K = 0 clears the previous frame's.
+    """
+    c = np.asarray(centroids, np.float32).reshape(-1, 3)
+    R = np.asarray(rotations, np.float32).reshape(-1, 3, 3)
+    length = np.asarray(lengths, np.float32).reshape(-1)
+    vectors = R.transpose(0, 2, 1) * length[:, None, None]  # (K, 3 axes, 3)
+    rec.log(
+        entity,
+        rr.Arrows3D(
+            origins=np.repeat(c, 3, axis=0),
+            vectors=vectors.reshape(-1, 3),
+            colors=np.tile(AXIS_COLORS, (len(c), 1)),
         ),
     )
 

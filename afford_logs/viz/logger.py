@@ -167,12 +167,24 @@ class RerunLogger:
             dominant_share=share,
             labels=self.labels,
         )
+        self._log_axes(prediction)
         log.log_object_count(rec, count=int(ids.size))
         log.log_scores(rec, points_cam=pts, scores=scores, labels=self.labels)
         self._scores_logged = True
         if prediction.timings_ms:
             log.log_timings(rec, timings_ms=prediction.timings_ms)
             self._timings_logged = True
+
+    def _log_axes(self, prediction: FramePrediction) -> None:
+        """The object frame of each object that has one, half its largest box side long."""
+        framed = [o for o in prediction.objects if o.R_cam_object is not None]
+        sizes = [float(np.max(np.asarray(o.box_max) - np.asarray(o.box_min))) for o in framed]
+        self._log.log_object_axes(
+            self.rec,
+            centroids=np.array([o.centroid for o in framed], np.float32).reshape(-1, 3),
+            rotations=np.array([o.R_cam_object for o in framed], np.float32).reshape(-1, 3, 3),
+            lengths=np.maximum(0.05, 0.5 * np.array(sizes, np.float32)),
+        )
 
     def log_camera(
         self,

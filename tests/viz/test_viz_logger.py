@@ -192,3 +192,28 @@ def test_importing_viz_does_not_import_rerun() -> None:
     code = "import sys, afford_logs.viz; print('rerun' in sys.modules)"
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert res.stdout.strip() == "False", res.stderr
+
+
+def test_logger_draws_each_objects_frame_axes(tmp_path: Path) -> None:
+    """An object with its object frame gets three arrows from its centroid (x, y, z of R)."""
+    from afford_logs.geometry.frame import object_rotation
+
+    out = tmp_path / "axes.rrd"
+    R = object_rotation(up=np.array([0.0, -0.8, -0.6]))
+    pts = np.array([[0.0, 0.0, 1.0], [0.2, 0.0, 1.0], [0.0, 0.1, 1.2]], np.float32)
+    scores = np.tile(np.float32([0.1, 0.1, 0.8]), (3, 1))
+    pred = _prediction(pts, np.ones(3, int), scores)
+    framed = dataclasses.replace(pred.objects[0], R_cam_object=R, up_source="support_plane")
+    with RerunLogger(LABELS, out, recording_name="axes") as rlog:
+        rlog.start_frame(index=0, log_time_ns=0)
+        rlog.log_prediction(dataclasses.replace(pred, objects=(framed,)))
+        rlog.start_frame(index=1, log_time_ns=1)
+        rlog.log_prediction(pred)  # not framed (an old output): the axes are cleared
+    axes = read_rrd(out)["/world/objects/axes"]
+    assert axes["frames"] == [0, 1]
+    vectors = np.array(axes["Arrows3D:vectors"][0])  # (3, 3): one row per axis
+    origins = np.array(axes["Arrows3D:origins"][0])
+    np.testing.assert_allclose(origins, np.repeat(pts.mean(axis=0)[None], 3, axis=0), atol=1e-6)
+    length = 0.5 * 0.2  # half the largest box side (x: 0.2 m), at least 5 cm
+    np.testing.assert_allclose(vectors, (R * length).T, atol=1e-6)
+    assert axes["Arrows3D:vectors"][1] == []

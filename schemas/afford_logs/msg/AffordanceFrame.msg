@@ -19,3 +19,8 @@ AffordanceObject[] objects
 
 # milliseconds spent on this frame, one entry per pipeline stage
 StageTiming[] timings
+
+# this frame's up in header.frame_id (unit vector: the z of every object frame), and where it
+# came from: support_plane, accelerometer or camera (see AffordanceObject.up_source)
+geometry_msgs/Vector3 up
+string up_source

@@ -21,3 +21,12 @@ float32[] label_max_score
 # prefers another label), and that share
 string dominant_label
 float32 dominant_fraction
+
+# the object frame the model saw this object in (schemas/README.md): z up, away from the
+# support; x the camera's horizontal view direction; origin the centroid. Its orientation in
+# header.frame_id: the rotation from the object frame to the camera optical frame
+geometry_msgs/Quaternion orientation
+
+# where the object frame's up (z) came from: support_plane (the plane the objects stand on),
+# accelerometer (the recording's), camera (the camera's -y: neither was available)
+string up_source
