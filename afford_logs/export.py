@@ -4,7 +4,9 @@ Each tracked object becomes one record of OpenAD's partial-view schema (a partia
 one camera sees of an object, which is what a crop is): ``shape_id`` ``<recording>/obj<id>``,
 ``semantic class`` ``unknown``, and one view per frame it was seen in, keyed ``f<frame index>``,
 holding the 2048 sampled points in the object frame, normalised exactly as for the model, and
-labels all ``none`` until someone annotates them. Beside the pickle, ``export_index.json`` says
+their labels: the recording's ground truth when it carries ground-truth topics (a synthetic
+recording, or a user's own labelled one: docs/recordings.md), each point the class of its
+depth pixel, else all ``none`` until someone annotates them. Beside the pickle, ``export_index.json`` says
 where every view came from (frame, stamps, object id, and centroid, scale and ``R_cam_object``
 to undo the normalisation: ``p_cam = centroid + scale * R_cam_object @ p``) so that
 annotations can be carried back to the recording.
@@ -23,6 +25,7 @@ from numpy.typing import NDArray
 
 from afford_logs.atomic import atomic_output
 from afford_logs.errors import OutputError, RecordingError
+from afford_logs.geometry.crops import sample_labels
 from afford_logs.geometry.localize import LocalizeConfig
 from afford_logs.geometry.sample import NUM_POINTS
 from afford_logs.labels import NONE_ID
@@ -45,8 +48,9 @@ def export_recording(
 ) -> dict[str, Any]:
     """Write ``partial_view_<split>_data.pkl`` and ``export_index.json`` into ``out_dir``.
 
-    Returns a summary: src, frames, objects (records), views, paths (pkl, index),
-    objects_per_frame, median_ms (deproject, localize, sample), wall_s. Raises RecordingError /
+    Returns a summary: src, frames, objects (records), views, labelled_views (those labelled
+    from the recording's ground truth), paths (pkl, index), objects_per_frame, median_ms
+    (deproject, localize, sample), wall_s. Raises RecordingError /
     LayoutError on a bad recording, OutputError when the files exist and ``force`` is false.
     """
     from tqdm import tqdm
@@ -81,6 +85,7 @@ def export_recording(
         "frames": dataset.frames,
         "objects": len(dataset.records),
         "views": len(dataset.index),
+        "labelled_views": dataset.labelled,
         "pkl": str(pkl),
         "index": str(index_path),
         "objects_per_frame": dataset.objects_per_frame,
@@ -113,6 +118,7 @@ class _Dataset:
         self.frames = 0
         self.objects_per_frame: list[int] = []
         self.stage_ms: dict[str, list[float]] = {}  # stage -> ms per frame (the run summary)
+        self.labelled = 0  # views whose labels come from the recording's ground truth
 
     def add_frame(
         self,
@@ -138,9 +144,16 @@ class _Dataset:
                     "partial": {},
                 },
             )
+            if frame.ground_truth is not None:  # a labelled recording: its labels per point
+                labels = sample_labels(
+                    crop, pixel_index=pixel_index, ground_truth=frame.ground_truth
+                )
+                self.labelled += 1
+            else:
+                labels = np.full(len(crop.sample), NONE_ID, np.uint8)
             record["partial"][view] = {
                 "coordinate": crop.normalised.astype(np.float32),
-                "label": np.full(len(crop.sample), NONE_ID, np.uint8),
+                "label": labels,
             }
             self.index.append(
                 {

@@ -37,10 +37,11 @@ from afford_logs.data.datasets import SPLITS
 @handle_errors
 def export(recording: str, quiet: bool, as_json: bool, **options: Any) -> None:
     """Localize the objects of RECORDING (any recording `infer` reads, or an MCAP of
-    `convert` / `infer`), sample 2048 points per object as for the model, and write them to
-    OUT_DIR as OpenAD partial-view records: one record per tracked object, one view per
-    frame, labels `none` until annotated. export_index.json maps each view back to its frame,
-    object id and pixels.
+    `convert` / `infer`), sample 2048 points per object as for the model (in the object
+    frame), and write them to OUT_DIR as OpenAD partial-view records: one record per tracked
+    object, one view per frame, labelled from the recording's ground-truth topics when it has
+    them (synthetic recordings), else `none` until annotated. export_index.json maps each view
+    back to its frame, object id, pixels and object frame.
     """
     from afford_logs.export import export_recording
     from afford_logs.run_summary import export_run
@@ -49,6 +50,11 @@ def export(recording: str, quiet: bool, as_json: bool, **options: Any) -> None:
     res = export_recording(src=recording, progress=not quiet, **options)
     text = (
         f"wrote {res['objects']} objects, {res['views']} views from {res['frames']} frames: "
-        f"{res['pkl']} (+ {res['index']})"
+        f"{res['pkl']} (+ {res['index']}); "
+        + (
+            f"labels from the recording's ground truth ({res['labelled_views']} views)"
+            if res["labelled_views"]
+            else "labels none (no ground-truth topics)"
+        )
     )
     echo_summary(text, export_run(res), as_json=as_json)

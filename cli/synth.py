@@ -18,6 +18,29 @@ from afford_logs.cli.synth_recording import recording
 from afford_logs.data.datasets import GENERATE_TASKS
 
 
+def format_scan_summary(summary: dict[str, Any]) -> str:
+    """Render the counts and per-label point fractions of a scan dataset summary."""
+    ups = ", ".join(
+        f"{k[3:]} {v}" for k, v in summary.items() if k.startswith("up_") and isinstance(v, int)
+    )
+    lines = [
+        f"{summary['scenes']} scenes x {summary['views'] // summary['scenes']} views (scene seeds "
+        f"{summary['scene_seeds'][0]}..{summary['scene_seeds'][1]}) in {summary['seconds']:.1f} s "
+        f"-> {summary['out_dir']}",
+        f"crops {summary['crops']}: {summary['records']} records, {summary['background']} "
+        "mostly background left out",
+        f"object frame up from: {ups or 'no records'}",
+        "splits (scenes): " + ", ".join(f"{k} {v}" for k, v in summary["splits"].items()),
+        "records: " + ", ".join(f"{k} {v}" for k, v in summary["files"].items()),
+        "",
+        f"{'label':<12}  {'scan %':>7}",
+        "-" * 21,
+    ]
+    for name, share in summary["partial_label_fractions"].items():
+        lines.append(f"{name:<12}  {100 * share:>7.2f}")
+    return "\n".join(lines)
+
+
 def format_label_table(summary: dict[str, Any]) -> str:
     """Render the per-label point fractions of a :func:`generate_dataset` summary as a table."""
     names = summary["label_names"]
@@ -48,6 +71,7 @@ def synth() -> None:
     \b
     afford-logs synth dataset data/synth --shapes 1000 --seed 0
     afford-logs synth dataset data/parts --shapes 3000 --task parts
+    afford-logs synth dataset data/scan --task scan --scenes 500 --workers 2
     afford-logs synth preview shapes.png
     """
 
@@ -61,10 +85,17 @@ def synth() -> None:
     GENERATE_TASKS,
     default="affordance",
     help="affordance: full_shape_* and partial_view_* files (OpenAD schema); "
-    "parts: part_* files and part_names.json for teacher pre-training.",
+    "parts: part_* files and part_names.json for teacher pre-training; "
+    "scan: partial_view_* files of object crops cut from rendered tabletop scenes by infer's "
+    "localizer (--scenes).",
 )
 @count_option("--points", default=2048, low=16, help="Points per cloud.")
-@count_option("--views", default=4, help="Partial views per shape (affordance task).")
+@count_option(
+    "--views",
+    default=4,
+    help="Partial views per shape (affordance), camera views per scene (scan).",
+)
+@count_option("--scenes", default=100, help="Rendered tabletop scenes (scan task).")
 @count_option(
     "--workers",
     default=1,
@@ -75,8 +106,12 @@ def synth() -> None:
 def dataset(out_dir: Path, task: str, force: bool, **options: Any) -> None:
     """Write a synthetic affordance dataset of procedural shapes into OUT_DIR.
 
-    Splits are train/val/test 70/10/20, stratified by category. Labels are the 19 OpenAD
-    classes (or global part ids with --task parts). Prints the fraction of points per label.
+    Splits are train/val/test 70/10/20, stratified by category (by scene with --task scan).
+    Labels are the 19 OpenAD classes (or global part ids with --task parts). Partial views are
+    what a D435 on a robot sees (0.4-1.5 m, its depth noise and holes; docs/shapes.md). --task
+    scan renders --scenes tabletop scenes, --views robot views of each (20-70 degrees, 0.4-1.5
+    m), and crops them with infer's localizer, in the object frame. Prints the fraction of
+    points per label.
     """
     from afford_logs.data.datasets import dataset_files, generate_dataset
     from afford_logs.errors import OutputError
@@ -84,6 +119,14 @@ def dataset(out_dir: Path, task: str, force: bool, **options: Any) -> None:
     existing = [n for n in dataset_files(task) if (out_dir / n).exists()]
     if existing and not force:
         raise OutputError(f"{out_dir / existing[0]}: exists; pass --force to replace the dataset")
+    scenes = options.pop("scenes")
+    if task == "scan":
+        from afford_logs.data.scan import generate_scan_dataset
+
+        options.pop("shapes")
+        summary = generate_scan_dataset(out_dir, scenes=scenes, progress=True, **options)
+        click.echo(format_scan_summary(summary))
+        return
     # the other options are generate_dataset's keyword arguments, by name
     summary = generate_dataset(out_dir, task=task, progress=True, **options)
     click.echo(format_label_table(summary))

@@ -54,7 +54,9 @@ FILE_PATTERNS: dict[str, str] = {
     "parts": "part_{split}_data.pkl",
 }
 PART_NAMES_FILE = "part_names.json"
-GENERATE_TASKS: tuple[str, ...] = ("affordance", "parts")
+GENERATE_TASKS: tuple[str, ...] = ("affordance", "parts", "scan")
+"""What ``synth dataset --task`` makes: shapes (full + partial views), part segmentation for
+the teacher, or scan crops cut from rendered scenes (:mod:`afford_logs.data.scan`)."""
 
 
 # ---------------------------------------------------------------- reading
@@ -364,7 +366,7 @@ def dataset_files(task: str) -> list[str]:
     """Return the file names :func:`generate_dataset` writes for ``task``."""
     if task not in GENERATE_TASKS:
         raise ConfigError(f"unknown task {task!r}: use one of {', '.join(GENERATE_TASKS)}")
-    keys = ("full", "partial") if task == "affordance" else ("parts",)
+    keys = {"affordance": ("full", "partial"), "parts": ("parts",), "scan": ("partial",)}[task]
     names = [FILE_PATTERNS[k].format(split=s) for s in SPLITS for k in keys]
     return names + ([PART_NAMES_FILE] if task == "parts" else []) + [summary_file(task)]
 
@@ -380,8 +382,9 @@ def make_record(
     """Generate shape ``index`` of a dataset: its full-shape (or parts) and partial record.
 
     The shape's category is ``index mod C`` over the task's category pool and its generator
-    is seeded with (seed, index), so the record does not depend on any other shape. Returns
-    (full record, partial record or None for the parts task).
+    is seeded with (seed, index), so the record does not depend on any other shape. Partial
+    views are what a D435 on a robot sees (:func:`afford_logs.data.views.sensor_partial`).
+    Returns (full record, partial record or None for the parts task).
     """
     from afford_logs.data.shapes import (
         CATEGORIES,
@@ -390,8 +393,8 @@ def make_record(
         category_affordances,
         make_shape,
         sample_full,
-        sample_partial,
     )
+    from afford_logs.data.views import sensor_partial
 
     pool = CATEGORIES if task == "affordance" else SOURCE_CATEGORIES
     cat = pool[index % len(pool)]
@@ -411,7 +414,7 @@ def make_record(
         return full, None
     view_data = {}
     for v in range(views):
-        pv = sample_partial(shape, n=points, rng=rng)
+        pv = sensor_partial(shape, n=points, rng=rng)  # a D435 on a robot, with its noise
         view_data[v] = {"coordinate": pv["coordinate"], "label": pv["label"].astype(np.uint8)}
     return full, base | {"partial": view_data}
 
@@ -477,6 +480,11 @@ def generate_dataset(
 
     if task not in GENERATE_TASKS:
         raise ConfigError(f"unknown task {task!r}: use one of {', '.join(GENERATE_TASKS)}")
+    if task == "scan":
+        raise ConfigError(
+            "scan crops come from rendered scenes, not shapes: use "
+            "afford_logs.data.scan.generate_scan_dataset (synth dataset --task scan --scenes N)"
+        )
     if shapes < 1 or points < 16 or views < 1 or workers < 1:
         raise ConfigError(
             "need shapes >= 1, points >= 16, views >= 1 and workers >= 1 "

@@ -313,7 +313,8 @@ EXTERIOR_DIRECTIONS: NDArray[np.float64] = _directions()
 """Directions from which :func:`exterior_mask` looks at a shape."""
 
 
-def _raycast_scene(shape: ShapeMesh) -> Any:
+def raycast_scene(shape: ShapeMesh) -> Any:
+    """Return an open3d ``RaycastingScene`` holding the shape's mesh (its own frame)."""
     import open3d as o3d
 
     scene = o3d.t.geometry.RaycastingScene()
@@ -351,7 +352,7 @@ def exterior_mask(
     both ways along its triangle's normal (most points), then, for the rest, along the 26
     directions of :data:`EXTERIOR_DIRECTIONS`.
     """
-    scene = _raycast_scene(shape)
+    scene = raycast_scene(shape)
     tol = _tolerance(shape)
     p = points.astype(np.float64)
 
@@ -485,7 +486,7 @@ def visible_surface(
         distance = float(np.linalg.norm(points.mean(axis=0) - eye))
         _, visible = cloud.hidden_point_removal(eye, distance * HPR_RADIUS_FACTOR)
         return points, tri, np.sort(np.asarray(visible, dtype=np.int64))
-    scene = _raycast_scene(shape)
+    scene = raycast_scene(shape)
     ray = points.astype(np.float64) - eye  # (n, 3)
     dist = np.linalg.norm(ray, axis=1)
     rays = np.concatenate([np.broadcast_to(eye, ray.shape), ray / dist[:, None]], axis=1)
