@@ -11,7 +11,9 @@ field says which depth pixel each predicted point came from. So both sides are s
   matched / predicted, recall = matched / ground-truth objects, over all frames.
 * Points: over the matched pairs, the pixels in both sets; the predicted class is the query
   label of the point mapped to the 19 OpenAD classes (the class name, spaces or underscores
-  alike, or OpenAD's synonym of it); a label that is neither never counts as correct. mIoU is
+  alike, or OpenAD's synonym of it); a label that is neither never counts as correct. Scores
+  are over the 19 classes: an infer run without ``--labels`` queried all of them; one that
+  queried a few can only get the others wrong. mIoU is
   OpenAD's IoU_c = TP_c / (TP_c + FP_c + FN_c) averaged over the classes that occur in the
   ground truth or the predictions (a recording holds a few classes, not all 19); Acc =
   correct / all; mAcc = mean over ground-truth classes of TP_c / GT_c.
@@ -81,7 +83,9 @@ def evaluate_recording(
     """Score an infer output of a synthetic recording; see the module docstring.
 
     Returns {"precision", "recall", "mIoU", "Acc", "mAcc", "frames", "tp", "fp", "fn",
-    "per_class_iou", "labels", "label_classes"}. Raises RecordingError when ``src`` is not an
+    "per_class_iou", "labels", "classes_queried", "label_classes"}; ``classes_queried`` is how
+    many of the 19 classes the output's labels name (19 for infer's default query; with
+    fewer, points of the others can only be wrong). Raises RecordingError when ``src`` is not an
     infer output or carries no ground truth.
     """
     from afford_logs.io.bags import open_recording
@@ -191,6 +195,7 @@ def _metrics(
         "points": int(total),
         "per_class_iou": {AFFORDANCES[c]: float(iou[c]) for c in np.flatnonzero(present)},
         "labels": list(labels),
+        "classes_queried": len({int(c) for c in classes.tolist() if c >= 0}),
         "label_classes": {
             lab: (AFFORDANCES[c] if c >= 0 else None)
             for lab, c in zip(labels, classes.tolist(), strict=True)

@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 from afford_logs.errors import OutputError, RecordingError
 from afford_logs.geometry.crops import FrameCropper
 from afford_logs.geometry.localize import LocalizeConfig
-from afford_logs.labels import parse_labels
+from afford_logs.labels import DEFAULT_QUERY, parse_labels
 from afford_logs.summary import summarize_object
 from afford_logs.types import STAGES, DepthFrame, FramePrediction, ObjectCrop, Prediction, UpSource
 
@@ -318,7 +318,7 @@ def infer_recording(
     *,
     src: str | Path,
     dst: str | Path,
-    labels: str | Sequence[str],
+    labels: str | Sequence[str] | None = None,
     model: str | Path | None = None,
     device: str = "cpu",
     stride: int = 1,
@@ -335,7 +335,8 @@ def infer_recording(
 ) -> InferSummary:
     """Run localization and the affordance model over a recording and write the output MCAP.
 
-    ``labels`` free text ("grasp, pour") or a list; ``none`` is appended. ``model`` None
+    ``labels`` free text ("grasp, pour") or a list; ``none`` is appended; None queries the
+    18 OpenAD affordances (:data:`afford_logs.labels.DEFAULT_QUERY`). ``model`` None
     takes the shipped checkpoint. ``stride`` keeps every n-th depth frame, ``max_frames`` stops
     after that many processed frames (every input message is still carried over). ``rrd`` also
     writes a Rerun recording; ``connect`` (a viewer's address, "" for Rerun's default) or
@@ -355,6 +356,8 @@ def infer_recording(
     from afford_logs.model.predictor import load_predictor
 
     src, dst = Path(src), Path(dst)
+    if labels is None:
+        labels = DEFAULT_QUERY
     query = tuple(parse_labels(labels if isinstance(labels, str) else list(labels)))
     _check_arguments(dst=dst, rrd=rrd, stride=stride, max_frames=max_frames)
     _check_live(connect=connect, spawn=spawn)  # before the model loads: fail fast

@@ -37,6 +37,10 @@ AFFORDANCES: tuple[str, ...] = (
 """The 19 classes in OpenAD's order; index = class id; ``none`` (id 18) last."""
 
 NONE_ID: int = AFFORDANCES.index("none")
+
+DEFAULT_QUERY: tuple[str, ...] = AFFORDANCES
+"""The labels ``infer`` queries when none are given: the 18 OpenAD affordances, ``none`` last,
+so every point gets one of the 19 classes ``eval-recording`` scores."""
 NUM_CLASSES: int = len(AFFORDANCES)
 
 IGNORE_INDEX: int = -100
@@ -119,6 +123,13 @@ def color_of(label: str, index: int = 0) -> tuple[int, int, int]:
     if key in SYNONYMS:
         return COLORS[AFFORDANCES[SYNONYMS.index(key)]]
     return _EXTRA_PALETTE[index % len(_EXTRA_PALETTE)]
+
+
+def describe_labels(labels: tuple[str, ...] | list[str]) -> str:
+    """Name a query for people: "the 18 OpenAD affordances + none" for the default, else the list."""
+    if tuple(labels) == DEFAULT_QUERY:
+        return "the 18 OpenAD affordances + none (the default; --labels to choose others)"
+    return ", ".join(labels)
 
 
 def parse_labels(text: str | list[str] | tuple[str, ...], *, add_none: bool = True) -> list[str]:

@@ -128,14 +128,20 @@ def model_option(help: str) -> Decorator:
     return file_option("--model", help=help)
 
 
-def labels_option(help: str, *, default: str | None = None) -> Decorator:
-    """``--labels``: free-text labels, comma separated; required when there is no default."""
+def labels_option(
+    help: str, *, default: str | None = None, openad_default: bool = False
+) -> Decorator:
+    """``--labels``: free-text labels, comma separated; required when there is no default.
+
+    ``openad_default``: not given means the 18 OpenAD affordances + none (None is passed on,
+    the library fills them in: :data:`afford_logs.labels.DEFAULT_QUERY`).
+    """
     return click.option(
         "--labels",
-        required=default is None,
+        required=default is None and not openad_default,
         default=default,
         show_default=default is not None,
-        help=help,
+        help=help + (" Default: the 18 OpenAD affordances + none." if openad_default else ""),
     )
 
 

@@ -1,8 +1,10 @@
 """``make demo``: the main job end to end on an embedded default, printing each command it runs.
 
 1. render a small synthetic RealSense recording with ground truth (3 objects on a table),
-2. ``infer`` on it with the shipped model (and a Rerun recording beside the MCAP),
-3. ``eval-recording``: object precision / recall and point metrics against the ground truth,
+2. ``infer`` on it with the shipped model and its default labels, the 18 OpenAD affordances
+   (and a Rerun recording beside the MCAP),
+3. ``eval-recording``: object precision / recall and point metrics over the 19 classes against
+   the ground truth,
 4. when the real RealSense recording of the project's shared data is present, ``infer`` on it
    too,
 then say where the outputs are and how to open them.
@@ -20,7 +22,6 @@ from afford_logs.cli.main import main as cli_main
 
 OUT = Path("demo-out")
 REAL_BAG = Path("..") / "shared" / "data" / "realsense" / "sdk_v3_d435_depth_color_640x480.bag"
-LABELS = "grasp, contain, wrap_grasp, pourable, support, cut"
 
 
 def run(args: list[str]) -> None:
@@ -43,17 +44,14 @@ def main() -> None:
          "--objects", "3", "--seed", "1", "--force"]
     )  # fmt: skip
     run(["info", str(rec)])
-    run(
-        ["infer", str(rec), "-o", str(out), "--labels", LABELS,
-         "--rrd", str(OUT / "synthetic-afford.rrd"), "--force"]
-    )  # fmt: skip
+    run(["infer", str(rec), "-o", str(out), "--rrd", str(OUT / "synthetic-afford.rrd"), "--force"])
     run(["eval-recording", str(out)])
     outputs = [out, OUT / "synthetic-afford.rrd"]
     if REAL_BAG.is_file():
         real_out = OUT / "real-afford.mcap"
         run(
-            ["infer", str(REAL_BAG), "-o", str(real_out), "--labels", "grasp, lift, support, sittable",
-             "--rrd", str(OUT / "real-afford.rrd"), "--force"]
+            ["infer", str(REAL_BAG), "-o", str(real_out), "--rrd", str(OUT / "real-afford.rrd"),
+             "--force"]
         )  # fmt: skip
         outputs += [real_out, OUT / "real-afford.rrd"]
     else:

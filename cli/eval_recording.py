@@ -27,8 +27,8 @@ def eval_recording(output: str, as_json: bool, iou: float) -> None:
     `afford-logs synth recording`, which carries per-pixel ground truth).
 
     Objects: precision and recall of predicted clusters matched to ground-truth objects by
-    point IoU >= --iou. Points of matched objects: mIoU, Acc, mAcc against the ground-truth
-    affordance classes (query labels mapped to the 19 OpenAD classes by name or synonym).
+    point IoU >= --iou. Points of matched objects: mIoU, Acc, mAcc over the 19 OpenAD classes
+    (query labels mapped to them by name or synonym; `infer` without --labels queries all 19).
     """
     from afford_logs.evaluate_recording import evaluate_recording
 
@@ -44,7 +44,14 @@ def eval_recording(output: str, as_json: bool, iou: float) -> None:
         f"points of matched objects ({res['points']}): mIoU {100 * res['mIoU']:.2f}  "
         f"Acc {100 * res['Acc']:.2f}  mAcc {100 * res['mAcc']:.2f}"
     )
-    mapped = ", ".join(f"{k} -> {v or 'no class'}" for k, v in res["label_classes"].items())
-    click.echo(f"labels: {mapped}")
+    if res["classes_queried"] == 19:
+        click.echo("labels: the 19 OpenAD classes (18 affordances + none)")
+    else:
+        mapped = ", ".join(f"{k} -> {v or 'no class'}" for k, v in res["label_classes"].items())
+        click.echo(f"labels: {mapped}")
+        click.echo(
+            f"  (the infer run queried {res['classes_queried']} of the 19 classes: points of the "
+            "others count as wrong; run infer without --labels for the all-class score)"
+        )
     for name, value in res["per_class_iou"].items():
         click.echo(f"  IoU {name:<12}{100 * value:6.2f}")

@@ -1,4 +1,4 @@
-"""``afford-logs infer REC -o OUT.mcap --labels "grasp, pour"``: affordances per object per frame."""
+"""``afford-logs infer REC -o OUT.mcap [--labels "grasp, pour"]``: affordances per object per frame."""
 
 from __future__ import annotations
 
@@ -22,6 +22,7 @@ from afford_logs.cli.common import (
     quiet_option,
     stride_option,
 )
+from afford_logs.labels import describe_labels
 
 if TYPE_CHECKING:
     from afford_logs.infer import InferSummary
@@ -37,7 +38,7 @@ def format_summary(s: InferSummary) -> str:
         f"frames            {s.frames}   ({s.fps:.2f} frames/s end to end, {s.wall_s:.1f} s)",
         f"objects per frame min {min(counts)}  median {sorted(counts)[len(counts) // 2]}  "
         f"max {max(counts)}",
-        f"labels            {', '.join(s.labels)}",
+        f"labels            {describe_labels(s.labels)}",
         "",
         f"{'stage':<12}{'median ms':>10}",
     ]
@@ -53,7 +54,8 @@ def format_summary(s: InferSummary) -> str:
 @click.argument("recording", type=click.Path(path_type=str))
 @output_option("Output .mcap: every input message plus /afford/points and /afford/frame.")
 @labels_option(
-    'Free-text affordance labels, comma separated, e.g. "grasp, pour, cut"; none is added.'
+    'Free-text affordance labels, comma separated, e.g. "grasp, pour, cut"; none is added.',
+    openad_default=True,
 )
 @model_option("Checkpoint from `afford-logs train` (default: the shipped model).")
 @device_option("Where the model runs.", choices=("cpu", "cuda"))
@@ -72,15 +74,18 @@ def format_summary(s: InferSummary) -> str:
 @handle_errors
 def infer(recording: str, output: str, quiet: bool, as_json: bool, **options: Any) -> None:
     """Find the objects in each depth frame of RECORDING and predict, for every point, which
-    of the LABELS it affords; write the predictions into an MCAP next to every input message.
+    of the LABELS it affords (by default the 18 OpenAD affordances); write the predictions
+    into an MCAP next to every input message.
 
     RECORDING is any recording `convert` reads (RealSense SDK bag, realsense-ros ROS 1 bag or
     rosbag2) or an MCAP written by `convert`. Per frame: support plane removal, clustering,
-    2048-point sampling per object, one batched model pass, predictions mapped back to every
-    object point. See schemas/README.md for the channels.
+    2048-point sampling per object, each object turned into its gravity-aligned object frame,
+    one batched model pass, predictions mapped back to every object point. See
+    schemas/README.md for the channels.
 
     \b
     Example:
+      afford-logs infer run.bag -o run-afford.mcap --rrd run.rrd  # all 18 OpenAD affordances
       afford-logs infer run.bag -o run-afford.mcap --labels "grasp, contain" --rrd run.rrd
       afford-logs infer run.bag -o run-afford.mcap --labels "grasp" --connect  # watch it live
     """

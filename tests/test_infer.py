@@ -487,6 +487,38 @@ def test_cli_infer_then_eval_recording(scene_bag: Path, tiny_model: Path, tmp_pa
     assert res.exit_code == 1 and "error:" in res.output
 
 
+def test_cli_infer_without_labels_queries_the_19_classes(
+    scene_bag: Path, tiny_model: Path, tmp_path: Path
+) -> None:
+    """Acceptance (issue 11): infer without --labels writes 19 label fields (the 18 OpenAD
+    affordances + none) and eval-recording scores over those 19 classes."""
+    from afford_logs.cli.main import main
+    from afford_logs.io.pointcloud2 import cloud_array_from_msg
+    from afford_logs.labels import AFFORDANCES
+
+    out = tmp_path / "all.mcap"
+    runner = CliRunner()
+    res = runner.invoke(
+        main, ["infer", str(scene_bag), "-o", str(out), "--model", str(tiny_model),
+               "--max-frames", "1", "--quiet"],
+    )  # fmt: skip
+    assert res.exit_code == 0, res.output
+    assert "the 18 OpenAD affordances + none" in res.output
+    store = afford_msgs.afford_typestore()
+    raw = _raw_by_topic(out)
+    frame = store.deserialize_cdr(raw["/afford/frame"][0], afford_msgs.FRAME_MSGTYPE)
+    assert tuple(frame.labels) == AFFORDANCES and len(frame.label_fields) == 19
+    cloud = cloud_array_from_msg(
+        store.deserialize_cdr(raw["/afford/points"][0], "sensor_msgs/msg/PointCloud2")
+    )
+    assert cloud.dtype.names == (*afford_msgs.POINT_FIELDS, *AFFORDANCES, afford_msgs.PIXEL_FIELD)
+    res = runner.invoke(main, ["eval-recording", str(out)])
+    assert res.exit_code == 0, res.output
+    assert "the 19 OpenAD classes" in res.output and "queried" not in res.output
+    res = runner.invoke(main, ["eval-recording", str(tmp_path / "cli.mcap")])  # not there
+    assert res.exit_code == 1
+
+
 def test_infer_reads_a_convert_output(scene_bag: Path, scene_out: Any, tiny_model: Path) -> None:
     from afford_logs.convert import convert_recording
 
