@@ -88,6 +88,23 @@ def robot_views(scene: Any, rng: np.random.Generator, views: int) -> NDArray[np.
     return np.stack(poses)
 
 
+def _scene_that_fits(cfg: ScanConfig, seed: int, objects: int) -> Any:
+    """Build scene ``seed`` with ``objects`` objects, or as many fewer as its table holds."""
+    from afford_logs.data.scenes import SceneConfig, build_scene
+    from afford_logs.errors import ConfigError
+
+    for count in range(objects, 0, -1):
+        scene_cfg = SceneConfig(
+            frames=cfg.views, objects=count, seed=seed, width=cfg.width, height=cfg.height
+        )
+        try:
+            return build_scene(scene_cfg)
+        except ConfigError:
+            if count == 1:
+                raise
+    raise AssertionError("unreachable")
+
+
 def scan_scene(cfg: ScanConfig, index: int) -> tuple[list[dict[str, Any]], dict[str, int]]:
     """Render scene ``index`` of ``cfg`` from its views and crop them: (records, counts).
 
@@ -95,20 +112,12 @@ def scan_scene(cfg: ScanConfig, index: int) -> tuple[list[dict[str, Any]], dict[
     (crops left out, mostly table or wall), and per up source (``up_support_plane``, ...) the
     records whose object frame came from it.
     """
-    from afford_logs.data.scenes import SceneConfig, build_scene
     from afford_logs.data.shapes import category_affordances
     from afford_logs.geometry.crops import FrameCropper, sample_labels
 
     seed = scene_seed(cfg.seed, index)
     rng = np.random.default_rng([seed, 0x5CA7])
-    scene_cfg = SceneConfig(
-        frames=cfg.views,
-        objects=int(rng.integers(OBJECTS[0], OBJECTS[1] + 1)),
-        seed=seed,
-        width=cfg.width,
-        height=cfg.height,
-    )
-    scene = build_scene(scene_cfg)
+    scene = _scene_that_fits(cfg, seed, int(rng.integers(OBJECTS[0], OBJECTS[1] + 1)))
     scene.set_poses(robot_views(scene, rng, cfg.views))
     records: list[dict[str, Any]] = []
     counts = {"views": cfg.views, "crops": 0, "records": 0, "background": 0}
