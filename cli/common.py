@@ -161,6 +161,25 @@ def depth_topic_option(help: str) -> Decorator:
     return click.option("--depth-topic", default=None, help=help)
 
 
+def localizer_option(func: F) -> F:
+    """``--localizer image|dbscan``: passed on as ``localize=LocalizeConfig(localizer=...)``."""
+    from afford_logs.geometry.localize import LocalizeConfig, Localizer
+
+    def to_config(ctx: click.Context, param: click.Parameter, value: str) -> LocalizeConfig:
+        return LocalizeConfig(localizer=Localizer(value))
+
+    return click.option(
+        "--localizer",
+        "localize",
+        type=click.Choice([k.value for k in Localizer]),
+        default=Localizer.IMAGE.value,
+        show_default=True,
+        callback=to_config,
+        help="How objects are found: connected regions of the depth image (image), or "
+        "DBSCAN on 1 cm voxels (dbscan, slower).",
+    )(func)
+
+
 def connect_option(func: F) -> F:
     """``--connect [ADDR]``: stream into a running Rerun viewer (infer, view)."""
     return click.option(

@@ -13,6 +13,7 @@ from afford_logs.cli.common import (
     force_option,
     handle_errors,
     json_option,
+    localizer_option,
     max_frames_option,
     quiet_option,
     stride_option,
@@ -31,6 +32,7 @@ from afford_logs.data.datasets import SPLITS
 )
 @stride_option("Use every N-th depth frame.")
 @max_frames_option("Stop after N frames.")
+@localizer_option
 @force_option("Overwrite existing files in OUT_DIR.")
 @quiet_option
 @json_option(RUN_JSON_HELP)

@@ -16,6 +16,7 @@ from afford_logs.cli.common import (
     handle_errors,
     json_option,
     labels_option,
+    localizer_option,
     max_frames_option,
     model_option,
     output_option,
@@ -61,6 +62,7 @@ def format_summary(s: InferSummary) -> str:
 @device_option("Where the model runs.", choices=("cpu", "cuda"))
 @stride_option("Run on every N-th depth frame (all messages are still carried over).")
 @max_frames_option("Stop after this many processed frames.")
+@localizer_option
 @file_option("--rrd", help="Also write a Rerun recording (.rrd) of the run.")
 @connect_option
 @click.option(

@@ -43,6 +43,7 @@ SHARED = [
     "as_json",
     "depth_topic",
     "model",
+    "localize",
 ]
 
 

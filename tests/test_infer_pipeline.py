@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import threading
 from pathlib import Path
 
@@ -83,3 +84,26 @@ def test_an_interrupt_leaves_no_output_and_no_thread(
         _run(small_bag, dst, tiny_model, on_frame=press_ctrl_c)
     assert list(tmp_path.iterdir()) == []  # neither the output nor its temporary file
     assert not [t for t in threading.enumerate() if t.name.startswith("afford-")]
+
+
+def test_cli_localizer_option_picks_the_clustering(
+    small_bag: Path,
+    tiny_model: Path,  # noqa: F811
+    tmp_path: Path,
+) -> None:
+    """``--localizer dbscan`` runs today's voxel + DBSCAN path; both find the 3 objects."""
+    from click.testing import CliRunner
+
+    from afford_logs.cli.main import main
+
+    counts = {}
+    for kind in ("image", "dbscan"):
+        out = tmp_path / f"{kind}.mcap"
+        args = ["infer", str(small_bag), "-o", str(out), "--labels", LABELS, "--model"]
+        args += [str(tiny_model), "--localizer", kind, "--quiet", "--json"]
+        res = CliRunner().invoke(main, args)
+        assert res.exit_code == 0, res.output
+        counts[kind] = json.loads(res.stdout)["objects_per_frame"]
+    assert counts["image"] == counts["dbscan"] == [3, 3, 3, 3]
+    bad = CliRunner().invoke(main, ["infer", str(small_bag), "-o", "x.mcap", "--localizer", "x"])
+    assert bad.exit_code != 0 and "--localizer" in bad.output

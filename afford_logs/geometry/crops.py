@@ -14,11 +14,12 @@ from __future__ import annotations
 
 import time
 from collections.abc import MutableMapping
+from dataclasses import replace
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from afford_logs.geometry.localize import CentroidTracker, LocalizeConfig
+from afford_logs.geometry.localize import CentroidTracker, LocalizeConfig, PixelGrid
 from afford_logs.geometry.sample import NUM_POINTS, farthest_point_sample, nearest_index
 from afford_logs.labels import NONE_ID
 from afford_logs.types import DepthFrame, GroundTruth, ObjectCrop, UpSource
@@ -132,26 +133,34 @@ class FrameCropper:
         points, pixel_index = deproject(frame.depth_m, frame.intrinsics)
         if timings is not None:
             timings["deproject"] = (time.perf_counter() - t0) * 1e3
-        crops = self.crop_points(points, accel_mps2=frame.accel_mps2, timings=timings)
+        grid = PixelGrid(index=pixel_index, shape=frame.depth_m.shape[:2])
+        crops = self.crop_points(points, grid=grid, accel_mps2=frame.accel_mps2, timings=timings)
         return points, pixel_index, crops
 
     def crop_points(
         self,
         points: NDArray[np.float32],
         *,
+        grid: PixelGrid | None = None,
         accel_mps2: ArrayLike | None = None,
         timings: MutableMapping[str, float] | None = None,
     ) -> list[ObjectCrop]:
         """Localize and crop the objects of one frame's cloud ``points`` (N, 3), camera frame.
 
+        ``grid``: where the points are on their depth image, for the image localizer; a cloud
+        without one (not from a depth image) is localized by DBSCAN whatever the config says.
         ``accel_mps2`` (3,): the frame's accelerometer reading in the same frame, if any.
         ``timings`` gets the milliseconds of the localize and sample stages.
         """
         from afford_logs.geometry.frame import frame_up, object_rotation
-        from afford_logs.geometry.localize import Localization, localize
+        from afford_logs.geometry.localize import Localization, Localizer, localize
+
+        config = self.config
+        if grid is None and config.localizer is Localizer.IMAGE:
+            config = replace(config, localizer=Localizer.DBSCAN)
 
         t1 = time.perf_counter()
-        found = localize(points, config=self.config) if len(points) else Localization(())
+        found = localize(points, config=config, grid=grid) if len(points) else Localization(())
         centroids = np.array([points[g].mean(axis=0) for g in found.objects], np.float32)
         ids = self.tracker.assign(centroids.reshape(-1, 3))
         up, source = frame_up(found, accel_mps2=accel_mps2)

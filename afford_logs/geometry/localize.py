@@ -1,10 +1,14 @@
 """Find the objects in one depth frame's point cloud, and keep their ids stable over frames.
 
 Per frame: depth range and optional crop box, voxel downsampling, removal of the dominant
-support plane (RANSAC) together with everything on its far side from the camera, Euclidean
-clustering (DBSCAN) of the remaining voxels, and filters on cluster size and extent. Cluster
-labels are computed on the voxels and mapped back to every input point through the voxel index
-of the point, so the full-resolution object points come out without any per-point loop.
+support plane (RANSAC) together with everything on its far side from the camera, clustering
+of what is left, and filters on cluster size and extent. Two clusterings (:class:`Localizer`,
+``--localizer``): ``image`` (the default, :mod:`afford_logs.geometry.localize_image`) finds
+objects as connected regions of the depth image, with the planes fitted on a pixel subgrid;
+``dbscan`` runs Euclidean clustering (DBSCAN) on the voxels and works on any cloud. There,
+cluster labels are computed on the voxels and mapped back to every input point through the
+voxel index of the point, so the full-resolution object points come out without any
+per-point loop.
 
 Points are in the camera optical frame (x right, y down, z forward), metres; the camera sits at
 the origin, which is how "the far side of the plane" is decided.
@@ -22,9 +26,29 @@ in a room corner.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import Enum
 
 import numpy as np
 from numpy.typing import NDArray
+
+
+class Localizer(Enum):
+    """How the objects are found once the structure planes are off (``--localizer``)."""
+
+    IMAGE = "image"  # connected components on the depth image's pixel grid (the default)
+    DBSCAN = "dbscan"  # DBSCAN on 1 cm voxels: any cloud, no pixel grid needed; slower
+
+
+@dataclass(frozen=True, eq=False)
+class PixelGrid:
+    """Where the points of a cloud are on their depth image: what the image localizer needs.
+
+    ``index`` (N,) int64: the flat row-major pixel of each point (``deproject``'s
+    ``pixel_index``); ``shape``: the image's (height, width).
+    """
+
+    index: NDArray[np.int64]
+    shape: tuple[int, int]
 
 
 @dataclass(frozen=True)
@@ -49,7 +73,16 @@ class LocalizeConfig:
     of the camera's -y (generous: a camera looking down 70 degrees sees the table's normal 70
     degrees from its -y; a wall seen by a level camera is at 90) and at least
     ``support_above_fraction`` of an object's points lie above it.
+    ``localizer`` picks the clustering (:class:`Localizer`). The image localizer fits the
+    planes on ``plane_voxel_m`` voxels of every ``plane_stride``-th pixel of every
+    ``plane_stride``-th row and joins neighbouring pixels whose depths differ by less than
+    ``cluster_eps_m``: the 3D gap between neighbouring rays is about their depth step, so
+    this is DBSCAN's distance on the pixel grid.
     """
+
+    localizer: Localizer = Localizer.IMAGE
+    plane_stride: int = 4
+    plane_voxel_m: float = 0.02
 
     voxel_m: float = 0.01
     plane_dist_m: float = 0.015
@@ -222,61 +255,120 @@ def _noise_band(
 def _signed_distance(
     points: NDArray[np.float32], plane: NDArray[np.float64]
 ) -> NDArray[np.float64]:
-    p = np.asarray(points, np.float64)
-    return p[:, 0] * plane[0] + p[:, 1] * plane[1] + p[:, 2] * plane[2] + plane[3]  # type: ignore[no-any-return]
+    # float32 columns times float64 coefficients: computed in float64 (the float32 values are
+    # exact in it) without a float64 copy of the whole cloud.
+    p = np.asarray(points)
+    a, b, c, d = (np.float64(v) for v in plane)
+    return p[:, 0] * a + p[:, 1] * b + p[:, 2] * c + d  # type: ignore[no-any-return]
 
 
 def localize_objects(
-    points_cam: NDArray[np.float32], *, config: LocalizeConfig | None = None
+    points_cam: NDArray[np.float32],
+    *,
+    config: LocalizeConfig | None = None,
+    grid: PixelGrid | None = None,
 ) -> list[NDArray[np.int64]]:
     """Return the row indices into ``points_cam`` (N, 3) of each object found, largest first."""
-    return list(localize(points_cam, config=config).objects)
+    return list(localize(points_cam, config=config, grid=grid).objects)
 
 
 def localize(
-    points_cam: NDArray[np.float32], *, config: LocalizeConfig | None = None
+    points_cam: NDArray[np.float32],
+    *,
+    config: LocalizeConfig | None = None,
+    grid: PixelGrid | None = None,
 ) -> Localization:
-    """Find the objects of ``points_cam`` (N, 3) and the plane they stand on (see the module)."""
+    """Find the objects of ``points_cam`` (N, 3) and the plane they stand on (see the module).
+
+    ``grid``: where each point is on its depth image, which the image localizer (the
+    default, ``config.localizer``) needs; ``Localizer.DBSCAN`` works on any cloud. Raises
+    ValueError when the image localizer is asked for without a grid.
+    """
+    cfg = config or LocalizeConfig()
+    if cfg.localizer is Localizer.IMAGE:
+        if grid is None:
+            raise ValueError(
+                "the image localizer needs the pixel grid of the points (grid=PixelGrid(...)); "
+                "use LocalizeConfig(localizer=Localizer.DBSCAN) for an unorganised cloud"
+            )
+        from afford_logs.geometry.localize_image import localize_image
+
+        return localize_image(points_cam, grid=grid, config=cfg)
+    return _localize_dbscan(points_cam, cfg)
+
+
+def valid_rows(points: NDArray[np.float32], config: LocalizeConfig) -> NDArray[np.int64]:
+    """Rows of ``points`` (N, 3) that are finite, in the depth range and in the crop box."""
+    return np.flatnonzero(valid_mask(points, config))
+
+
+def valid_mask(points: NDArray[np.float32], config: LocalizeConfig) -> NDArray[np.bool_]:
+    """(N,) True for the rows of :func:`valid_rows`."""
+    z = points[:, 2]
+    keep = np.isfinite(points).all(axis=1)
+    keep &= (z >= config.depth_range_m[0]) & (z <= config.depth_range_m[1])
+    if config.crop_box is not None:
+        lo = np.asarray(config.crop_box[0], np.float32)
+        hi = np.asarray(config.crop_box[1], np.float32)
+        keep &= ((points >= lo) & (points <= hi)).all(axis=1)
+    return keep
+
+
+def structure_planes(
+    voxels: NDArray[np.float32], config: LocalizeConfig
+) -> list[tuple[NDArray[np.float64], bool]]:
+    """Fit the structure planes of a scene's ``voxels`` (M, 3): ``(plane, is_support_like)``.
+
+    Up to ``max_planes``, each fitted on the voxels the planes before it left. The first
+    plane, and any parallel to it (a table top above the floor), is support-like: it goes
+    with all beyond it (floor past the table edge, table legs); other structure (walls) only
+    with its noise band, since objects may stand in front of or behind it.
+    """
+    voxel_keep = np.ones(len(voxels), bool)
+    planes: list[tuple[NDArray[np.float64], bool]] = []
+    removed: list[NDArray[np.float64]] = []
+    for _ in range(config.max_planes):
+        plane = _fit_plane(voxels[voxel_keep], config, removed=removed)
+        if plane is None:
+            break
+        support = not removed or abs(float(plane[:3] @ removed[0][:3])) > np.cos(np.radians(10))
+        removed.append(plane)
+        planes.append((plane, support))
+        voxel_keep &= off_structure(voxels, [(plane, support)], config)
+    return planes
+
+
+def off_structure(
+    points: NDArray[np.float32],
+    planes: list[tuple[NDArray[np.float64], bool]],
+    config: LocalizeConfig,
+) -> NDArray[np.bool_]:
+    """(N,) True for the points of ``points`` (N, 3) that none of ``planes`` removes."""
+    keep = np.ones(len(points), bool)
+    for plane, support in planes:
+        dist = _signed_distance(points, plane)
+        band = _noise_band(points, dist, config)
+        keep &= dist > band if support else np.abs(dist) > band
+    return keep
+
+
+def _localize_dbscan(points_cam: NDArray[np.float32], cfg: LocalizeConfig) -> Localization:
+    """Voxels, structure planes removed, DBSCAN on the voxels left (``Localizer.DBSCAN``)."""
     import open3d as o3d
 
-    cfg = config or LocalizeConfig()
     pts = np.asarray(points_cam, np.float32).reshape(-1, 3)
-    z = pts[:, 2]
-    keep = np.isfinite(pts).all(axis=1) & (z >= cfg.depth_range_m[0]) & (z <= cfg.depth_range_m[1])
-    if cfg.crop_box is not None:
-        lo, hi = np.asarray(cfg.crop_box[0], np.float32), np.asarray(cfg.crop_box[1], np.float32)
-        keep &= ((pts >= lo) & (pts <= hi)).all(axis=1)
-    rows = np.flatnonzero(keep)
+    rows = valid_rows(pts, cfg)
     if rows.size < cfg.min_points:
         return Localization(objects=())
     sub = pts[rows]
     voxels, inverse = voxelize(sub, cfg.voxel_m)
-
-    voxel_keep = np.ones(len(voxels), bool)
-    point_keep = np.ones(len(sub), bool)
-    removed: list[NDArray[np.float64]] = []
-    for _ in range(cfg.max_planes):
-        plane = _fit_plane(voxels[voxel_keep], cfg, removed=removed)
-        if plane is None:
-            break
-        # The support plane (the first, and any parallel to it: a table top above the floor)
-        # goes with all beyond it (floor past the table edge, table legs); other structure
-        # (walls) only with its noise band, since objects may stand in front of or behind it.
-        support = not removed or abs(float(plane[:3] @ removed[0][:3])) > np.cos(np.radians(10))
-        removed.append(plane)
-        dist_pts = _signed_distance(sub, plane)
-        band_pts = _noise_band(sub, dist_pts, cfg)
-        dist_vox = _signed_distance(voxels, plane)
-        band_vox = _noise_band(voxels, dist_vox, cfg)
-        if support:
-            point_keep &= dist_pts > band_pts
-            voxel_keep &= dist_vox > band_vox
-        else:
-            point_keep &= np.abs(dist_pts) > band_pts
-            voxel_keep &= np.abs(dist_vox) > band_vox
+    planes = structure_planes(voxels, cfg)
+    removed = [plane for plane, _ in planes]
+    voxel_keep = off_structure(voxels, planes, cfg)
+    point_keep = off_structure(sub, planes, cfg)
     kept_voxels = np.flatnonzero(voxel_keep)
     if kept_voxels.size < cfg.cluster_min_voxels:
-        return _with_support((), removed, pts, cfg)
+        return with_support((), removed, pts, cfg)
 
     pcd = o3d.geometry.PointCloud(
         o3d.utility.Vector3dVector(voxels[kept_voxels].astype(np.float64))
@@ -287,11 +379,24 @@ def localize(
     )
     point_label = voxel_label[inverse]
     point_label[~point_keep] = -1
-    point_label = _merge_fragments(voxels, voxel_label, point_label, cfg)
+    point_label = merge_fragments(voxels, voxel_label, point_label, cfg)
+    return with_support(objects_from_labels(sub, rows, point_label, cfg), removed, pts, cfg)
 
+
+def objects_from_labels(
+    sub: NDArray[np.float32],
+    rows: NDArray[np.int64],
+    point_label: NDArray[np.int64],
+    config: LocalizeConfig,
+) -> tuple[NDArray[np.int64], ...]:
+    """Group ``rows`` (K,) by ``point_label`` (K,), -1 none; filter, largest first.
+
+    ``sub`` (K, 3) are the points of ``rows``; groups are kept when they have ``min_points``
+    and the largest side of their box is within the extent bounds, ``max_objects`` at most.
+    """
     labelled = np.flatnonzero(point_label >= 0)
     if labelled.size == 0:
-        return _with_support((), removed, pts, cfg)
+        return ()
     order = labelled[np.argsort(point_label[labelled], kind="stable")]
     sorted_labels = point_label[order]
     starts = np.flatnonzero(np.r_[True, sorted_labels[1:] != sorted_labels[:-1]])
@@ -299,14 +404,14 @@ def localize(
     box_min = np.minimum.reduceat(sub[order], starts, axis=0)
     box_max = np.maximum.reduceat(sub[order], starts, axis=0)
     extent = (box_max - box_min).max(axis=1)
+    cfg = config
     good = (counts >= cfg.min_points) & (extent >= cfg.min_extent_m) & (extent <= cfg.max_extent_m)
     groups = np.split(rows[order], starts[1:])
     chosen = [i for i in np.argsort(-counts, kind="stable") if good[i]][: cfg.max_objects]
-    objects = tuple(np.sort(groups[i]).astype(np.int64) for i in chosen)
-    return _with_support(objects, removed, pts, cfg)
+    return tuple(np.sort(groups[i]).astype(np.int64) for i in chosen)
 
 
-def _with_support(
+def with_support(
     objects: tuple[NDArray[np.int64], ...],
     planes: list[NDArray[np.float64]],
     points: NDArray[np.float32],
@@ -340,7 +445,7 @@ def _with_support(
     return Localization(objects=objects, support_normal=normal, support_offset=float(best[3]))
 
 
-def _merge_fragments(
+def merge_fragments(
     voxels: NDArray[np.float32],
     voxel_label: NDArray[np.int64],
     point_label: NDArray[np.int64],
@@ -367,6 +472,8 @@ def _merge_fragments(
     mapping = np.arange(len(size))
     for c in small:
         rows = own == c
+        if not rows.any():  # its voxels all hold more points of another cluster
+            continue
         best = int(np.argmin(dist[rows]))
         target = int(near_label[rows][best])
         if dist[rows][best] < config.merge_gap_m and size[c] < config.merge_ratio * size[target]:

@@ -1,17 +1,70 @@
-"""Localization on generated clouds (a table plane with blobs) and tracking of centroids."""
+"""Localization on generated clouds (a table plane with blobs) and tracking of centroids.
+
+Every localization test runs on both localizers: ``dbscan`` on the generated cloud as it
+is, ``image`` on the same cloud as a depth camera at the origin sees it (the nearest point
+per pixel, deprojected again: an organised cloud with its pixel grid).
+"""
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 import pytest
 
 from afford_logs.geometry.localize import (
     CentroidTracker,
+    Localization,
     LocalizeConfig,
+    Localizer,
+    PixelGrid,
     localize,
     localize_objects,
     voxelize,
 )
+from afford_logs.types import Intrinsics
+
+BOTH = pytest.mark.parametrize("kind", list(Localizer), ids=lambda k: k.value)
+CAMERA = Intrinsics(width=320, height=240, fx=250.0, fy=250.0, cx=160.0, cy=120.0)
+
+
+def _organised(points: np.ndarray, truth: np.ndarray) -> tuple[np.ndarray, np.ndarray, PixelGrid]:
+    """The cloud through ``CAMERA``: (points (M, 3), truth (M,), grid), nearest point per pixel.
+
+    Each point is drawn as a 3x3-pixel splat, so that the generated clouds (random points on
+    planes and in boxes) give closed surfaces, as a depth camera sees them.
+    """
+    from afford_logs.geometry.deproject import deproject
+
+    w, h = CAMERA.width, CAMERA.height
+    z = points[:, 2]
+    front = np.flatnonzero(z > 0.05)
+    u = np.round(points[front, 0] / z[front] * CAMERA.fx + CAMERA.cx).astype(np.int64)
+    v = np.round(points[front, 1] / z[front] * CAMERA.fy + CAMERA.cy).astype(np.int64)
+    du, dv = (a.reshape(-1) for a in np.meshgrid([-1, 0, 1], [-1, 0, 1]))
+    u, v = (u[:, None] + du).reshape(-1), (v[:, None] + dv).reshape(-1)
+    src = np.repeat(front, du.size)
+    inside = (u >= 0) & (u < w) & (v >= 0) & (v < h)
+    src, pixel = src[inside], (v * w + u)[inside]
+    order = np.lexsort((z[src], pixel))  # by pixel, nearest first
+    first = order[np.r_[True, pixel[order][1:] != pixel[order][:-1]]]
+    depth = np.zeros(h * w, np.float32)
+    depth[pixel[first]] = z[src[first]]
+    label = np.zeros(h * w, np.int64)
+    label[pixel[first]] = truth[src[first]]
+    pts, pix = deproject(depth.reshape(h, w), CAMERA)
+    return pts, label[pix], PixelGrid(index=pix, shape=(h, w))
+
+
+def _run(
+    kind: Localizer, points: np.ndarray, truth: np.ndarray, **config: Any
+) -> tuple[Localization, np.ndarray, np.ndarray]:
+    """Localize with ``kind``: (result, truth of its rows, the points it ran on)."""
+    cfg = LocalizeConfig(localizer=kind, **config)
+    if kind is Localizer.DBSCAN:
+        return localize(points, config=cfg), truth, points
+    pts, lab, grid = _organised(points, truth)
+    return localize(pts, config=cfg, grid=grid), lab, pts
 
 
 def _table_scene(
@@ -55,11 +108,12 @@ def test_voxelize_maps_every_point_to_its_voxel() -> None:
     assert (np.floor(pts / 0.02) == np.floor(centroids[inverse] / 0.02)).all()
 
 
-def test_finds_blobs_on_a_table_and_drops_plane_and_floor() -> None:
+@BOTH
+def test_finds_blobs_on_a_table_and_drops_plane_and_floor(kind: Localizer) -> None:
     rng = np.random.default_rng(1)
     centres = [(-0.3, 0.8), (0.0, 1.0), (0.3, 1.2)]
-    pts, truth = _table_scene(rng, centres)
-    objects = localize_objects(pts, config=LocalizeConfig())
+    loc, truth, _ = _run(kind, *_table_scene(rng, centres))
+    objects = loc.objects
     assert len(objects) == 3
     found = sorted(int(np.bincount(truth[o]).argmax()) for o in objects)
     assert found == [1, 2, 3]
@@ -73,33 +127,42 @@ def test_finds_blobs_on_a_table_and_drops_plane_and_floor() -> None:
         assert rows.dtype == np.int64
 
 
-def test_empty_table_gives_no_objects_floor_behind_it_removed_too() -> None:
+@BOTH
+def test_empty_table_gives_no_objects_floor_behind_it_removed_too(kind: Localizer) -> None:
     """Without blobs: the table is removed, and so is the floor behind it (far side)."""
     rng = np.random.default_rng(2)
-    pts, _ = _table_scene(rng, [])
-    assert localize_objects(pts, config=LocalizeConfig()) == []
+    assert _run(kind, *_table_scene(rng, []))[0].objects == ()
 
 
-def test_size_extent_depth_and_crop_filters() -> None:
+@BOTH
+def test_size_extent_depth_and_crop_filters(kind: Localizer) -> None:
     rng = np.random.default_rng(3)
-    pts, truth = _table_scene(rng, [(-0.3, 0.8), (0.3, 1.2)], floor=False)
-    # depth range cuts the far object
-    near = localize_objects(pts, config=LocalizeConfig(depth_range_m=(0.2, 1.0)))
-    assert [int(np.bincount(truth[o]).argmax()) for o in near] == [1]
-    # crop box keeps only x > 0
-    crop = localize_objects(
-        pts, config=LocalizeConfig(crop_box=((0.0, -1.0, 0.0), (1.0, 1.0, 3.0)))
-    )
-    assert [int(np.bincount(truth[o]).argmax()) for o in crop] == [2]
+    scene = _table_scene(rng, [(-0.3, 0.8), (0.3, 1.2)], floor=False)
+
+    def found(**config: Any) -> list[int]:
+        loc, truth, _ = _run(kind, *scene, **config)
+        return [int(np.bincount(truth[o]).argmax()) for o in loc.objects]
+
+    assert found(depth_range_m=(0.2, 1.0)) == [1]  # depth range cuts the far object
+    assert found(crop_box=((0.0, -1.0, 0.0), (1.0, 1.0, 3.0))) == [2]  # only x > 0 kept
     # too few points, and too small an extent
-    assert localize_objects(pts, config=LocalizeConfig(min_points=5000)) == []
-    assert localize_objects(pts, config=LocalizeConfig(max_extent_m=0.05)) == []
+    assert found(min_points=5000) == []
+    assert found(max_extent_m=0.05) == []
 
 
 @pytest.mark.parametrize("n", [0, 10])
 def test_tiny_or_empty_input_gives_no_objects(n: int) -> None:
     pts = np.random.default_rng(0).uniform(0, 1, (n, 3)).astype(np.float32)
-    assert localize_objects(pts) == []
+    pts[:, 2] += 0.5
+    assert localize_objects(pts, config=LocalizeConfig(localizer=Localizer.DBSCAN)) == []
+    grid = PixelGrid(index=np.arange(n, dtype=np.int64), shape=(4, 4))
+    assert localize_objects(pts, grid=grid) == []
+
+
+def test_the_image_localizer_needs_the_pixel_grid() -> None:
+    pts, _ = _table_scene(np.random.default_rng(0), [(0.0, 1.0)])
+    with pytest.raises(ValueError, match="pixel grid"):
+        localize(pts)
 
 
 def test_tracker_keeps_ids_across_frames_and_opens_new_ones() -> None:
@@ -124,15 +187,18 @@ def test_tracker_forgets_old_tracks() -> None:
     assert tracker.assign(p) == [2]
 
 
-def test_localizes_the_objects_of_a_rendered_tabletop_scene() -> None:
+@BOTH
+def test_localizes_the_objects_of_a_rendered_tabletop_scene(kind: Localizer) -> None:
     """On a synthetic frame (ray-cast D435-like depth with noise): each object, nothing else."""
     from afford_logs.data.scenes import SceneConfig, render_frames
     from afford_logs.geometry.deproject import deproject
 
     frame = next(iter(render_frames(SceneConfig(frames=1, objects=3, seed=6))))
     pts, pix = deproject(frame.depth_m, frame.intrinsics)
+    grid = PixelGrid(index=pix, shape=frame.depth_m.shape)
     truth = frame.ground_truth.object_ids.reshape(-1)[pix].astype(np.int64)
-    objects = localize_objects(pts, config=LocalizeConfig())
+    config = LocalizeConfig(localizer=kind)
+    objects = localize_objects(pts, config=config, grid=grid)
     sizes = np.bincount(truth)
     matched = set()
     for rows in objects:
@@ -143,11 +209,12 @@ def test_localizes_the_objects_of_a_rendered_tabletop_scene() -> None:
         matched.add(k)
     assert matched == {1, 2, 3} and len(objects) == 3
     # repeatable: the same frame gives the same clusters
-    again = localize_objects(pts, config=LocalizeConfig())
+    again = localize_objects(pts, config=config, grid=grid)
     assert all((a == b).all() for a, b in zip(objects, again, strict=True))
 
 
-def test_small_fragment_next_to_a_big_object_joins_it() -> None:
+@BOTH
+def test_small_fragment_next_to_a_big_object_joins_it(kind: Localizer) -> None:
     rng = np.random.default_rng(5)
     pts, truth = _table_scene(rng, [(0.0, 1.0)], floor=False)
     # a 300-point piece of object 1 floating 5 cm above it (cut off by a stereo shadow): beyond
@@ -156,12 +223,13 @@ def test_small_fragment_next_to_a_big_object_joins_it() -> None:
     far = rng.uniform(-0.5, 0.5, (300, 3)) * [0.04, 0.04, 0.04] + [0.4, 0.3 - 0.03, 1.0]
     pts = np.vstack([pts, piece, far]).astype(np.float32)
     truth = np.r_[truth, np.ones(300, int), np.full(300, 2)]
-    objects = localize_objects(pts, config=LocalizeConfig())
-    labels = sorted((int(np.bincount(truth[o]).argmax()), len(o)) for o in objects)
+    # the test camera sees object 1 as ~750 pixels: "small" is below 400 points here
+    small = {"merge_max_points": 400, "min_points": 100}
+    loc, lab, _ = _run(kind, pts, truth, **small)
+    labels = sorted((int(np.bincount(lab[o]).argmax()), len(o)) for o in loc.objects)
     assert [k for k, _ in labels] == [1, 2]  # the piece merged, the separate small object kept
-    assert labels[0][1] > 0.9 * (truth == 1).sum()
-    no_merge = localize_objects(pts, config=LocalizeConfig(merge_gap_m=0.0))
-    assert len(no_merge) == 3
+    assert labels[0][1] > 0.9 * (lab == 1).sum()
+    assert len(_run(kind, pts, truth, merge_gap_m=0.0, **small)[0].objects) == 3
 
 
 def _rotation_about_z(deg: float) -> np.ndarray:
@@ -170,21 +238,26 @@ def _rotation_about_z(deg: float) -> np.ndarray:
     return np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]])
 
 
-def test_localization_returns_the_table_as_support_with_its_upward_normal() -> None:
-    rng = np.random.default_rng(7)
-    pts, truth = _table_scene(rng, [(-0.3, 0.8), (0.3, 1.2)])
-    loc = localize(pts, config=LocalizeConfig())
+@BOTH
+def test_localization_returns_the_table_as_support_with_its_upward_normal(
+    kind: Localizer,
+) -> None:
+    scene = _table_scene(np.random.default_rng(7), [(-0.3, 0.8), (0.3, 1.2)])
+    loc, truth, pts = _run(kind, *scene)
     assert [int(np.bincount(truth[o]).argmax()) for o in loc.objects] in ([1, 2], [2, 1])
     assert loc.has_support
     # the table is y = 0.3 below the camera: normal -y (up, towards the camera), offset 0.3
     np.testing.assert_allclose(loc.support_normal, [0.0, -1.0, 0.0], atol=0.01)
     assert loc.support_offset == pytest.approx(0.3, abs=0.005)
-    old = localize_objects(pts)  # the list entry point: the same groups
+    # the list entry point: the same groups
+    grid = None if kind is Localizer.DBSCAN else _organised(*scene)[2]
+    old = localize_objects(pts, config=LocalizeConfig(localizer=kind), grid=grid)
     assert len(old) == len(loc.objects)
     assert all((a == b).all() for a, b in zip(old, loc.objects, strict=True))
 
 
-def test_a_wall_is_never_the_support_even_when_it_is_the_biggest_plane() -> None:
+@BOTH
+def test_a_wall_is_never_the_support_even_when_it_is_the_biggest_plane(kind: Localizer) -> None:
     """A room corner: a big wall facing the camera and a smaller floor under a box."""
     rng = np.random.default_rng(8)
     n = 80_000
@@ -194,39 +267,45 @@ def test_a_wall_is_never_the_support_even_when_it_is_the_biggest_plane() -> None
     box = rng.uniform(-0.5, 0.5, (4000, 3)) * [0.2, 0.2, 0.2] + [0.0, 0.6 - 0.1 - 0.003, 1.4]
     pts = np.vstack([wall, floor, box]).astype(np.float32)
     pts += rng.normal(0, 0.001, pts.shape).astype(np.float32)
-    loc = localize(pts, config=LocalizeConfig())
+    truth = np.r_[np.zeros(n + m, int), np.ones(4000, int)]
+    loc = _run(kind, pts, truth)[0]
     assert len(loc.objects) == 1
     np.testing.assert_allclose(loc.support_normal, [0.0, -1.0, 0.0], atol=0.01)
     # without the floor, only the wall is left: no support at all (not the wall)
     alone = np.vstack([wall, box]).astype(np.float32)
-    loc_wall = localize(alone, config=LocalizeConfig())
+    loc_wall = _run(kind, alone, np.r_[np.zeros(n, int), np.ones(4000, int)])[0]
     assert len(loc_wall.objects) == 1 and not loc_wall.has_support
     assert loc_wall.support_offset is None
 
 
-def test_support_is_the_plane_under_the_objects_table_before_floor_and_rolled() -> None:
+@BOTH
+def test_support_is_the_plane_under_the_objects_table_before_floor_and_rolled(
+    kind: Localizer,
+) -> None:
     """A rolled camera sees table and floor tilted: the table (nearest under the boxes) wins."""
     rng = np.random.default_rng(9)
     pts, truth = _table_scene(rng, [(0.0, 1.0)])
     roll = _rotation_about_z(25.0)
-    loc = localize((pts @ roll.T).astype(np.float32), config=LocalizeConfig())
+    loc = _run(kind, (pts @ roll.T).astype(np.float32), truth)[0]
     assert len(loc.objects) == 1
     np.testing.assert_allclose(loc.support_normal, roll @ [0.0, -1.0, 0.0], atol=0.01)
     assert loc.support_offset == pytest.approx(0.3, abs=0.005)  # the table, not the floor
     # a support is looked for in a cone around -y: the same scene upside down has none
-    flipped = localize((pts @ _rotation_about_z(180.0).T).astype(np.float32))
+    flipped = _run(kind, (pts @ _rotation_about_z(180.0).T).astype(np.float32), truth)[0]
     assert not flipped.has_support
 
 
-def test_support_of_the_real_recording_is_not_a_wall(real_bag: object) -> None:
+@BOTH
+def test_support_of_the_real_recording_is_not_a_wall(real_bag: object, kind: Localizer) -> None:
     """The real D435 room corner: the walls are the biggest planes and are never the support."""
     from afford_logs.geometry.deproject import deproject
     from afford_logs.io.bags import open_recording
 
     with open_recording(real_bag) as rec:  # type: ignore[arg-type]
         frame = next(iter(rec.depth_frames()))
-    pts, _ = deproject(frame.depth_m, frame.intrinsics)
-    loc = localize(pts)
+    pts, pix = deproject(frame.depth_m, frame.intrinsics)
+    grid = PixelGrid(index=pix, shape=frame.depth_m.shape)
+    loc = localize(pts, config=LocalizeConfig(localizer=kind), grid=grid)
     assert loc.objects
     if loc.has_support:
         cone = np.degrees(np.arccos(-loc.support_normal[1]))
