@@ -24,9 +24,15 @@ DEMO_LABELS = "grasp, contain, wrap_grasp, pourable, support, cut"
 # Re-recorded for issue 11 (same shipped model): synthetic recordings carry a D435i
 # accelerometer stream (convert and infer carry it), and infer gives the model each object in
 # the gravity-aligned object frame and writes orientation / up / up_source in /afford/frame.
+# INFER_DIGEST re-recorded for issue 13: the image localizer is the default (the same objects,
+# their pixel sets differ at the rims); the output of the DBSCAN one is unchanged.
 CONVERT_DIGEST = "03e3f4f654593548484abb782dae3567647321a068a7fa8bd21313ed4d5c489e"
-INFER_DIGEST = "3dfd6740a46f15aba4c8a6ad90de527e2e54762fc9e4c4a269cef7ac6e8741f8"
+INFER_DIGEST = "f2b4e7948269e4913537022db8ac359f76a9e99aaa39f388f058847002afaf11"
 INFER_SCORES = Path(__file__).parent / "digests" / "infer_scores.json"
+# --localizer dbscan: the localizer of every digest before the image one became the default
+# (issue 13); its output must stay what it was
+INFER_DIGEST_DBSCAN = "3dfd6740a46f15aba4c8a6ad90de527e2e54762fc9e4c4a269cef7ac6e8741f8"
+INFER_SCORES_DBSCAN = Path(__file__).parent / "digests" / "infer_scores_dbscan.json"
 
 _FIELD_DTYPES = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
 
@@ -139,16 +145,19 @@ def demo_outputs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 
     d = tmp_path_factory.mktemp("digest")
     rec, conv, inf = d / "synthetic.bag", d / "convert.mcap", d / "infer.mcap"
+    inf_dbscan = d / "infer-dbscan.mcap"
     runner = CliRunner()
     for args in (
         ["synth", "recording", str(rec), "--layout", "realsense-ros1", "--frames", "12",
          "--objects", "3", "--seed", "1"],
         ["convert", str(rec), "-o", str(conv)],
         ["infer", str(rec), "-o", str(inf), "--labels", DEMO_LABELS, "--quiet"],
+        ["infer", str(rec), "-o", str(inf_dbscan), "--labels", DEMO_LABELS, "--quiet",
+         "--localizer", "dbscan"],
     ):  # fmt: skip
         result = runner.invoke(cli_main, args, catch_exceptions=False)
         assert result.exit_code == 0, result.output
-    return {"convert": conv, "infer": inf}
+    return {"convert": conv, "infer": inf, "infer-dbscan": inf_dbscan}
 
 
 def test_convert_output_matches_recorded_digest(demo_outputs: dict[str, Path]) -> None:
@@ -157,10 +166,20 @@ def test_convert_output_matches_recorded_digest(demo_outputs: dict[str, Path]) -
     assert scores == []
 
 
-def test_infer_output_matches_recorded_digest(demo_outputs: dict[str, Path]) -> None:
-    digest, scores = output_digest(demo_outputs["infer"])
-    assert digest == INFER_DIGEST
-    recorded = json.loads(INFER_SCORES.read_text())
+@pytest.mark.parametrize(
+    ("output", "expected", "scores_file"),
+    [
+        ("infer", INFER_DIGEST, INFER_SCORES),
+        ("infer-dbscan", INFER_DIGEST_DBSCAN, INFER_SCORES_DBSCAN),
+    ],
+    ids=["image", "dbscan"],
+)
+def test_infer_output_matches_recorded_digest(
+    demo_outputs: dict[str, Path], output: str, expected: str, scores_file: Path
+) -> None:
+    digest, scores = output_digest(demo_outputs[output])
+    assert digest == expected
+    recorded = json.loads(scores_file.read_text())
     assert len(scores) == len(recorded)
     for frame, ref in zip(scores, recorded, strict=True):
         assert sorted(frame) == sorted(ref)
