@@ -257,40 +257,17 @@ def run_batch(
     """
     started = time.perf_counter()
     query = parse_labels(labels if isinstance(labels, str) else list(labels))
-    if workers is not None and workers < 1:
-        raise ConfigError(f"--workers must be >= 1, got {workers}")
-    if cpus_per_worker < 1:
-        raise ConfigError(f"--cpus-per-worker must be >= 1, got {cpus_per_worker}")
-    if stride < 1 or (max_frames is not None and max_frames < 1):
-        raise ConfigError(f"--stride and --max-frames must be >= 1, got {stride} and {max_frames}")
-    if resume and force:
-        raise ConfigError("--resume keeps complete outputs and --force overwrites them: pick one")
-    if model is not None and not Path(model).is_file():
-        raise CheckpointError(f"checkpoint {model} does not exist")
+    _check_options(
+        workers=workers,
+        cpus_per_worker=cpus_per_worker,
+        stride=stride,
+        max_frames=max_frames,
+        resume=resume,
+        force=force,
+        model=model,
+    )
     out = Path(out_dir).resolve()
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"-o {out_dir} is a file; batch writes a folder of outputs")
-    for src in sources:
-        path = Path(src).resolve()
-        if path == out or out in path.parents:
-            raise ConfigError(
-                f"source {src} is the output folder -o {out_dir} or inside it: outputs would be "
-                "read as recordings next time; choose an output folder outside the sources"
-            )
-    recordings = find_recordings(sources=sources, exclude=[out])
-    if not recordings:
-        raise RecordingError(
-            f"no recordings found in {', '.join(map(str, sources))}: expected .bag, .db3 or "
-            ".mcap files or rosbag2 folders (with metadata.yaml)"
-        )
-    items = plan_items(recordings=recordings, out_dir=out, rrd=rrd)
-    existing = [i.dst for i in items if i.dst.exists()]
-    if existing and not (resume or force):
-        raise ConfigError(
-            f"{len(existing)} of {len(items)} outputs already exist in {out} (first: "
-            f"{existing[0].name}); pass --resume to skip the complete ones or --force to "
-            "overwrite them"
-        )
+    items = _plan(sources=sources, out_dir=out_dir, out=out, rrd=rrd, resume=resume, force=force)
     out.mkdir(parents=True, exist_ok=True)
 
     local_workers = workers or os.cpu_count() or 1
@@ -334,6 +311,69 @@ def run_batch(
         cluster=session.description,
         wall_s=time.perf_counter() - started,
     )
+
+
+def _check_options(
+    *,
+    workers: int | None,
+    cpus_per_worker: int,
+    stride: int,
+    max_frames: int | None,
+    resume: bool,
+    force: bool,
+    model: str | Path | None,
+) -> None:
+    """Raise ConfigError (CheckpointError for a missing model) for options batch cannot run."""
+    if workers is not None and workers < 1:
+        raise ConfigError(f"--workers must be >= 1, got {workers}")
+    if cpus_per_worker < 1:
+        raise ConfigError(f"--cpus-per-worker must be >= 1, got {cpus_per_worker}")
+    if stride < 1 or (max_frames is not None and max_frames < 1):
+        raise ConfigError(f"--stride and --max-frames must be >= 1, got {stride} and {max_frames}")
+    if resume and force:
+        raise ConfigError("--resume keeps complete outputs and --force overwrites them: pick one")
+    if model is not None and not Path(model).is_file():
+        raise CheckpointError(f"checkpoint {model} does not exist")
+
+
+def _plan(
+    *,
+    sources: Sequence[str | Path],
+    out_dir: str | Path,
+    out: Path,
+    rrd: bool,
+    resume: bool,
+    force: bool,
+) -> list[BatchItem]:
+    """Find the recordings under ``sources`` and plan one output each in ``out`` (resolved).
+
+    Raises OutputError (``out`` is a file), ConfigError (a source inside ``out``, outputs that
+    exist without --resume or --force), RecordingError (no recordings).
+    """
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"-o {out_dir} is a file; batch writes a folder of outputs")
+    for src in sources:
+        path = Path(src).resolve()
+        if path == out or out in path.parents:
+            raise ConfigError(
+                f"source {src} is the output folder -o {out_dir} or inside it: outputs would be "
+                "read as recordings next time; choose an output folder outside the sources"
+            )
+    recordings = find_recordings(sources=sources, exclude=[out])
+    if not recordings:
+        raise RecordingError(
+            f"no recordings found in {', '.join(map(str, sources))}: expected .bag, .db3 or "
+            ".mcap files or rosbag2 folders (with metadata.yaml)"
+        )
+    items = plan_items(recordings=recordings, out_dir=out, rrd=rrd)
+    existing = [i.dst for i in items if i.dst.exists()]
+    if existing and not (resume or force):
+        raise ConfigError(
+            f"{len(existing)} of {len(items)} outputs already exist in {out} (first: "
+            f"{existing[0].name}); pass --resume to skip the complete ones or --force to "
+            "overwrite them"
+        )
+    return items
 
 
 def _worker_count(ray: Any, workers: int | None, cpus_per_worker: int, n_items: int) -> int:

@@ -64,30 +64,25 @@ def timed(fn, repeats: int, name: str = "") -> float:
     return wall
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="fewer repeats")
-    ap.add_argument("--threads", type=int, default=None, help="torch CPU threads")
-    args = ap.parse_args()
-    if args.threads:
-        torch.set_num_threads(args.threads)
-    torch.manual_seed(0)
-    text = torch.nn.functional.normalize(torch.randn(L, D), dim=-1)
-    x1, x8, x16 = clouds(1), clouds(8, 1), clouds(16, 2)
-    target = torch.randint(0, L, (16, N))
-    weight = torch.ones(L)
-    print(
-        f"torch {torch.__version__}, {torch.get_num_threads()} threads, {os.cpu_count()} CPUs, "
-        f"N = {N}, D = {D}, L = {L}; load average {os.getloadavg()[0]:.1f}"
-    )
+def backbone_table(
+    x1: torch.Tensor,
+    x8: torch.Tensor,
+    x16: torch.Tensor,
+    text: torch.Tensor,
+    target: torch.Tensor,
+    weight: torch.Tensor,
+    *,
+    quick: bool,
+) -> None:
+    """Print inference and training speed per backbone, relative to openad_pn2."""
     pts = x16.numpy()
     t_fps = timed(lambda: fps_order_batch(pts), 3) / 16
     print(f"FPS ordering (fpsample, C++), per cloud: {1e3 * t_fps:.2f} ms")
     rows = []
     for name in ("openad_pn2", "openkd_student", "student"):
         fast = name == "student"
-        rep_inf = (5 if args.quick else 20) if fast else (2 if args.quick else 3)
-        rep_train = (3 if args.quick else 5) if fast else 1
+        rep_inf = (5 if quick else 20) if fast else (2 if quick else 3)
+        rep_train = (3 if quick else 5) if fast else 1
         net = AffordanceNet(ModelConfig.default(backbone=name, dim=D))
         net.eval()
         with torch.inference_mode():
@@ -117,6 +112,19 @@ def main() -> None:
             f"{b8 / base[3]:>7.3f}{tr:>12.2f}{tr / base[4]:>7.3f}"
         )
 
+
+def training_path(
+    x16: torch.Tensor,
+    text: torch.Tensor,
+    target: torch.Tensor,
+    weight: torch.Tensor,
+    *,
+    quick: bool,
+) -> tuple[float, float, float, int, str]:
+    """Time the student step uncached, with cached structure, and with KD from cached targets.
+
+    Returns (uncached s, cached s, kd s, attention anchors, the student's aggregation).
+    """
     # The training loop's path: structure (FPS order, kNN / ball queries, interpolation) and
     # the frozen teacher's targets computed once per cloud and read from the cache.
     student = AffordanceNet(ModelConfig.default(backbone="student", dim=D)).train()
@@ -131,7 +139,7 @@ def main() -> None:
         loss.backward()
         opt.step()
 
-    reps = 3 if args.quick else 5
+    reps = 3 if quick else 5
     uncached = timed(lambda: student_step(None), reps, "student uncached step s")
     cached = timed(lambda: student_step(structure), reps, "student cached step s")
 
@@ -156,6 +164,11 @@ def main() -> None:
         opt_kd.step()
 
     kd = timed(kd_step, reps, "student kd step s")
+    return uncached, cached, kd, dcfg.att_points, student.cfg.backbone_config["aggregation"]
+
+
+def teacher_table(x16: torch.Tensor, *, quick: bool) -> list[tuple[str, int, float]]:
+    """Time a cached training step of each teacher architecture: (arch, weights, s/step)."""
     teacher_rows = []
     parts = torch.randint(0, 32, (16, N))
     for arch in ("wide", "pn2_ssg"):
@@ -172,17 +185,41 @@ def main() -> None:
             opt.step()
 
         teacher_rows.append(
-            (arch, count_parameters(teacher_t), timed(teacher_step, 1 if args.quick else 2))
+            (arch, count_parameters(teacher_t), timed(teacher_step, 1 if quick else 2))
         )
+    return teacher_rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer repeats")
+    ap.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+    args = ap.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    torch.manual_seed(0)
+    text = torch.nn.functional.normalize(torch.randn(L, D), dim=-1)
+    x1, x8, x16 = clouds(1), clouds(8, 1), clouds(16, 2)
+    target = torch.randint(0, L, (16, N))
+    weight = torch.ones(L)
+    print(
+        f"torch {torch.__version__}, {torch.get_num_threads()} threads, {os.cpu_count()} CPUs, "
+        f"N = {N}, D = {D}, L = {L}; load average {os.getloadavg()[0]:.1f}"
+    )
+    backbone_table(x1, x8, x16, text, target, weight, quick=args.quick)
+    uncached, cached, kd, att_points, aggregation = training_path(
+        x16, text, target, weight, quick=args.quick
+    )
+    teachers = teacher_table(x16, quick=args.quick)
     print()
     print(
-        f"student ({student.cfg.backbone_config['aggregation']} aggregation) s/step b16: "
+        f"student ({aggregation} aggregation) s/step b16: "
         f"uncached {uncached:.3f}, cached structure {cached:.3f}, "
-        f"+ KD from cached teacher targets (att over {dcfg.att_points} anchors) {kd:.3f}"
+        f"+ KD from cached teacher targets (att over {att_points} anchors) {kd:.3f}"
     )
     print(f"train step b16 cached/uncached: {cached / uncached:.3f}")
     print(f"train step b16 kd/plain: {kd / cached:.3f}")
-    for arch, params, ts in teacher_rows:
+    for arch, params, ts in teachers:
         print(f"teacher {arch} ({params:,} weights), cached s/step b16: {ts:.2f}")
     print(f"load average at the end: {os.getloadavg()[0]:.1f}")
     print("process CPU time of the fastest run (all threads; less disturbed by other load):")
