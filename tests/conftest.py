@@ -44,3 +44,27 @@ def teacher_ckpt(tiny_data: Path, tmp_path_factory: pytest.TempPathFactory) -> P
         TrainConfig(mode="teacher", epochs=1, max_steps=1), data=tiny_data, out=out, progress=False
     )
     return out
+
+
+@pytest.fixture(scope="session")
+def tiny_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """An untrained affordance checkpoint (the default student): fast, for plumbing tests."""
+    import dataclasses
+
+    import torch
+
+    from afford_logs.labels import AFFORDANCES
+    from afford_logs.model.network import AffordanceNet, ModelConfig, save_checkpoint
+
+    torch.manual_seed(0)
+    cfg = ModelConfig.default()
+    path = tmp_path_factory.mktemp("model") / "tiny.pt"
+    save_checkpoint(
+        path,
+        model=AffordanceNet(cfg),
+        kind="affordance",
+        config=dataclasses.asdict(cfg),
+        labels=AFFORDANCES,
+        text_encoder="minilm",
+    )
+    return path

@@ -8,7 +8,6 @@ test runs the CLI in its own process group and presses Ctrl-C (SIGINT to the gro
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
 import signal
@@ -44,27 +43,6 @@ def ray_cluster() -> Iterator[Any]:
     session = connect_ray(num_cpus=2)
     yield session
     session.close()
-
-
-@pytest.fixture(scope="module")
-def tiny_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    import torch
-
-    from afford_logs.labels import AFFORDANCES
-    from afford_logs.model.network import AffordanceNet, ModelConfig, save_checkpoint
-
-    torch.manual_seed(0)
-    cfg = ModelConfig.default()
-    path = tmp_path_factory.mktemp("model") / "tiny.pt"
-    save_checkpoint(
-        path,
-        model=AffordanceNet(cfg),
-        kind="affordance",
-        config=dataclasses.asdict(cfg),
-        labels=AFFORDANCES,
-        text_encoder="minilm",
-    )
-    return path
 
 
 @pytest.fixture(scope="module")

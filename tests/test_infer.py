@@ -34,27 +34,6 @@ LABELS = "grasp, contain, cut"
 
 
 @pytest.fixture(scope="module")
-def tiny_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    import torch
-
-    from afford_logs.labels import AFFORDANCES
-    from afford_logs.model.network import AffordanceNet, ModelConfig, save_checkpoint
-
-    torch.manual_seed(0)
-    cfg = ModelConfig.default()
-    path = tmp_path_factory.mktemp("model") / "tiny.pt"
-    save_checkpoint(
-        path,
-        model=AffordanceNet(cfg),
-        kind="affordance",
-        config=dataclasses.asdict(cfg),
-        labels=AFFORDANCES,
-        text_encoder="minilm",
-    )
-    return path
-
-
-@pytest.fixture(scope="module")
 def scene_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A 3-object, 2-frame, 640x480 synthetic recording (realsense-ros ROS 1 bag)."""
     from afford_logs.data.scenes import synth_recording
