@@ -8,7 +8,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_infer import tiny_model  # noqa: F401  (a module fixture shared with test_infer)
 from test_output_digest import output_digest
 
 from afford_logs.infer import infer_recording

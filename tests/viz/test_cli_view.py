@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from click.testing import CliRunner
-from test_viz_view import write_convert_like
+from test_view import write_convert_like
 
 from afford_logs.cli.main import main
 

@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from test_viz_view import write_infer_like
+from test_view import write_infer_like
 
 
 def _free_port() -> int:

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 from frame_predictions import make_prediction
-from test_viz_view import write_infer_like
+from test_view import write_infer_like
 from viz_rrd_helpers import read_rrd
 
 from afford_logs.cli.main import main
