@@ -44,7 +44,7 @@ def label_to_class(label: str) -> int:
     return -1
 
 
-def _read_predictions(path: Path) -> dict[int, FramePrediction]:
+def read_predictions(path: Path) -> dict[int, FramePrediction]:
     """Return stamp_ns -> FramePrediction of every /afford/frame in ``path`` (with its points)."""
     from afford_logs.io.afford_msgs import (
         FRAME_MSGTYPE,
@@ -91,7 +91,7 @@ def evaluate_recording(
     from afford_logs.io.bags import open_recording
 
     path = Path(src)
-    preds = _read_predictions(path)
+    preds = read_predictions(path)
     tp = fp = fn = 0
     confusion = np.zeros((NUM_CLASSES, NUM_CLASSES + 1), np.int64)  # gt x (pred, unknown)
     frames = 0
@@ -118,7 +118,7 @@ def evaluate_recording(
             gt_aff = gt.affordance_ids.reshape(-1).astype(np.int64)
             gt_sizes = np.bincount(gt_obj)
             gt_ids = [k for k in range(1, len(gt_sizes)) if gt_sizes[k] >= min_gt_points]
-            assert pred.pixel_index is not None  # checked by _read_predictions
+            assert pred.pixel_index is not None  # checked by read_predictions
             pix_all = pred.pixel_index
             pairs = _match(pred.object_ids, pix_all, gt_obj, gt_sizes, gt_ids, iou_threshold)
             pred_ids = np.unique(pred.object_ids)

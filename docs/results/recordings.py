@@ -4,10 +4,11 @@
         [--frames 30] [--work runs/recordings]
 
 For every seed: ``afford-logs synth recording`` (640x480, 3 objects, realsense-ros1), then
-for every model ``afford-logs infer`` with all 18 OpenAD affordances as labels
-and the evaluation ``afford-logs eval-recording`` runs. Prints one row per model: object
+for every model ``afford-logs infer`` with its default labels (the 18 OpenAD affordances +
+``none``) and the evaluation ``afford-logs eval-recording`` runs (over the 19 classes). Prints one row per model: object
 precision and recall over all frames of all seeds, the point metrics of the matched objects
-(eval-recording's mIoU over the classes present, Acc, mAcc) as the mean over the seeds, and
+(eval-recording's mIoU over the classes present in the ground truth or the predictions,
+Acc, mAcc) as the mean over the seeds, and
 the mIoU of each seed; writes the same as JSON (``--json-out``). ``default`` as a model is the shipped checkpoint. Scene seeds
 of the scan-domain training data (``synth dataset --task scan``) are below 7000.
 """
@@ -23,10 +24,6 @@ import time
 from pathlib import Path
 
 from afford_logs.evaluate_recording import evaluate_recording
-from afford_logs.labels import AFFORDANCES
-
-LABELS = ", ".join(a for a in AFFORDANCES if a != "none")  # the 18 affordances
-
 AFFORD = [sys.executable, "-m", "afford_logs.cli.main"]
 
 
@@ -68,8 +65,7 @@ def main() -> None:
             out = work / f"scene{seed}-{name}.mcap"
             t0 = time.perf_counter()
             model_args = [] if model == "default" else ["--model", str(Path(model).resolve())]
-            _run(["infer", str(rec), "-o", str(out), "--force", "--quiet", "--labels", LABELS,
-                  *model_args], work)  # fmt: skip
+            _run(["infer", str(rec), "-o", str(out), "--force", "--quiet", *model_args], work)
             report = evaluate_recording(src=out)  # what eval-recording prints, with tp/fp/fn
             report.update(seed=seed, infer_s=round(time.perf_counter() - t0, 1))
             results[name].append(report)
