@@ -24,6 +24,7 @@ import time
 from pathlib import Path
 
 from afford_logs.evaluate_recording import evaluate_recording
+
 AFFORD = [sys.executable, "-m", "afford_logs.cli.main"]
 
 
