@@ -78,6 +78,18 @@ class LocalizeConfig:
     ``plane_stride``-th row and joins neighbouring pixels whose depths differ by less than
     ``cluster_eps_m``: the 3D gap between neighbouring rays is about their depth step, so
     this is DBSCAN's distance on the pixel grid.
+    A plane parallel to the support found after it is a higher support (a table top over the
+    floor) only when less than ``slice_ratio`` times its inliers lie within ``slice_depth_m``
+    under it: seen from above, little is visible just under a table top, while a plane through
+    the tops of objects (a laptop's lid and a display's edge at one height) has their bodies
+    there; such a plane ends the search for structure.
+    Once the support is known, an object must stand on it: the lowest tenth of its points
+    within ``support_reach_m`` (along the plane) of visible support points, which drops
+    pieces of the room beyond the table's edge (a wall cut by the image border). A larger
+    cluster whose lowest points are ``stack_lift_m`` or more above the support does not stand
+    by itself: a smaller cluster wholly under it and within ``stack_gap_m`` of its lowest
+    points along the plane is its foot (a display's stand, cut from the screen by its thin
+    neck) and joins it.
     """
 
     localizer: Localizer = Localizer.IMAGE
@@ -106,6 +118,11 @@ class LocalizeConfig:
     merge_ratio: float = 0.2
     support_cone_deg: float = 75.0
     support_above_fraction: float = 0.9
+    slice_depth_m: float = 0.10
+    slice_ratio: float = 0.3
+    support_reach_m: float = 0.10
+    stack_gap_m: float = 0.08
+    stack_lift_m: float = 0.06
     seed: int = 0
 
 
@@ -332,6 +349,8 @@ def structure_planes(
         if plane is None:
             break
         support = not removed or abs(float(plane[:3] @ removed[0][:3])) > np.cos(np.radians(10))
+        if removed and support and _slices_objects(voxels, plane, voxel_keep, config):
+            break  # a plane through objects, not a higher table: no more structure
         removed.append(plane)
         planes.append((plane, support))
         voxel_keep &= off_structure(voxels, [(plane, support)], config)
@@ -441,8 +460,101 @@ def with_support(
         if not ranking:
             return Localization(objects=objects)
         best = candidates[min(ranking)[2]]
-    normal = best[:3] / np.linalg.norm(best[:3])
-    return Localization(objects=objects, support_normal=normal, support_offset=float(best[3]))
+    norm = float(np.linalg.norm(best[:3]))
+    normal, offset = best[:3] / norm, float(best[3]) / norm
+    if objects:
+        objects = _standing_objects(objects, points, normal, offset, config)
+    return Localization(objects=objects, support_normal=normal, support_offset=offset)
+
+
+def _slices_objects(
+    voxels: NDArray[np.float32],
+    plane: NDArray[np.float64],
+    keep: NDArray[np.bool_],
+    config: LocalizeConfig,
+) -> bool:
+    """A support-parallel plane with much just under it runs through objects (see the config)."""
+    dist_vox = _signed_distance(voxels, plane)
+    band_vox = _noise_band(voxels, dist_vox, config)
+    inliers = int(np.count_nonzero(keep & (np.abs(dist_vox) <= band_vox)))
+    under = keep & (dist_vox < -band_vox) & (dist_vox > -config.slice_depth_m)
+    return int(np.count_nonzero(under)) > config.slice_ratio * max(inliers, 1)
+
+
+def _plane_coords(
+    points: NDArray[np.float32], normal: NDArray[np.float64], offset: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Return (N, 2) coordinates along the plane and (N,) heights above it of ``points``."""
+    helper = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0.0, 0.0, 1.0])
+    u = np.cross(normal, helper)
+    u /= np.linalg.norm(u)
+    v = np.cross(normal, u)
+    p = np.asarray(points, np.float64)
+    return p @ np.stack([u, v], axis=1), p @ normal + offset
+
+
+def _largest_patch(xy: NDArray[np.float64], cell_m: float = 0.03) -> NDArray[np.float64]:
+    """Return the points (M, 2) of the largest connected patch of ``xy`` (N, 2) on a grid.
+
+    The table top, not the line where the table's plane meets a wall far behind it.
+    """
+    from scipy import ndimage
+
+    if len(xy) == 0:
+        return xy
+    cell = np.floor((xy - xy.min(axis=0)) / cell_m).astype(np.int64)
+    grid = np.zeros(cell.max(axis=0) + 1, bool)
+    grid[cell[:, 0], cell[:, 1]] = True
+    labels, count = ndimage.label(grid, structure=np.ones((3, 3), bool))
+    if count <= 1:
+        return xy
+    of_point = labels[cell[:, 0], cell[:, 1]]
+    largest = np.argmax(np.bincount(of_point)[1:]) + 1
+    return xy[of_point == largest]
+
+
+def _standing_objects(
+    objects: tuple[NDArray[np.int64], ...],
+    points: NDArray[np.float32],
+    normal: NDArray[np.float64],
+    offset: float,
+    config: LocalizeConfig,
+) -> tuple[NDArray[np.int64], ...]:
+    """Join each object's foot to it, then keep the objects that stand on the support."""
+    from scipy.spatial import cKDTree
+
+    flat = [_plane_coords(points[o], normal, offset) for o in objects]
+    lows = [xy[h <= np.quantile(h, 0.1)] for xy, h in flat]
+    owner = np.arange(len(objects))
+    for j in range(len(objects) - 1, 0, -1):  # largest first: j is smaller than every i < j
+        for i in range(j):
+            top_j, low_i = float(flat[j][1].max()), float(np.quantile(flat[i][1], 0.02))
+            # i floats (its lowest points well above the table) and j is under it
+            if low_i < config.stack_lift_m or top_j > low_i + config.stack_gap_m / 4:
+                continue
+            gap = cKDTree(lows[i]).query(flat[j][0], k=1)[0].min()
+            if gap <= config.stack_gap_m:
+                owner[j] = owner[i]
+                break
+    merged = [
+        np.sort(np.concatenate([objects[k] for k in np.flatnonzero(owner == i)]))
+        for i in range(len(objects))
+        if owner[i] == i
+    ]
+    pts = np.asarray(points, np.float32)
+    support_xy, height = _plane_coords(pts[:: max(1, len(pts) // 50_000)], normal, offset)
+    on_plane = _largest_patch(support_xy[np.abs(height) <= config.plane_dist_m])
+    if len(on_plane) == 0:
+        return tuple(merged)
+    tree = cKDTree(on_plane)
+    kept = []
+    for rows in merged:
+        xy, h = _plane_coords(pts[rows], normal, offset)
+        base = xy[h <= np.quantile(h, 0.1)]
+        if np.median(tree.query(base, k=1)[0]) <= config.support_reach_m:
+            kept.append(rows)
+    kept.sort(key=len, reverse=True)
+    return tuple(kept)
 
 
 def merge_fragments(

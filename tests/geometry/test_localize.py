@@ -214,6 +214,37 @@ def test_localizes_the_objects_of_a_rendered_tabletop_scene(kind: Localizer) -> 
 
 
 @BOTH
+@pytest.mark.parametrize(
+    ("seed", "frames", "index"),
+    [
+        (7002, 1, 0),  # a piece of wall at the image border stands beside the table's plane
+        (7005, 1, 0),  # a display's foot, cut from its screen by the thin neck
+        (7003, 3, 1),  # a plane through a laptop's lid and a display's edge, parallel to the table
+    ],
+)
+def test_rendered_scenes_that_once_gave_extra_or_lost_objects(
+    kind: Localizer, seed: int, frames: int, index: int
+) -> None:
+    """Each object once, nothing else: room pieces off the table, feet joined, no slicing."""
+    from afford_logs.data.scenes import SceneConfig, render_frames
+    from afford_logs.geometry.deproject import deproject
+
+    frame = list(render_frames(SceneConfig(frames=frames, objects=3, seed=seed)))[index]
+    pts, pix = deproject(frame.depth_m, frame.intrinsics)
+    truth = frame.ground_truth.object_ids.reshape(-1)[pix].astype(np.int64)
+    grid = PixelGrid(index=pix, shape=frame.depth_m.shape)
+    objects = localize(pts, config=LocalizeConfig(localizer=kind), grid=grid).objects
+    sizes = np.bincount(truth)
+    best = []
+    for rows in objects:
+        inter = np.bincount(truth[rows], minlength=len(sizes))
+        k = int(inter[1:].argmax()) + 1
+        if inter[k] / (len(rows) + sizes[k] - inter[k]) >= 0.5:
+            best.append(k)
+    assert len(objects) == 3 and sorted(best) == [1, 2, 3], (len(objects), best)
+
+
+@BOTH
 def test_small_fragment_next_to_a_big_object_joins_it(kind: Localizer) -> None:
     rng = np.random.default_rng(5)
     pts, truth = _table_scene(rng, [(0.0, 1.0)], floor=False)
