@@ -15,12 +15,8 @@ the origin, which is how "the far side of the plane" is decided.
 
 :func:`localize` returns a :class:`Localization`: the objects and the plane they stand on
 (the support), which :mod:`afford_logs.geometry.frame` turns into the object frame's "up".
-The support is chosen among the structure planes found (table, floor, walls), not simply the
-largest: its normal must be within ``support_cone_deg`` of the camera's up (-y), the objects
-must stand above it, and of several such planes the one closest under the objects wins (a
-table top over the floor). A wall (normal near horizontal, 90 degrees or more from -y for a
-camera that looks level or down) never is the support, even when it is the biggest plane, as
-in a room corner.
+The support is chosen among the structure planes found here (table, floor, walls), not simply
+the largest, by :mod:`afford_logs.geometry.support`, which both localizers end with.
 """
 
 from __future__ import annotations
@@ -135,8 +131,8 @@ class Localization:
     optical frame, pointing away from the table towards the side the camera (and the objects)
     are on, i.e. "up"; ``support_offset`` its offset d (metres), the plane being
     ``support_normal @ p + d = 0`` with d > 0 (the camera is above it). Both None when no
-    plane qualifies as a support (see the module docstring): the caller then takes "up" from
-    elsewhere (an accelerometer, the camera's -y).
+    plane qualifies as a support (see :mod:`afford_logs.geometry.support`): the caller then
+    takes "up" from elsewhere (an accelerometer, the camera's -y).
 
     Another localizer (the depth-image one) returns the same type; this is the whole contract.
     """
@@ -375,6 +371,8 @@ def _localize_dbscan(points_cam: NDArray[np.float32], cfg: LocalizeConfig) -> Lo
     """Voxels, structure planes removed, DBSCAN on the voxels left (``Localizer.DBSCAN``)."""
     import open3d as o3d
 
+    from afford_logs.geometry.support import with_support
+
     pts = np.asarray(points_cam, np.float32).reshape(-1, 3)
     rows = valid_rows(pts, cfg)
     if rows.size < cfg.min_points:
@@ -430,43 +428,6 @@ def objects_from_labels(
     return tuple(np.sort(groups[i]).astype(np.int64) for i in chosen)
 
 
-def with_support(
-    objects: tuple[NDArray[np.int64], ...],
-    planes: list[NDArray[np.float64]],
-    points: NDArray[np.float32],
-    config: LocalizeConfig,
-) -> Localization:
-    """Pick the support of ``objects`` (rows of ``points``) among the structure ``planes``.
-
-    Candidates: normal within the cone of the camera's -y (see the module docstring).
-    With objects, a candidate must have ``support_above_fraction`` of some object's points
-    above it; the one with the most such objects wins, then the one closest under them (the
-    median height of their points). Without objects, the largest candidate is the support.
-    """
-    cos_cone = np.cos(np.radians(config.support_cone_deg))
-    candidates = [p for p in planes if -p[1] >= cos_cone]  # -p[1]: cosine to the camera's -y
-    if not candidates:
-        return Localization(objects=objects)
-    best = candidates[0]  # fitted first: the largest
-    if objects:
-        clouds = [points[o] for o in objects]
-        ranking = []
-        for k, plane in enumerate(candidates):
-            heights = [_signed_distance(c, plane) for c in clouds]
-            above = [h for h in heights if (h > 0).mean() >= config.support_above_fraction]
-            if above:
-                gap = float(np.mean([np.median(h) for h in above]))
-                ranking.append((-len(above), gap, k))
-        if not ranking:
-            return Localization(objects=objects)
-        best = candidates[min(ranking)[2]]
-    norm = float(np.linalg.norm(best[:3]))
-    normal, offset = best[:3] / norm, float(best[3]) / norm
-    if objects:
-        objects = _standing_objects(objects, points, normal, offset, config)
-    return Localization(objects=objects, support_normal=normal, support_offset=offset)
-
-
 def _slices_objects(
     voxels: NDArray[np.float32],
     plane: NDArray[np.float64],
@@ -479,82 +440,6 @@ def _slices_objects(
     inliers = int(np.count_nonzero(keep & (np.abs(dist_vox) <= band_vox)))
     under = keep & (dist_vox < -band_vox) & (dist_vox > -config.slice_depth_m)
     return int(np.count_nonzero(under)) > config.slice_ratio * max(inliers, 1)
-
-
-def _plane_coords(
-    points: NDArray[np.float32], normal: NDArray[np.float64], offset: float
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Return (N, 2) coordinates along the plane and (N,) heights above it of ``points``."""
-    helper = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0.0, 0.0, 1.0])
-    u = np.cross(normal, helper)
-    u /= np.linalg.norm(u)
-    v = np.cross(normal, u)
-    p = np.asarray(points, np.float64)
-    return p @ np.stack([u, v], axis=1), p @ normal + offset
-
-
-def _largest_patch(xy: NDArray[np.float64], cell_m: float = 0.03) -> NDArray[np.float64]:
-    """Return the points (M, 2) of the largest connected patch of ``xy`` (N, 2) on a grid.
-
-    The table top, not the line where the table's plane meets a wall far behind it.
-    """
-    from scipy import ndimage
-
-    if len(xy) == 0:
-        return xy
-    cell = np.floor((xy - xy.min(axis=0)) / cell_m).astype(np.int64)
-    grid = np.zeros(cell.max(axis=0) + 1, bool)
-    grid[cell[:, 0], cell[:, 1]] = True
-    labels, count = ndimage.label(grid, structure=np.ones((3, 3), bool))
-    if count <= 1:
-        return xy
-    of_point = labels[cell[:, 0], cell[:, 1]]
-    largest = np.argmax(np.bincount(of_point)[1:]) + 1
-    return xy[of_point == largest]
-
-
-def _standing_objects(
-    objects: tuple[NDArray[np.int64], ...],
-    points: NDArray[np.float32],
-    normal: NDArray[np.float64],
-    offset: float,
-    config: LocalizeConfig,
-) -> tuple[NDArray[np.int64], ...]:
-    """Join each object's foot to it, then keep the objects that stand on the support."""
-    from scipy.spatial import cKDTree
-
-    flat = [_plane_coords(points[o], normal, offset) for o in objects]
-    lows = [xy[h <= np.quantile(h, 0.1)] for xy, h in flat]
-    owner = np.arange(len(objects))
-    for j in range(len(objects) - 1, 0, -1):  # largest first: j is smaller than every i < j
-        for i in range(j):
-            top_j, low_i = float(flat[j][1].max()), float(np.quantile(flat[i][1], 0.02))
-            # i floats (its lowest points well above the table) and j is under it
-            if low_i < config.stack_lift_m or top_j > low_i + config.stack_gap_m / 4:
-                continue
-            gap = cKDTree(lows[i]).query(flat[j][0], k=1)[0].min()
-            if gap <= config.stack_gap_m:
-                owner[j] = owner[i]
-                break
-    merged = [
-        np.sort(np.concatenate([objects[k] for k in np.flatnonzero(owner == i)]))
-        for i in range(len(objects))
-        if owner[i] == i
-    ]
-    pts = np.asarray(points, np.float32)
-    support_xy, height = _plane_coords(pts[:: max(1, len(pts) // 50_000)], normal, offset)
-    on_plane = _largest_patch(support_xy[np.abs(height) <= config.plane_dist_m])
-    if len(on_plane) == 0:
-        return tuple(merged)
-    tree = cKDTree(on_plane)
-    kept = []
-    for rows in merged:
-        xy, h = _plane_coords(pts[rows], normal, offset)
-        base = xy[h <= np.quantile(h, 0.1)]
-        if np.median(tree.query(base, k=1)[0]) <= config.support_reach_m:
-            kept.append(rows)
-    kept.sort(key=len, reverse=True)
-    return tuple(kept)
 
 
 def merge_fragments(

@@ -38,8 +38,8 @@ from afford_logs.geometry.localize import (
     structure_planes,
     valid_mask,
     voxelize,
-    with_support,
 )
+from afford_logs.geometry.support import with_support
 
 # The 8-neighbourhood as (row, column) offsets, one of each opposite pair: each pixel pair is
 # compared once, from its first pixel.

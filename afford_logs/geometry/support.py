@@ -1,0 +1,135 @@
+"""Choose the plane the objects stand on (the support), and keep the objects that stand on it.
+
+Both localizers (``dbscan`` in :mod:`afford_logs.geometry.localize`, ``image`` in
+:mod:`afford_logs.geometry.localize_image`) end here: they hand over the objects they found
+and the structure planes they removed, and get back the
+:class:`~afford_logs.geometry.localize.Localization`.
+
+The support is chosen among the structure planes found (table, floor, walls), not simply the
+largest: its normal must be within ``support_cone_deg`` of the camera's up (-y), the objects
+must stand above it, and of several such planes the one closest under the objects wins (a
+table top over the floor). A wall (normal near horizontal, 90 degrees or more from -y for a
+camera that looks level or down) never is the support, even when it is the biggest plane, as
+in a room corner. Once the support is known, a cluster floating over a smaller one just under
+it gets that one as its foot, and an object must stand on the support's largest patch.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from afford_logs.geometry.localize import Localization, LocalizeConfig, _signed_distance
+
+
+def with_support(
+    objects: tuple[NDArray[np.int64], ...],
+    planes: list[NDArray[np.float64]],
+    points: NDArray[np.float32],
+    config: LocalizeConfig,
+) -> Localization:
+    """Pick the support of ``objects`` (rows of ``points``) among the structure ``planes``.
+
+    Candidates: normal within the cone of the camera's -y (see the module docstring).
+    With objects, a candidate must have ``support_above_fraction`` of some object's points
+    above it; the one with the most such objects wins, then the one closest under them (the
+    median height of their points). Without objects, the largest candidate is the support.
+    """
+    cos_cone = np.cos(np.radians(config.support_cone_deg))
+    candidates = [p for p in planes if -p[1] >= cos_cone]  # -p[1]: cosine to the camera's -y
+    if not candidates:
+        return Localization(objects=objects)
+    best = candidates[0]  # fitted first: the largest
+    if objects:
+        clouds = [points[o] for o in objects]
+        ranking = []
+        for k, plane in enumerate(candidates):
+            heights = [_signed_distance(c, plane) for c in clouds]
+            above = [h for h in heights if (h > 0).mean() >= config.support_above_fraction]
+            if above:
+                gap = float(np.mean([np.median(h) for h in above]))
+                ranking.append((-len(above), gap, k))
+        if not ranking:
+            return Localization(objects=objects)
+        best = candidates[min(ranking)[2]]
+    norm = float(np.linalg.norm(best[:3]))
+    normal, offset = best[:3] / norm, float(best[3]) / norm
+    if objects:
+        objects = _standing_objects(objects, points, normal, offset, config)
+    return Localization(objects=objects, support_normal=normal, support_offset=offset)
+
+
+def _plane_coords(
+    points: NDArray[np.float32], normal: NDArray[np.float64], offset: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Return (N, 2) coordinates along the plane and (N,) heights above it of ``points``."""
+    helper = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0.0, 0.0, 1.0])
+    u = np.cross(normal, helper)
+    u /= np.linalg.norm(u)
+    v = np.cross(normal, u)
+    p = np.asarray(points, np.float64)
+    return p @ np.stack([u, v], axis=1), p @ normal + offset
+
+
+def _largest_patch(xy: NDArray[np.float64], cell_m: float = 0.03) -> NDArray[np.float64]:
+    """Return the points (M, 2) of the largest connected patch of ``xy`` (N, 2) on a grid.
+
+    The table top, not the line where the table's plane meets a wall far behind it.
+    """
+    from scipy import ndimage
+
+    if len(xy) == 0:
+        return xy
+    cell = np.floor((xy - xy.min(axis=0)) / cell_m).astype(np.int64)
+    grid = np.zeros(cell.max(axis=0) + 1, bool)
+    grid[cell[:, 0], cell[:, 1]] = True
+    labels, count = ndimage.label(grid, structure=np.ones((3, 3), bool))
+    if count <= 1:
+        return xy
+    of_point = labels[cell[:, 0], cell[:, 1]]
+    largest = np.argmax(np.bincount(of_point)[1:]) + 1
+    return xy[of_point == largest]
+
+
+def _standing_objects(
+    objects: tuple[NDArray[np.int64], ...],
+    points: NDArray[np.float32],
+    normal: NDArray[np.float64],
+    offset: float,
+    config: LocalizeConfig,
+) -> tuple[NDArray[np.int64], ...]:
+    """Join each object's foot to it, then keep the objects that stand on the support."""
+    from scipy.spatial import cKDTree
+
+    flat = [_plane_coords(points[o], normal, offset) for o in objects]
+    lows = [xy[h <= np.quantile(h, 0.1)] for xy, h in flat]
+    owner = np.arange(len(objects))
+    for j in range(len(objects) - 1, 0, -1):  # largest first: j is smaller than every i < j
+        for i in range(j):
+            top_j, low_i = float(flat[j][1].max()), float(np.quantile(flat[i][1], 0.02))
+            # i floats (its lowest points well above the table) and j is under it
+            if low_i < config.stack_lift_m or top_j > low_i + config.stack_gap_m / 4:
+                continue
+            gap = cKDTree(lows[i]).query(flat[j][0], k=1)[0].min()
+            if gap <= config.stack_gap_m:
+                owner[j] = owner[i]
+                break
+    merged = [
+        np.sort(np.concatenate([objects[k] for k in np.flatnonzero(owner == i)]))
+        for i in range(len(objects))
+        if owner[i] == i
+    ]
+    pts = np.asarray(points, np.float32)
+    support_xy, height = _plane_coords(pts[:: max(1, len(pts) // 50_000)], normal, offset)
+    on_plane = _largest_patch(support_xy[np.abs(height) <= config.plane_dist_m])
+    if len(on_plane) == 0:
+        return tuple(merged)
+    tree = cKDTree(on_plane)
+    kept = []
+    for rows in merged:
+        xy, h = _plane_coords(pts[rows], normal, offset)
+        base = xy[h <= np.quantile(h, 0.1)]
+        if np.median(tree.query(base, k=1)[0]) <= config.support_reach_m:
+            kept.append(rows)
+    kept.sort(key=len, reverse=True)
+    return tuple(kept)
