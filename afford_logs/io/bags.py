@@ -128,8 +128,10 @@ class Recording:
             self._intrinsics_override = intrinsics
         else:
             vals = [float(v) for v in intrinsics]
-            if len(vals) != 4:
-                raise RecordingError("--intrinsics takes four numbers: fx,fy,cx,cy")
+            if len(vals) != 4 or not all(np.isfinite(vals)) or min(vals[:2]) <= 0:
+                raise RecordingError(
+                    "--intrinsics takes four finite numbers fx,fy,cx,cy (fx, fy > 0)"
+                )
             fx, fy, cx, cy = vals
             self._intrinsics_override = Intrinsics(0, 0, fx, fy, cx, cy)
         self._statics: dict[str, _Static] = {}

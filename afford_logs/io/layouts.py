@@ -8,6 +8,7 @@ The readers in :mod:`afford_logs.io.bags` only follow a StreamSpec.
 from __future__ import annotations
 
 import json
+import math
 import re
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
@@ -134,76 +135,133 @@ class StreamSpec:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> StreamSpec:
-        """Rebuild from :meth:`to_dict` output, ignoring unknown keys."""
-        names = set(cls.__dataclass_fields__)
-        kwargs = {k: v for k, v in data.items() if k in names}
-        for key in ("T_color_depth", "R_depth_accel"):
-            if kwargs.get(key) is not None:
-                kwargs[key] = tuple(float(x) for x in kwargs[key])
+        """Rebuild from :meth:`to_dict` output, ignoring unknown keys.
+
+        Raises:
+            ValueError: a field of the wrong type or value (a damaged metadata record).
+        """
+        if not isinstance(data, dict) or not isinstance(data.get("depth_topic"), str):
+            raise ValueError("a stream without a depth_topic string")
+        kwargs = {k: v for k, v in data.items() if k in cls.__dataclass_fields__}
+        for key, value in kwargs.items():
+            if key == "depth_scale":
+                if not isinstance(value, int | float) or not math.isfinite(value) or value <= 0:
+                    raise ValueError(f"depth_scale {value!r} is not a positive number")
+            elif key in _MATRICES:
+                if value is not None:
+                    matrix = tuple(float(x) for x in value)
+                    if len(matrix) != _MATRICES[key] or not all(math.isfinite(x) for x in matrix):
+                        raise ValueError(f"{key} is not {_MATRICES[key]} finite numbers")
+                    kwargs[key] = matrix
+            elif value is not None and not isinstance(value, str):
+                raise ValueError(f"{key} {value!r} is not a string")
+            elif value is None and key in _REQUIRED_TEXT:
+                raise ValueError(f"{key} is missing")
         return cls(**kwargs)
+
+
+#: the matrix fields of a StreamSpec and their number of values
+_MATRICES = {"T_color_depth": 16, "R_depth_accel": 9}
+_REQUIRED_TEXT = frozenset(
+    ("depth_topic", "info_format", "image_parser", "extrinsics", "points_topic", "camera_info_out")
+)
 
 
 def _index(topics: Sequence[Topic]) -> dict[str, Topic]:
     return {t.topic: t for t in topics}
 
 
-def _present(by_name: dict[str, Topic], name: str) -> str | None:
-    return name if name in by_name else None
+def _present(by_name: dict[str, Topic], name: str, *types: str) -> str | None:
+    """``name`` when the recording has it (and, when ``types`` are given, with one of them)."""
+    topic = by_name.get(name)
+    if topic is None or (types and topic.msgtype not in types):
+        return None
+    return name
+
+
+# What the SDK's topics hold, by type: its own text form (SDK 2.58 .db3) or the standard
+# messages of an SDK v3 bag. A ROS 2 copy of an SDK v3 bag (rosbags-convert, as RealSense
+# users make them) keeps the v3 topic names and types in a rosbag2 container, so the format of
+# each stream is read from the types, not from the container.
+STRING = "std_msgs/msg/String"
+CAMERA_INFO_TYPE = "sensor_msgs/msg/CameraInfo"
+TRANSFORM_TYPE = "geometry_msgs/msg/Transform"
+FLOAT_TYPES = ("std_msgs/msg/Float32", "std_msgs/msg/Float64")
+IMAGE_TYPE = "sensor_msgs/msg/Image"
+EXTRINSICS_TYPES = ("realsense2_camera_msgs/msg/Extrinsics", "realsense2_camera/msg/Extrinsics")
+
+
+def _sdk_v3_types(topics: Sequence[Topic]) -> bool:
+    """Whether an SDK-named recording holds v3 messages (CameraInfo), not 2.58 strings."""
+    infos = [t for t in topics if t.topic.endswith("camera_info") and "/device_" in t.topic]
+    return bool(infos) and all(t.msgtype == CAMERA_INFO_TYPE for t in infos)
+
+
+def _is_image(msgtype: str) -> bool:
+    return msgtype.endswith("/Image") and not msgtype.endswith("/CompressedImage")
 
 
 def _sdk_specs(
     topics: Sequence[Topic], layout: Layout, depth_topics: Sequence[str]
 ) -> list[StreamSpec]:
     by_name = _index(topics)
-    colors = sorted(t.topic for t in topics if _SDK_COLOR.match(t.topic))
+    colors = sorted(t.topic for t in topics if _SDK_COLOR.match(t.topic) and _is_image(t.msgtype))
     color = colors[0] if colors else None
     accels = sorted(
         t.topic for t in topics if _SDK_ACCEL.match(t.topic) and t.msgtype == IMU_MSGTYPE
     )
     accel = accels[0] if accels else None
     accel_prefix = accel[: -len("/imu/data")] if accel else None
-    accel_tf = next(
-        (t.topic for t in topics if accel_prefix and t.topic.startswith(f"{accel_prefix}/tf/")),
-        None,
-    )
     color_prefix = color[: -len("/image/data")] if color else None
-    db3 = layout is Layout.SDK_DB3
+    # the SDK 2.58 text forms, or the v3 messages (also in a ROS 2 copy of a v3 bag)
+    info_types = (STRING,) if layout is Layout.SDK_DB3 else (CAMERA_INFO_TYPE,)
+    tf_type = STRING if layout is Layout.SDK_DB3 else TRANSFORM_TYPE
+    if layout is Layout.SDK_DB3 and _sdk_v3_types(topics):
+        info_types, tf_type = (CAMERA_INFO_TYPE,), TRANSFORM_TYPE
+
+    def info_of(stream_prefix: str) -> str | None:
+        return _present(by_name, f"{stream_prefix}/info/camera_info", *info_types) or _present(
+            by_name, f"{stream_prefix}/camera_info", *info_types
+        )
+
+    def tf_of(stream_prefix: str) -> str | None:
+        return next(
+            (
+                t.topic
+                for t in topics
+                if t.topic.startswith(stream_prefix + "/tf/") and t.msgtype == tf_type
+            ),
+            None,
+        )
+
     specs = []
     for depth in depth_topics:
         m = _SDK_DEPTH.match(depth)
         prefix = m["prefix"] if m else depth.rsplit("/image/data", 1)[0]
         device_sensor = prefix.rsplit("/", 1)[0]
-        info = _present(by_name, f"{prefix}/info/camera_info") or _present(
-            by_name, f"{prefix}/camera_info"
-        )
         units = None
         for name in DEPTH_UNITS_OPTIONS:
-            units = units or _present(by_name, f"{device_sensor}/option/{name}/value")
-        depth_tf = next((t.topic for t in topics if t.topic.startswith(prefix + "/tf/")), None)
-        color_tf = (
-            next((t.topic for t in topics if t.topic.startswith(f"{color_prefix}/tf/")), None)
-            if color_prefix
-            else None
-        )
-        color_info = None
-        if color_prefix:
-            color_info = _present(by_name, f"{color_prefix}/info/camera_info") or _present(
-                by_name, f"{color_prefix}/camera_info"
+            units = units or _present(
+                by_name, f"{device_sensor}/option/{name}/value", *FLOAT_TYPES, STRING
             )
+        color_tf = tf_of(color_prefix) if color_prefix else None
+        accel_tf = tf_of(accel_prefix) if accel_prefix else None
         specs.append(
             StreamSpec(
                 depth_topic=depth,
-                info_topic=info,
-                info_format="sdk-string" if db3 else "camera_info",
+                info_topic=info_of(prefix),
+                info_format="sdk-string" if info_types == (STRING,) else "camera_info",
                 image_parser="tolerant" if layout is Layout.SDK_BAG_249 else "rosbags",
                 color_topic=color,
-                color_info_topic=color_info,
-                extrinsics=("sdk-string" if db3 else "sdk-tf") if color_tf else "none",
-                depth_tf_topic=depth_tf,
+                color_info_topic=info_of(color_prefix) if color_prefix else None,
+                extrinsics=("sdk-string" if tf_type == STRING else "sdk-tf")
+                if color_tf
+                else "none",
+                depth_tf_topic=tf_of(prefix),
                 color_tf_topic=color_tf,
                 depth_units_topic=units,
-                gt_object_topic=_present(by_name, prefix + GT_OBJECT_SUFFIX),
-                gt_affordance_topic=_present(by_name, prefix + GT_AFFORDANCE_SUFFIX),
+                gt_object_topic=_present(by_name, prefix + GT_OBJECT_SUFFIX, IMAGE_TYPE),
+                gt_affordance_topic=_present(by_name, prefix + GT_AFFORDANCE_SUFFIX, IMAGE_TYPE),
                 points_topic=f"{prefix}/points",
                 camera_info_out=f"{prefix}/camera_info",
                 color_frame_id=None,
@@ -224,11 +282,11 @@ def _ros_specs(topics: Sequence[Topic], depth_topics: Sequence[str]) -> list[Str
         else:
             ns, kind = depth.rsplit("/", 2)[0], "other"
         stream_ns = depth.rsplit("/", 1)[0]
-        info = _present(by_name, f"{stream_ns}/camera_info")
-        color = _present(by_name, f"{ns}/color/image_raw")
-        color_info = _present(by_name, f"{ns}/color/camera_info")
+        info = _present(by_name, f"{stream_ns}/camera_info", CAMERA_INFO_TYPE)
+        color = _present(by_name, f"{ns}/color/image_raw", IMAGE_TYPE)
+        color_info = _present(by_name, f"{ns}/color/camera_info", CAMERA_INFO_TYPE)
         aligned = kind.startswith("aligned_depth_to_color")
-        ext_topic = _present(by_name, f"{ns}/extrinsics/depth_to_color")
+        ext_topic = _present(by_name, f"{ns}/extrinsics/depth_to_color", *EXTRINSICS_TYPES)
         if aligned:
             extrinsics = "identity"
         elif ext_topic or "/tf_static" in by_name:
@@ -252,8 +310,10 @@ def _ros_specs(topics: Sequence[Topic], depth_topics: Sequence[str]) -> list[Str
                 color_info_topic=color_info,
                 extrinsics=extrinsics if color else "none",
                 extrinsics_topic=ext_topic,
-                gt_object_topic=_present(by_name, ns + GT_OBJECT_SUFFIX) if primary else None,
-                gt_affordance_topic=_present(by_name, ns + GT_AFFORDANCE_SUFFIX)
+                gt_object_topic=_present(by_name, ns + GT_OBJECT_SUFFIX, IMAGE_TYPE)
+                if primary
+                else None,
+                gt_affordance_topic=_present(by_name, ns + GT_AFFORDANCE_SUFFIX, IMAGE_TYPE)
                 if primary
                 else None,
                 points_topic=f"{stream_ns}/points"
@@ -261,7 +321,9 @@ def _ros_specs(topics: Sequence[Topic], depth_topics: Sequence[str]) -> list[Str
                 else f"{ns}/aligned_depth_to_color/points",
                 camera_info_out=info or f"{stream_ns}/camera_info",
                 accel_topic=accel,
-                accel_extrinsics_topic=_present(by_name, f"{ns}/extrinsics/depth_to_accel"),
+                accel_extrinsics_topic=_present(
+                    by_name, f"{ns}/extrinsics/depth_to_accel", *EXTRINSICS_TYPES
+                ),
             )
         )
     return specs
@@ -289,7 +351,14 @@ def specs_from_metadata(
             f"{name} has no afford-logs metadata record; read it with "
             "--layout realsense-ros2 and --depth-topic"
         )
-    specs = [StreamSpec.from_dict(d) for d in json.loads(meta["streams"])]
+    try:
+        specs = [StreamSpec.from_dict(d) for d in json.loads(meta["streams"])]
+    except (ValueError, TypeError, AttributeError) as err:  # JSON, a field of the wrong type
+        raise LayoutError(
+            f"the {METADATA_NAME} metadata record of {name} is damaged "
+            f"({type(err).__name__}: {' '.join(str(err).split())[:200]}); read the file with "
+            "--layout realsense-ros2 and --depth-topic"
+        ) from err
     if depth_topic is not None:
         specs = [s for s in specs if s.depth_topic == depth_topic]
         if not specs:
@@ -306,12 +375,18 @@ def detect_layout(topics: Sequence[Topic], *, container: str) -> Layout:
     Raises:
         LayoutError: no known depth topic.
     """
-    sdk = [t for t in topics if _SDK_DEPTH.match(t.topic)]
+    named = [t for t in topics if _SDK_DEPTH.match(t.topic) or _ROS_DEPTH.match(t.topic)]
+    sdk = [t for t in named if _SDK_DEPTH.match(t.topic) and _is_image(t.msgtype)]
     if sdk:
         return Layout.SDK_BAG if container == "ros1" else Layout.SDK_DB3
-    ros = [t for t in topics if _ROS_DEPTH.match(t.topic) and t.msgtype.endswith("/Image")]
+    ros = [t for t in named if _ROS_DEPTH.match(t.topic) and _is_image(t.msgtype)]
     if ros:
         return Layout.REALSENSE_ROS1 if container == "ros1" else Layout.REALSENSE_ROS2
+    if named:
+        raise LayoutError(
+            f"depth topic {named[0].topic} holds {named[0].msgtype or 'an unknown type'}, not "
+            "sensor_msgs/Image; pass the depth topic with --depth-topic"
+        )
     raise LayoutError(
         "no RealSense depth topic found (looked for */depth/image_rect_raw and "
         "/device_N/sensor_N/Depth_N/image/data); pass --depth-topic and --layout"
@@ -321,8 +396,8 @@ def detect_layout(topics: Sequence[Topic], *, container: str) -> Layout:
 def depth_topics_of(topics: Sequence[Topic], layout: Layout) -> list[str]:
     """Return the depth topics of a layout, primary first."""
     if layout.is_sdk:
-        return sorted(t.topic for t in topics if _SDK_DEPTH.match(t.topic))
-    found = [t.topic for t in topics if _ROS_DEPTH.match(t.topic) and t.msgtype.endswith("/Image")]
+        return sorted(t.topic for t in topics if _SDK_DEPTH.match(t.topic) and _is_image(t.msgtype))
+    found = [t.topic for t in topics if _ROS_DEPTH.match(t.topic) and _is_image(t.msgtype)]
     # image_rect_raw (the sensor's own stream) before aligned_depth_to_color
     return sorted(found, key=lambda name: (name.endswith("aligned_depth_to_color/image_raw"), name))
 

@@ -8,12 +8,14 @@ mcap_ros2, only the message types the caller asks for; decoded messages become a
 
 from __future__ import annotations
 
+import math
 from collections.abc import Collection, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
-from afford_logs.errors import RecordingError
+from afford_logs.errors import AffordLogsError, RecordingError
+from afford_logs.inputs import check_input, recover_hint
 from afford_logs.io.layouts import METADATA_NAME
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -39,6 +41,7 @@ class McapMessage:
 
 
 def _check_mcap(path: Path) -> None:
+    check_input(path, what="MCAP", error=RecordingError)
     if not path.is_file():
         raise RecordingError(f"{path} does not exist or is not a file")
     with path.open("rb") as f:
@@ -50,16 +53,28 @@ def _check_mcap(path: Path) -> None:
         )
 
 
+def _reader(stream: IO[bytes], path: Path) -> Any:
+    """An mcap reader that checks every chunk's CRC and refuses records longer than the file."""
+    from mcap.reader import SeekingReader
+
+    return SeekingReader(stream, validate_crcs=True, record_size_limit=path.stat().st_size)
+
+
+def _damaged(path: Path, err: Exception, where: str = "") -> RecordingError:
+    text = " ".join(str(err).split())[:300] or type(err).__name__
+    return RecordingError(
+        f"{path} is truncated or damaged{where} ({type(err).__name__}: {text}); "
+        f"{recover_hint(path)}"
+    )
+
+
 def list_channels(path: str | Path) -> list[ChannelInfo]:
     """Return the channels of an MCAP file from its summary (scanning it when there is none)."""
-    from mcap.exceptions import McapError
-    from mcap.reader import make_reader
-
     path = Path(path)
     _check_mcap(path)
     try:
         with path.open("rb") as f:
-            reader = make_reader(f)
+            reader = _reader(f, path)
             summary = reader.get_summary()
             if summary is not None and summary.statistics is not None:
                 counts = summary.statistics.channel_message_counts
@@ -78,22 +93,21 @@ def list_channels(path: str | Path) -> list[ChannelInfo]:
                 entry = found.setdefault(channel.topic, [schema.name if schema else "", 0])
                 entry[1] += 1
             return [ChannelInfo(topic=t, msgtype=v[0], count=v[1]) for t, v in found.items()]
-    except (McapError, ValueError, OSError, EOFError) as err:
-        raise RecordingError(f"{path} is not a readable MCAP file: {err}") from err
+    except AffordLogsError:
+        raise
+    except Exception as err:  # mcap, lz4, zstd, struct, unicode: a damaged file
+        raise _damaged(path, err) from err
 
 
 def read_metadata(path: str | Path) -> dict[str, dict[str, str]]:
     """Return the MCAP metadata records of ``path`` (name -> string map); empty when none."""
-    from mcap.exceptions import McapError
-    from mcap.reader import make_reader
-
     path = Path(path)
     _check_mcap(path)
     try:
         with path.open("rb") as f:
-            return {m.name: dict(m.metadata) for m in make_reader(f).iter_metadata()}
-    except (McapError, ValueError, OSError, EOFError) as err:
-        raise RecordingError(f"{path} is not a readable MCAP file: {err}") from err
+            return {m.name: dict(m.metadata) for m in _reader(f, path).iter_metadata()}
+    except Exception as err:  # mcap, struct, unicode: a damaged file
+        raise _damaged(path, err, " in its metadata") from err
 
 
 def _streams(metadata: dict[str, dict[str, str]]) -> list[dict[str, Any]]:
@@ -110,8 +124,10 @@ def depth_scales(metadata: dict[str, dict[str, str]]) -> dict[str, float]:
     """Return depth topic -> metres per raw unit from afford-logs' ``streams`` metadata."""
     out: dict[str, float] = {}
     for s in _streams(metadata):
-        if s.get("depth_topic") and float(s.get("depth_scale") or 0) > 0:
-            out[str(s["depth_topic"])] = float(s["depth_scale"])
+        scale = s.get("depth_scale")
+        # a damaged record's scale (text, nan, negative) is left out: the default is used
+        if s.get("depth_topic") and isinstance(scale, int | float) and 0 < scale < math.inf:
+            out[str(s["depth_topic"])] = float(scale)
     return out
 
 
@@ -140,43 +156,60 @@ def read_messages(
     stops before the first message with a later log time. Raises :class:`RecordingError` on a
     file that is not MCAP, a truncated file, or a schema that cannot be parsed.
     """
-    from mcap.exceptions import McapError
-    from mcap.reader import make_reader
-    from mcap_ros2.decoder import DecoderFactory
-
     path = Path(path)
     _check_mcap(path)
-    factory = DecoderFactory()
     decoders: dict[int, Any] = {}
+    last: int | None = None
     try:
         with path.open("rb") as f:
-            reader = make_reader(f)
+            reader = _reader(f, path)
             for schema, channel, message in reader.iter_messages(
                 topics=list(topics) if topics is not None else None
             ):
                 if end_ns is not None and message.log_time > end_ns:
                     return
+                last = message.log_time
                 msgtype = schema.name if schema is not None else ""
                 msg = None
                 if schema is not None and msgtype in decode:
                     decoder = decoders.get(schema.id)
                     if decoder is None:
-                        decoder = factory.decoder_for(channel.message_encoding, schema)
-                        if decoder is None:
-                            raise RecordingError(
-                                f"{path}: topic {channel.topic} ({msgtype}) is not CDR with a "
-                                "ros2msg schema; afford-logs writes ROS 2 MCAP only"
-                            )
-                        decoders[schema.id] = decoder
+                        decoder = decoders[schema.id] = _decoder(path, schema, channel)
                     try:
                         msg = decoder(message.data)
                     except Exception as err:  # mcap_ros2 raises plain struct/index errors
                         raise RecordingError(
                             f"{path}: message on {channel.topic} ({msgtype}) at "
-                            f"{message.log_time} ns cannot be decoded: {err}"
+                            f"{message.log_time} ns cannot be decoded: {_text(err)}"
                         ) from err
                 yield McapMessage(
                     topic=channel.topic, msgtype=msgtype, log_time_ns=message.log_time, msg=msg
                 )
-    except (McapError, EOFError, OSError) as err:
-        raise RecordingError(f"{path} is truncated or not a valid MCAP file: {err}") from err
+    except AffordLogsError:
+        raise
+    except Exception as err:  # mcap, lz4, zstd, CRC, struct, unicode: a damaged file
+        where = f" after log time {last} ns" if last is not None else ""
+        raise _damaged(path, err, where) from err
+
+
+def _text(err: BaseException) -> str:
+    return " ".join(str(err).split())[:300] or type(err).__name__
+
+
+def _decoder(path: Path, schema: Any, channel: Any) -> Any:
+    """The mcap_ros2 decoder of a channel; RecordingError when its schema cannot be parsed."""
+    from mcap_ros2.decoder import DecoderFactory
+
+    try:
+        decoder = DecoderFactory().decoder_for(channel.message_encoding, schema)
+    except Exception as err:  # mcap_ros2's schema parser raises its own errors
+        raise RecordingError(
+            f"{path}: the schema of {schema.name} (topic {channel.topic}) cannot be parsed: "
+            f"{_text(err)}; {recover_hint(path)}"
+        ) from err
+    if decoder is None:
+        raise RecordingError(
+            f"{path}: topic {channel.topic} ({schema.name}) is not CDR with a "
+            "ros2msg schema; afford-logs writes ROS 2 MCAP only"
+        )
+    return decoder
