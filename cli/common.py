@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import functools
 import json
+import math
+import os
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
@@ -16,26 +18,99 @@ from typing import Any, TypeVar
 import click
 
 from afford_logs.errors import AffordLogsError
+from afford_logs.interrupts import Terminated, exit_code
 
 F = TypeVar("F", bound=Callable[..., Any])
 Decorator = Callable[[F], F]
 
+#: where the root command keeps ``--debug`` (``ctx.meta``); AFFORD_LOGS_DEBUG=1 does the same
+DEBUG_KEY = "afford_logs.debug"
+#: the start of the last-resort message: an error afford-logs did not expect (a bug)
+UNEXPECTED = "error: unexpected"
+
+
+def debug_enabled() -> bool:
+    """``afford-logs --debug`` was given (or AFFORD_LOGS_DEBUG=1): show tracebacks."""
+    ctx = click.get_current_context(silent=True)
+    if ctx is not None and ctx.find_root().meta.get(DEBUG_KEY):
+        return True
+    return os.environ.get("AFFORD_LOGS_DEBUG", "") not in ("", "0")
+
+
+def one_line(err: BaseException, *, limit: int | None = None) -> str:
+    """The message of ``err`` on one line (at most ``limit`` characters)."""
+    return " ".join(str(err).split())[:limit]
+
+
+def interrupted(interrupt: KeyboardInterrupt) -> None:
+    """Say which signal stopped the command and exit with 130 (Ctrl-C) or 128 + signal."""
+    what = f"terminated by {interrupt}" if isinstance(interrupt, Terminated) else "interrupted"
+    click.echo(f"{what}; temporary outputs removed", err=True)
+    sys.exit(exit_code(interrupt))
+
 
 def handle_errors(func: F) -> F:
-    """Turn an :class:`AffordLogsError` into a one-line message and exit code 1."""
+    """Turn an :class:`AffordLogsError` into a one-line message and exit code 1.
+
+    Anything else is a bug of afford-logs: one line naming it and ``--debug`` (which re-raises
+    it, traceback and all). Ctrl-C, SIGTERM and SIGHUP exit with 130, 143 and 129, after the
+    temporary outputs have been removed on the way out.
+    """
 
     @functools.wraps(func)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         try:
             return func(*args, **kwargs)
         except AffordLogsError as err:
-            click.echo(f"error: {err}", err=True)
+            click.echo(f"error: {one_line(err)}", err=True)
             sys.exit(1)
-        except KeyboardInterrupt:
-            click.echo("interrupted", err=True)
-            sys.exit(130)
+        except KeyboardInterrupt as interrupt:
+            interrupted(interrupt)
+        except (click.exceptions.Exit, click.ClickException, click.Abort):
+            raise  # click's own: usage errors, --help
+        except Exception as err:
+            if debug_enabled():
+                raise
+            text = one_line(err, limit=300)
+            click.echo(
+                f"{UNEXPECTED} {type(err).__name__}{': ' + text if text else ''} "
+                "(a bug in afford-logs; run with --debug for the traceback)",
+                err=True,
+            )
+            sys.exit(1)
 
     return wrapper  # type: ignore[return-value]
+
+
+class FiniteFloat(click.FloatRange):
+    """A float option that refuses nan and inf (and, like FloatRange, values out of range).
+
+    click's FloatRange lets ``nan`` through (every comparison with it is false) and ``inf``
+    through an open upper end; a run with either writes nonsense instead of failing.
+    """
+
+    name = "number"
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        number = click.types.FloatParamType.convert(self, value, param, ctx)
+        if not math.isfinite(number):
+            self.fail(f"{value!r} is not a finite number", param, ctx)
+        return super().convert(number, param, ctx)
+
+
+def finite_float(
+    low: float | None = None,
+    high: float | None = None,
+    *,
+    low_open: bool = False,
+    high_open: bool = False,
+) -> FiniteFloat:
+    """The click type of a finite number in [low, high] (an end open when asked)."""
+    return FiniteFloat(low, high, min_open=low_open, max_open=high_open)
+
+
+#: a TCP port number
+PORT = click.IntRange(1, 65535)
 
 
 def choice_option(
@@ -109,7 +184,9 @@ def max_frames_option(help: str) -> Decorator:
 
 def seed_option(help: str | None = None) -> Decorator:
     """``--seed``: an integer seed, 0 by default."""
-    return click.option("--seed", default=0, show_default=True, type=int, help=help)
+    return click.option(
+        "--seed", default=0, show_default=True, type=click.IntRange(0, 2**63 - 1), help=help
+    )
 
 
 def device_option(help: str | None = None, *, choices: Sequence[str] | None = None) -> Decorator:

@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 import importlib
+from typing import Any
 
 import click
+
+from afford_logs.cli.common import DEBUG_KEY, interrupted
+from afford_logs.interrupts import signals_as_interrupt
 
 # name -> (module, attribute, one-line help). The help is here so that ``afford-logs --help``
 # does not import any subcommand module.
@@ -59,6 +63,11 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
         "eval_recording",
         "Object precision/recall and point mIoU of an infer output.",
     ),
+    "recover": (
+        "afford_logs.cli.recover",
+        "recover",
+        "Rescue every complete message of a damaged recording (bag, MCAP, rosbag2).",
+    ),
     "export": (
         "afford_logs.cli.export",
         "export",
@@ -79,6 +88,14 @@ class LazyGroup(click.Group):
         module_name, attr, _ = COMMANDS[cmd_name]
         return getattr(importlib.import_module(module_name), attr)  # type: ignore[no-any-return]
 
+    def invoke(self, ctx: click.Context) -> Any:
+        """Run the command with SIGTERM / SIGHUP unwinding like Ctrl-C (outputs cleaned up)."""
+        with signals_as_interrupt():
+            try:
+                return super().invoke(ctx)
+            except KeyboardInterrupt as interrupt:  # outside a command's own handler
+                interrupted(interrupt)
+
     def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
         rows = [(name, COMMANDS[name][2]) for name in self.list_commands(ctx)]
         if rows:
@@ -88,7 +105,13 @@ class LazyGroup(click.Group):
 
 @click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="afford-logs")
-def main() -> None:
+@click.option(
+    "--debug",
+    is_flag=True,
+    help="Show the Python traceback of an unexpected error (also AFFORD_LOGS_DEBUG=1).",
+)
+@click.pass_context
+def main(ctx: click.Context, debug: bool) -> None:
     """afford-logs: offline log replay and dataset tooling over MCAP for open-vocabulary 3D
     affordance detection.
 
@@ -99,6 +122,7 @@ def main() -> None:
       afford-logs infer run.bag -o run-afford.mcap --labels "grasp, pour"
       afford-logs view run-afford.mcap --spawn
     """
+    ctx.meta[DEBUG_KEY] = debug
 
 
 if __name__ == "__main__":

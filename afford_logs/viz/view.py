@@ -368,7 +368,9 @@ def _sigterm_as_interrupt() -> Iterator[None]:
         return
 
     def interrupt(signum: int, frame: Any) -> None:
-        raise KeyboardInterrupt
+        from afford_logs.interrupts import Terminated
+
+        raise Terminated(signum)  # a KeyboardInterrupt that says it was SIGTERM (exit 143)
 
     previous = signal.signal(signal.SIGTERM, interrupt)
     try:

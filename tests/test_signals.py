@@ -1,0 +1,119 @@
+"""Signals: SIGTERM and Ctrl-C mid-run remove the temporary output; after SIGKILL nothing sits
+under the final name and the leftover ``*.partial`` does not block the next run.
+
+Each test runs the real command line in its own process and signals it once its temporary
+output exists (before issue 16, SIGTERM left ``.NAME.ID.partial`` files behind).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def long_inputs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """A recording long enough to be caught mid-run, and its convert output."""
+    from afford_logs.convert import convert_recording
+    from afford_logs.data.scenes import synth_recording
+
+    folder = tmp_path_factory.mktemp("signals")
+    bag = folder / "long.bag"
+    synth_recording(
+        bag, layout="realsense-ros1", frames=150, objects=2, seed=5, progress=False,
+        width=128, height=96, noise=False,
+    )  # fmt: skip
+    mcap = folder / "long.mcap"
+    convert_recording(src=bag, dst=mcap, progress=False)
+    return {"bag": bag, "mcap": mcap}
+
+
+def _run_and_signal(args: list[str], out: Path, sig: int) -> tuple[int, str]:
+    """Start ``afford-logs ARGS``, send ``sig`` once a temporary output exists in ``out``."""
+    cmd = [sys.executable, "-m", "afford_logs.cli.main", *args]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not list(out.rglob("*.partial")):
+            if proc.poll() is not None:
+                pytest.fail(f"{args[0]} ended before it was signalled: {proc.stderr.read()}")
+            assert time.monotonic() < deadline, "no temporary output appeared"
+            time.sleep(0.02)
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    return proc.returncode, err
+
+
+@pytest.mark.parametrize(
+    ("command", "sig", "code"),
+    [
+        ("convert", signal.SIGTERM, 143),
+        ("convert", signal.SIGINT, 130),
+        ("infer", signal.SIGTERM, 143),
+        ("export", signal.SIGTERM, 143),
+        ("view", signal.SIGTERM, 143),
+    ],
+)
+def test_signal_removes_the_temporary_output(
+    long_inputs: dict[str, Path], tmp_path: Path, command: str, sig: int, code: int
+) -> None:
+    out = tmp_path / "out"
+    out.mkdir()
+    args = {
+        "convert": ["convert", str(long_inputs["bag"]), "-o", str(out / "x.mcap"), "--quiet"],
+        "infer": ["infer", str(long_inputs["bag"]), "-o", str(out / "x.mcap"), "--labels",
+                  "grasp", "--quiet"],
+        "export": ["export", str(long_inputs["bag"]), str(out / "ds"), "--quiet"],
+        "view": ["view", str(long_inputs["mcap"]), "--save", str(out / "x.rrd")],
+    }[command]  # fmt: skip
+    returncode, err = _run_and_signal(args, out, sig)
+    assert returncode == code, err
+    assert "Traceback" not in err and "temporary outputs removed" in err
+    assert [p.name for p in out.rglob("*")] == [], "an output or a temporary file was left"
+
+
+def test_sigkill_leaves_nothing_under_the_final_name(
+    long_inputs: dict[str, Path], tmp_path: Path
+) -> None:
+    from afford_logs.atomic import remove_leftovers
+
+    out = tmp_path / "out"
+    out.mkdir()
+    dst = out / "x.mcap"
+    args = ["convert", str(long_inputs["bag"]), "-o", str(dst), "--quiet"]
+    returncode, _ = _run_and_signal(args, out, signal.SIGKILL)
+    assert returncode == -signal.SIGKILL
+    assert not dst.exists()
+    left = [p.name for p in out.iterdir()]
+    assert len(left) == 1 and left[0].startswith(".x.mcap.") and left[0].endswith(".partial")
+    # the leftover does not block the next run, and the one function that knows the
+    # naming finds it
+    from afford_logs.convert import convert_recording
+
+    convert_recording(src=long_inputs["bag"], dst=dst, progress=False)
+    assert dst.is_file()
+    assert [p.name for p in remove_leftovers(dst)] == left
+    assert [p.name for p in out.iterdir()] == ["x.mcap"]
+
+
+def test_terminated_is_a_keyboard_interrupt_with_the_exit_code() -> None:
+    from afford_logs.interrupts import Terminated, exit_code, signals_as_interrupt
+
+    with signals_as_interrupt(), pytest.raises(KeyboardInterrupt) as caught:
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(5)  # the handler raises before this ends
+    assert isinstance(caught.value, Terminated) and exit_code(caught.value) == 143
+    assert exit_code(KeyboardInterrupt()) == 130
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # restored
