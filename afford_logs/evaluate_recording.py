@@ -21,13 +21,14 @@ field says which depth pixel each predicted point came from. So both sides are s
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from afford_logs.errors import RecordingError
+from afford_logs.errors import ConfigError, RecordingError
 from afford_logs.labels import AFFORDANCES, NUM_CLASSES, SYNONYMS
 from afford_logs.types import FramePrediction
 
@@ -45,7 +46,25 @@ def label_to_class(label: str) -> int:
 
 
 def read_predictions(path: Path) -> dict[int, FramePrediction]:
-    """Return stamp_ns -> FramePrediction of every /afford/frame in ``path`` (with its points)."""
+    """Return stamp_ns -> FramePrediction of every /afford/frame in ``path`` (with its points).
+
+    Holds the whole run in memory (for a few frames, as a picture needs); eval-recording
+    streams them instead (:class:`_Aligned`).
+    """
+    out = {stamp: pred for _, stamp, pred in _predictions(path)}
+    if not out:
+        raise RecordingError(
+            f"{path} has no /afford/frame messages: pass an output of `afford-logs infer`"
+        )
+    return out
+
+
+def _predictions(path: Path) -> Iterator[tuple[int, int, FramePrediction]]:
+    """Yield ``(log_time_ns, stamp_ns, prediction)`` of every /afford/frame with its points.
+
+    One pass in log-time order; infer writes a frame's /afford/points and /afford/frame at the
+    same log time, so a message waits for its partner only briefly and memory stays flat.
+    """
     from afford_logs.io.afford_msgs import (
         FRAME_MSGTYPE,
         FRAME_TOPIC,
@@ -56,25 +75,68 @@ def read_predictions(path: Path) -> dict[int, FramePrediction]:
     from afford_logs.io.mcap_in import read_messages
     from afford_logs.io.ros_msgs import header_stamp_ns
 
-    frames: dict[int, Any] = {}
-    clouds: dict[int, Any] = {}
+    waiting: dict[str, dict[int, Any]] = {FRAME_TOPIC: {}, POINTS_TOPIC: {}}
     for m in read_messages(
         path, decode={FRAME_MSGTYPE, POINTS_MSGTYPE}, topics=[FRAME_TOPIC, POINTS_TOPIC]
     ):
-        (frames if m.topic == FRAME_TOPIC else clouds)[header_stamp_ns(m.msg.header)] = m
-    if not frames:
-        raise RecordingError(
-            f"{path} has no {FRAME_TOPIC} messages: pass an output of `afford-logs infer`"
-        )
-    out = {}
-    for stamp, frame in frames.items():
-        if stamp not in clouds:
-            raise RecordingError(f"{path}: {FRAME_TOPIC} at stamp {stamp} has no {POINTS_TOPIC}")
-        pred = decode_prediction(clouds[stamp].msg, frame.msg, log_time_ns=frame.log_time_ns)
+        stamp = header_stamp_ns(m.msg.header)
+        other = POINTS_TOPIC if m.topic == FRAME_TOPIC else FRAME_TOPIC
+        partner = waiting[other].pop(stamp, None)
+        if partner is None:
+            for topic, pending in waiting.items():  # partners share a log time: drop the past
+                for old in [s for s, p in pending.items() if p.log_time_ns < m.log_time_ns]:
+                    if topic == FRAME_TOPIC:
+                        raise RecordingError(
+                            f"{path}: {FRAME_TOPIC} at stamp {old} has no {POINTS_TOPIC}"
+                        )
+                    del pending[old]
+            waiting[m.topic][stamp] = m
+            continue
+        frame, cloud = (m, partner) if m.topic == FRAME_TOPIC else (partner, m)
+        pred = decode_prediction(cloud.msg, frame.msg, log_time_ns=frame.log_time_ns)
         if pred.pixel_index is None:
             raise RecordingError(f"{path}: {POINTS_TOPIC} has no pixel_index field")
-        out[stamp] = pred
-    return out
+        yield frame.log_time_ns, stamp, pred
+    if waiting[FRAME_TOPIC]:
+        stamp = next(iter(waiting[FRAME_TOPIC]))
+        raise RecordingError(f"{path}: {FRAME_TOPIC} at stamp {stamp} has no {POINTS_TOPIC}")
+
+
+class _Aligned:
+    """The predictions of an infer output looked up by depth frame, read only as far as needed.
+
+    Predictions come in log-time order like the depth frames; those whose depth frame has gone
+    by unmatched are dropped, so only a frame's worth is held.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self._stream = _predictions(path)
+        self._ahead: dict[int, tuple[int, FramePrediction]] = {}  # stamp -> (log time, pred)
+        self._last_log_ns: int | None = None
+        self._done = False
+        self.seen = 0  # predictions read so far
+
+    def get(self, frame_log_ns: int, stamp_ns: int) -> FramePrediction | None:
+        """The prediction of the depth frame with this log time and stamp, if infer made one."""
+        while not self._done and (self._last_log_ns is None or self._last_log_ns <= frame_log_ns):
+            item = next(self._stream, None)
+            if item is None:
+                self._done = True
+                break
+            log_ns, stamp, pred = item
+            self._ahead[stamp] = (log_ns, pred)
+            self._last_log_ns = log_ns
+            self.seen += 1
+        found = self._ahead.pop(stamp_ns, None)
+        for stamp in [s for s, (t, _) in self._ahead.items() if t < frame_log_ns]:
+            del self._ahead[stamp]  # its depth frame has gone by unmatched
+        return found[1] if found is not None else None
+
+    def drain(self) -> None:
+        """Read the rest (a damaged tail is an error even when no depth frame needs it)."""
+        while not self._done and next(self._stream, None) is not None:
+            self.seen += 1
+        self._done = True
 
 
 def evaluate_recording(
@@ -90,8 +152,10 @@ def evaluate_recording(
     """
     from afford_logs.io.bags import open_recording
 
+    if not 0 < iou_threshold <= 1:  # nan fails too
+        raise ConfigError(f"--iou must be in (0, 1], got {iou_threshold}")
     path = Path(src)
-    preds = read_predictions(path)
+    preds = _Aligned(path)
     tp = fp = fn = 0
     confusion = np.zeros((NUM_CLASSES, NUM_CLASSES + 1), np.int64)  # gt x (pred, unknown)
     frames = 0
@@ -99,7 +163,8 @@ def evaluate_recording(
     classes = np.zeros(0, np.int64)
     with open_recording(path) as rec:
         for frame in rec.depth_frames():
-            if frame.stamp_ns not in preds:
+            pred = preds.get(frame.log_time_ns, frame.stamp_ns)
+            if pred is None:
                 continue  # not processed (--stride, --max-frames)
             gt = frame.ground_truth
             if gt is None:
@@ -107,7 +172,6 @@ def evaluate_recording(
                     f"{path} carries no ground-truth images for {frame.topic}: eval-recording "
                     "needs the infer output of a synthetic recording (afford-logs synth recording)"
                 )
-            pred = preds[frame.stamp_ns]
             if pred.labels != labels:
                 labels = pred.labels
                 classes = np.array([label_to_class(lab) for lab in labels], np.int64)
@@ -133,6 +197,11 @@ def evaluate_recording(
                 pred_cls = np.where(pred_cls < 0, NUM_CLASSES, pred_cls)
                 flat = gt_aff[pix[both]] * (NUM_CLASSES + 1) + pred_cls
                 confusion += np.bincount(flat, minlength=confusion.size).reshape(confusion.shape)
+    preds.drain()
+    if preds.seen == 0:
+        raise RecordingError(
+            f"{path} has no /afford/frame messages: pass an output of `afford-logs infer`"
+        )
     if frames == 0:
         raise RecordingError(f"{path}: no /afford/frame matches a depth frame of the recording")
     return _metrics(confusion, tp=tp, fp=fp, fn=fn, frames=frames, labels=labels, classes=classes)

@@ -14,16 +14,20 @@ annotations can be carried back to the recording.
 
 from __future__ import annotations
 
+import contextlib
 import json
+import tempfile
 import time
+from collections.abc import Iterator
 from itertools import islice
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 import numpy as np
 from numpy.typing import NDArray
 
-from afford_logs.atomic import atomic_output
+from afford_logs.atomic import atomic_output, check_not_input
+from afford_logs.data.datasets import LazyDict, stream_records
 from afford_logs.errors import OutputError, RecordingError
 from afford_logs.geometry.crops import sample_labels
 from afford_logs.geometry.localize import LocalizeConfig
@@ -48,14 +52,19 @@ def export_recording(
 ) -> dict[str, Any]:
     """Write ``partial_view_<split>_data.pkl`` and ``export_index.json`` into ``out_dir``.
 
+    Memory stays flat however long the recording is: each view goes to a spool file of its
+    object as it is cropped, the index is written as it goes, and the pickle is written from
+    the spool object by object at the end. Both files appear together, or neither does (and
+    a folder made for them is removed again).
+
     Returns a summary: src, frames, objects (records), views, labelled_views (those labelled
     from the recording's ground truth), paths (pkl, index), objects_per_frame, median_ms
-    (deproject, localize, sample), wall_s. Raises RecordingError /
-    LayoutError on a bad recording, OutputError when the files exist and ``force`` is false.
+    (deproject, localize, sample), wall_s. Raises RecordingError / LayoutError on a bad
+    recording, OutputError when the files exist and ``force`` is false, or ``out_dir`` is the
+    input recording or inside it.
     """
     from tqdm import tqdm
 
-    from afford_logs.data.datasets import write_split
     from afford_logs.geometry.crops import FrameCropper
     from afford_logs.io.bags import open_recording
 
@@ -65,26 +74,42 @@ def export_recording(
         raise RecordingError(f"--max-frames must be >= 1, got {max_frames}")
     started = time.perf_counter()
     src = Path(src)
-    out, pkl, index_path = _output_paths(Path(out_dir), split=split, force=force)
+    out, pkl, index_path = _output_paths(Path(out_dir), split=split, force=force, src=src)
     cropper = FrameCropper(localize=localize, num_points=num_points)
-    dataset = _Dataset(src=src)
-    with open_recording(src) as rec:
-        frames = islice(rec.depth_frames(stride=stride), max_frames)
-        for frame in tqdm(frames, unit="frame", desc="export", disable=not progress, leave=False):
-            timings: dict[str, float] = {}
-            _, pixel_index, crops = cropper.crops(frame, timings)
-            dataset.add_frame(frame, crops, pixel_index, timings)
-    if dataset.frames == 0:
-        raise RecordingError(f"{src} has no depth frames to export")
-    out.mkdir(parents=True, exist_ok=True)
-    write_split(pkl, list(dataset.records.values()))
-    with atomic_output(index_path, force=True) as tmp:
-        tmp.write_text(json.dumps({"recording": src.name, "views": dataset.index}))
+    made = [p for p in (out, *out.parents) if not p.exists()]  # removed again on failure
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with (
+            open_recording(src) as rec,
+            atomic_output(index_path, force=force, inputs=[src]) as index_tmp,
+            tempfile.TemporaryDirectory(
+                prefix=".export-spool-", suffix=".partial", dir=out
+            ) as spool,
+            index_tmp.open("w") as index_file,
+        ):
+            dataset = _Dataset(src=src, spool=Path(spool), index=index_file)
+            frames = islice(rec.depth_frames(stride=stride), max_frames)
+            for frame in tqdm(
+                frames, unit="frame", desc="export", disable=not progress, leave=False
+            ):
+                timings: dict[str, float] = {}
+                _, pixel_index, crops = cropper.crops(frame, timings)
+                dataset.add_frame(frame, crops, pixel_index, timings)
+            if dataset.frames == 0:
+                raise RecordingError(f"{src} has no depth frames to export")
+            dataset.finish_index()
+            with atomic_output(pkl, force=force, inputs=[src]) as pkl_tmp, pkl_tmp.open("wb") as f:
+                stream_records(f, dataset.records())
+    except BaseException:
+        for folder in made:  # innermost first; only the ones this run made, if still empty
+            with contextlib.suppress(OSError):
+                folder.rmdir()
+        raise
     return {
         "src": str(src),
         "frames": dataset.frames,
-        "objects": len(dataset.records),
-        "views": len(dataset.index),
+        "objects": len(dataset.objects),
+        "views": dataset.views,
         "labelled_views": dataset.labelled,
         "pkl": str(pkl),
         "index": str(index_path),
@@ -94,31 +119,42 @@ def export_recording(
     }
 
 
-def _output_paths(out: Path, *, split: str, force: bool) -> tuple[Path, Path, Path]:
+def _output_paths(out: Path, *, split: str, force: bool, src: Path) -> tuple[Path, Path, Path]:
     """Return (folder, pickle, index) of an export; OutputError when they may not be written."""
     if split not in SPLITS:
         raise OutputError(f"split {split!r} is not one of {', '.join(SPLITS)}")
     if out.exists() and not out.is_dir():
         raise OutputError(f"{out} exists and is not a folder")
+    check_not_input(out, inputs=[src])
     pkl = out / f"partial_view_{split}_data.pkl"
     index_path = out / "export_index.json"
     for p in (pkl, index_path):
         if p.exists() and not force:
             raise OutputError(f"{p} exists: pass --force to overwrite it")
+        if p.is_dir():
+            raise OutputError(f"{p} is a folder; --force replaces files only, never a folder")
     return out, pkl, index_path
 
 
 class _Dataset:
-    """The records (one per tracked object, a view per frame) and index of an export."""
+    """The records (one per tracked object, a view per frame) and index of an export.
 
-    def __init__(self, *, src: Path) -> None:
+    Views go to ``spool`` (one file per object, arrays appended with ``np.save``) and index
+    entries to ``index`` as they come, so nothing here grows with the recording's length
+    but the per-frame counts of the run summary.
+    """
+
+    def __init__(self, *, src: Path, spool: Path, index: TextIO) -> None:
         self.src = src
-        self.records: dict[int, dict[str, Any]] = {}
-        self.index: list[dict[str, Any]] = []
+        self.spool = spool
+        self.index = index
+        self.objects: dict[int, str] = {}  # object id -> shape_id, in order of appearance
         self.frames = 0
+        self.views = 0
         self.objects_per_frame: list[int] = []
         self.stage_ms: dict[str, list[float]] = {}  # stage -> ms per frame (the run summary)
         self.labelled = 0  # views whose labels come from the recording's ground truth
+        index.write(json.dumps({"recording": src.name})[:-1] + ', "views": [')
 
     def add_frame(
         self,
@@ -134,16 +170,7 @@ class _Dataset:
             self.stage_ms.setdefault(stage, []).append(ms)
         view = f"f{frame.index:06d}"
         for crop in crops:
-            shape_id = f"{self.src.stem}/obj{crop.id}"
-            record = self.records.setdefault(
-                crop.id,
-                {
-                    "shape_id": shape_id,
-                    "semantic class": "unknown",
-                    "affordance": [],
-                    "partial": {},
-                },
-            )
+            shape_id = self.objects.setdefault(crop.id, f"{self.src.stem}/obj{crop.id}")
             if frame.ground_truth is not None:  # a labelled recording: its labels per point
                 labels = sample_labels(
                     crop, pixel_index=pixel_index, ground_truth=frame.ground_truth
@@ -151,25 +178,46 @@ class _Dataset:
                 self.labelled += 1
             else:
                 labels = np.full(len(crop.sample), NONE_ID, np.uint8)
-            record["partial"][view] = {
-                "coordinate": crop.normalised.astype(np.float32),
-                "label": labels,
+            with (self.spool / f"{crop.id}.npy").open("ab") as f:
+                np.save(f, np.array(view))
+                np.save(f, crop.normalised.astype(np.float32))
+                np.save(f, np.asarray(labels, np.uint8))
+            entry = {
+                "shape_id": shape_id,
+                "view": view,
+                "recording": self.src.name,
+                "frame_index": frame.index,
+                "stamp_ns": frame.stamp_ns,
+                "log_time_ns": frame.log_time_ns,
+                "frame_id": frame.frame_id,
+                "object_id": crop.id,
+                "point_count": len(crop.rows),
+                "centroid": [float(v) for v in crop.centroid],
+                "scale": float(crop.scale),
+                "R_cam_object": np.asarray(crop.R_cam_object).round(7).tolist(),
+                "up_source": str(crop.up_source),
+                "pixel_index": pixel_index[crop.rows[crop.sample]].tolist(),
             }
-            self.index.append(
-                {
-                    "shape_id": shape_id,
-                    "view": view,
-                    "recording": self.src.name,
-                    "frame_index": frame.index,
-                    "stamp_ns": frame.stamp_ns,
-                    "log_time_ns": frame.log_time_ns,
-                    "frame_id": frame.frame_id,
-                    "object_id": crop.id,
-                    "point_count": len(crop.rows),
-                    "centroid": [float(v) for v in crop.centroid],
-                    "scale": float(crop.scale),
-                    "R_cam_object": np.asarray(crop.R_cam_object).round(7).tolist(),
-                    "up_source": str(crop.up_source),
-                    "pixel_index": pixel_index[crop.rows[crop.sample]].tolist(),
-                }
-            )
+            self.index.write(("" if self.views == 0 else ", ") + json.dumps(entry))
+            self.views += 1
+
+    def finish_index(self) -> None:
+        """Close the index's JSON (``{"recording": ..., "views": [...]}``)."""
+        self.index.write("]}")
+
+    def records(self) -> Iterator[list[tuple[str, Any]]]:
+        """Each object's record, its views read back from the spool one at a time."""
+        for object_id, shape_id in self.objects.items():
+            yield [
+                ("shape_id", shape_id),
+                ("semantic class", "unknown"),
+                ("affordance", []),
+                ("partial", LazyDict(self._views(object_id))),
+            ]
+
+    def _views(self, object_id: int) -> Iterator[tuple[str, dict[str, Any]]]:
+        with (self.spool / f"{object_id}.npy").open("rb") as f:
+            while f.peek(1):  # empty at the end of the spool
+                view = str(np.load(f))
+                coordinate, label = np.load(f), np.load(f)
+                yield view, {"coordinate": coordinate, "label": label}

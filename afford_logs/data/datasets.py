@@ -34,7 +34,7 @@ import time
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
 from numpy.typing import NDArray
@@ -209,6 +209,40 @@ def write_split(path: str | Path, records: Sequence[dict[str, Any]]) -> None:
             raise DatasetError(f"{path}: record {i} has neither 'full_shape' nor 'partial'")
     with atomic_output(path, force=True) as tmp, tmp.open("wb") as f:
         pickle.dump(list(records), f, protocol=4)
+
+
+@dataclass(frozen=True)
+class LazyDict:
+    """A dict value for :func:`stream_records`: its ``(key, value)`` items, produced as written."""
+
+    items: Iterable[tuple[Any, Any]]
+
+
+def stream_records(stream: BinaryIO, records: Iterable[Iterable[tuple[str, Any]]]) -> None:
+    """Write an OpenAD pickle (a list of record dicts) one item at a time, in bounded memory.
+
+    Each record is its ``(key, value)`` items; a :class:`LazyDict` value (a record's views) is
+    written item by item too. The file loads like one of :func:`write_split`: plain lists,
+    dicts and numpy arrays. The containers' opcodes are written here and each value is
+    pickled on its own (protocol 3: no frames to stitch, no memo shared between values), so
+    only one view is in memory at a time, however long the recording was.
+    """
+
+    def value(obj: Any) -> None:
+        if isinstance(obj, LazyDict):
+            stream.write(pickle.EMPTY_DICT)
+            for key, item in obj.items:
+                value(key)
+                value(item)
+                stream.write(pickle.SETITEM)
+        else:
+            stream.write(pickle.dumps(obj, protocol=3)[2:-1])  # without PROTO and STOP
+
+    stream.write(pickle.PROTO + b"\x03" + pickle.EMPTY_LIST)
+    for record in records:
+        value(LazyDict(record))
+        stream.write(pickle.APPEND)
+    stream.write(pickle.STOP)
 
 
 # ---------------------------------------------------------------- arrays
