@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from afford_logs.errors import OutputError, RecordingError
+from afford_logs.errors import ConfigError, OutputError, RecordingError
 from afford_logs.geometry.deproject import colorize, deproject, voxel_downsample
 from afford_logs.pipeline import ordered_map
 from afford_logs.types import DepthFrame, Intrinsics
@@ -241,8 +241,8 @@ def _check_options(*, dst: Path, stride: int, voxel_m: float | None) -> None:
         raise OutputError(f"output {dst} must end in .mcap")
     if stride < 1:
         raise RecordingError(f"--stride must be >= 1, got {stride}")
-    if voxel_m is not None and voxel_m <= 0:
-        raise RecordingError(f"--voxel must be > 0 metres, got {voxel_m}")
+    if voxel_m is not None and not 0 < voxel_m < np.inf:  # nan fails both
+        raise ConfigError(f"--voxel must be a finite number > 0 metres, got {voxel_m}")
 
 
 def _plan(rec: Recording, *, points_only: bool) -> _Plan:

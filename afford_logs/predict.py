@@ -38,9 +38,10 @@ def predict_cloud_file(
     """Predict affordances for every point of ``src`` and write ``out``; return a summary.
 
     ``up``: the cloud's up direction, three numbers or ``"x,y,z"`` text (the cloud is turned
-    z-up, the frame the model knows: see :meth:`Predictor.predict_points`). The summary has
-    ``points`` (N), ``labels``, ``up`` and ``shares`` (fraction of points per label). Raises
-    ConfigError on a bad ``up``.
+    z-up, the frame the model knows: see :meth:`Predictor.predict_points`). The output has one
+    row per input row, in order: a point with a nan or inf coordinate gets label ``none`` and
+    score 0. The summary has ``points`` (N), ``nonfinite`` (how many such points), ``labels``,
+    ``up`` and ``shares`` (fraction of points per label). Raises ConfigError on a bad ``up``.
     """
     from afford_logs.atomic import atomic_output
     from afford_logs.geometry.cloud_io import read_cloud, write_colored_ply
@@ -51,10 +52,17 @@ def predict_cloud_file(
         raise OutputError(f"output {out.name}: use a .npz or .ply file name")
     query = parse_labels(labels if isinstance(labels, str) else list(labels))
     up_vec = parse_up(up)
-    points = read_cloud(src)  # (N, 3)
+    points = read_cloud(src, finite_only=False)  # (N, 3), every row of the file
+    # rows with a nan / inf coordinate cannot be scored; they keep their place in the output
+    # (label none, score 0) so that row i of the output is row i of the input
+    finite = np.isfinite(points).all(axis=1)
     predictor = load_predictor(model, device=device, clip_checkpoint=clip_checkpoint)
-    prediction = predictor.predict_points(points, query, up=up_vec)
-    scores, label_ids = prediction.scores, prediction.label_ids  # (N, L), (N,)
+    prediction = predictor.predict_points(points[finite], query, up=up_vec)
+    none_id = query.index("none") if "none" in query else len(query) - 1
+    scores = np.zeros((len(points), len(query)), np.float32)  # (N, L)
+    scores[finite] = prediction.scores
+    label_ids = np.full(len(points), none_id, np.int64)  # (N,)
+    label_ids[finite] = prediction.label_ids
     with atomic_output(out, force=force, inputs=[src]) as tmp:
         with open(tmp, "wb") as fh:
             if out.suffix.lower() == ".npz":
@@ -73,6 +81,7 @@ def predict_cloud_file(
         "src": src.name,
         "out": str(out),
         "points": int(len(points)),
+        "nonfinite": int((~finite).sum()),
         "labels": query,
         "up": [float(v) for v in up_vec],
         "shares": {lab: float(c) / len(points) for lab, c in zip(query, counts, strict=True)},

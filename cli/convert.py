@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import click
 
 from afford_logs.cli.common import (
@@ -9,6 +11,7 @@ from afford_logs.cli.common import (
     Decorator,
     depth_topic_option,
     echo_summary,
+    finite_float,
     force_option,
     handle_errors,
     json_option,
@@ -30,7 +33,7 @@ def _intrinsics(
         vals = tuple(float(v) for v in value.split(","))
     except ValueError:
         vals = ()
-    if len(vals) != 4 or vals[0] <= 0 or vals[1] <= 0:
+    if len(vals) != 4 or not all(math.isfinite(v) for v in vals) or vals[0] <= 0 or vals[1] <= 0:
         raise click.BadParameter(
             "expected four numbers fx,fy,cx,cy (pixels), e.g. 390.4,390.4,331.4,242.2"
         )
@@ -38,7 +41,7 @@ def _intrinsics(
 
 
 def _seconds_option(name: str, help: str) -> Decorator:
-    return click.option(name, default=None, type=click.FloatRange(min=0), help=help)
+    return click.option(name, default=None, type=finite_float(0), help=help)
 
 
 @click.command("convert")
@@ -50,7 +53,7 @@ def _seconds_option(name: str, help: str) -> Decorator:
 @click.option(
     "--voxel",
     default=None,
-    type=click.FloatRange(min=0, min_open=True),
+    type=finite_float(0, low_open=True),
     help="Voxel size (m) to thin the clouds.",
 )
 @click.option(

@@ -6,7 +6,7 @@ import json
 
 import click
 
-from afford_logs.cli.common import handle_errors
+from afford_logs.cli.common import finite_float, handle_errors
 
 JSON_KEYS = ("precision", "recall", "mIoU", "Acc", "mAcc", "frames")
 
@@ -18,7 +18,7 @@ JSON_KEYS = ("precision", "recall", "mIoU", "Acc", "mAcc", "frames")
     "--iou",
     default=0.5,
     show_default=True,
-    type=click.FloatRange(0, 1, min_open=True),
+    type=finite_float(0, 1, low_open=True),
     help="Point IoU for a predicted object to match a ground-truth object.",
 )
 @handle_errors

@@ -53,6 +53,8 @@ def predict(cloud: str, **options: Any) -> None:
 
     # the options are predict_cloud_file's keyword arguments, by name
     summary = predict_cloud_file(src=cloud, **options)
-    click.echo(f"wrote {summary['out']} ({summary['points']} points)")
+    bad = summary["nonfinite"]
+    note = f"; {bad} with a non-finite coordinate: label none, score 0" if bad else ""
+    click.echo(f"wrote {summary['out']} ({summary['points']} points{note})")
     for label, share in summary["shares"].items():
         click.echo(f"  {label:<20} {100 * share:6.2f} %")

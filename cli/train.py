@@ -11,6 +11,7 @@ from afford_logs.cli.common import (
     count_option,
     device_option,
     file_option,
+    finite_float,
     handle_errors,
     seed_option,
 )
@@ -37,7 +38,7 @@ from afford_logs.data.datasets import AFFORDANCE_TASKS
     "--lr",
     default=1e-3,
     show_default=True,
-    type=float,
+    type=finite_float(0, low_open=True),
     help="Adam learning rate (weight decay 1e-4, x0.5 every 20 epochs).",
 )
 @choice_option(

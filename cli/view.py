@@ -8,6 +8,7 @@ from typing import Any
 import click
 
 from afford_logs.cli.common import (
+    PORT,
     connect_option,
     force_option,
     handle_errors,
@@ -33,10 +34,10 @@ from afford_logs.cli.common import (
 @max_frames_option("Show only the first N frames.")
 @force_option("Overwrite an existing --save file.")
 @click.option(
-    "--web-port", type=int, default=9090, show_default=True, help="HTTP port for --serve."
+    "--web-port", type=PORT, default=9090, show_default=True, help="HTTP port for --serve."
 )
 @click.option(
-    "--grpc-port", type=int, default=9876, show_default=True, help="Data port for --serve."
+    "--grpc-port", type=PORT, default=9876, show_default=True, help="Data port for --serve."
 )
 @handle_errors
 def view(mcap: Path, save: Path | None, **options: Any) -> None:

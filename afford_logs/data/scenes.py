@@ -73,6 +73,7 @@ DEPTH_TOPIC = "/camera/depth/image_rect_raw"
 FLOOR_SIZE_M = 12.0
 WALL_HEIGHT_M = 2.6
 PLACEMENT_MARGIN_M = 0.06  # free space between object footprints (keeps clusters apart)
+MAX_SIDE = 4096  # pixels; a RealSense streams at most 1920x1080
 
 
 @dataclass(frozen=True)
@@ -511,6 +512,12 @@ def _check_config(cfg: SceneConfig) -> None:
         raise ConfigError(f"objects must be between 1 and 12, got {cfg.objects}")
     if cfg.width < 64 or cfg.height < 48:
         raise ConfigError(f"resolution {cfg.width}x{cfg.height} too small: use at least 64x48")
+    if cfg.width > MAX_SIDE or cfg.height > MAX_SIDE:
+        raise ConfigError(
+            f"resolution {cfg.width}x{cfg.height} too large: at most {MAX_SIDE} pixels a side"
+        )
+    if not 0 <= cfg.seed < 2**63:
+        raise ConfigError(f"seed must be between 0 and 2**63 - 1, got {cfg.seed}")
     if not cfg.categories:
         raise ConfigError("no categories given: pass at least one shape category")
     unknown = sorted(set(cfg.categories) - set(CATEGORIES))

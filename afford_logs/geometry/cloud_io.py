@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from afford_logs.errors import AffordLogsError
+from afford_logs.inputs import check_input
 
 CLOUD_SUFFIXES: tuple[str, ...] = (".ply", ".pcd", ".npy")
 
@@ -23,8 +24,12 @@ class CloudError(AffordLogsError):
     """A file is not a readable point cloud."""
 
 
-def read_cloud(path: str | Path) -> NDArray[np.float32]:
-    """Return the (N, 3) float32 points of a .ply, .pcd or .npy (N, 3) file (N >= 1, finite)."""
+def read_cloud(path: str | Path, *, finite_only: bool = True) -> NDArray[np.float32]:
+    """Return the (N, 3) float32 points of a .ply, .pcd or .npy (N, 3) file (N >= 1).
+
+    Points with a nan or inf coordinate are dropped, unless ``finite_only`` is false (then
+    every row of the file is returned, in order); at least one point must be finite.
+    """
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in CLOUD_SUFFIXES:
@@ -34,6 +39,7 @@ def read_cloud(path: str | Path) -> NDArray[np.float32]:
         )
     if not path.is_file():
         raise CloudError(f"{path}: no such file")
+    check_input(path, what="point cloud", error=CloudError)
     if suffix == ".npy":
         try:
             arr = np.load(path, allow_pickle=False)
@@ -57,7 +63,7 @@ def read_cloud(path: str | Path) -> NDArray[np.float32]:
     finite = np.isfinite(points).all(axis=1)
     if not finite.any():
         raise CloudError(f"{path.name}: every point has a non-finite coordinate")
-    return points[finite] if not finite.all() else points
+    return points[finite] if finite_only and not finite.all() else points
 
 
 def write_colored_ply(

@@ -15,7 +15,9 @@ dependencies, in the format Foxglove, Rerun and mcap_ros2 read.
 
 from __future__ import annotations
 
+import hashlib
 import re
+import unicodedata
 from collections.abc import Sequence
 from functools import cache
 from typing import Any
@@ -38,6 +40,8 @@ POINTS_MSGTYPE = "sensor_msgs/msg/PointCloud2"
 POINT_FIELDS: tuple[str, ...] = ("x", "y", "z", "object_id", "affordance_id", "score")
 #: last point field: flat index of the point's pixel in the depth image (row * width + col)
 PIXEL_FIELD = "pixel_index"
+#: longest /afford/points field name made from a label (longer ones are cut and hashed)
+MAX_FIELD_NAME = 64
 
 MSG_TEXTS: dict[str, str] = {
     "afford_logs/msg/AffordanceFrame": """\
@@ -54,7 +58,8 @@ uint32 frame_index
 # each object index into this list; the last label is always "none" (background)
 string[] labels
 
-# point field name in /afford/points of each label's score (label with spaces as '_')
+# point field name in /afford/points of each label's score (the label as an ASCII
+# identifier: symbols as '_', accents folded, other text hashed; see schemas/README.md)
 string[] label_fields
 
 # the objects found in this frame, largest first
@@ -156,13 +161,25 @@ def afford_typestore() -> Any:
 def label_field_names(labels: Sequence[str]) -> list[str]:
     """Return the /afford/points field name of each label's score: spaces and symbols as '_'.
 
-    A name that would clash with a fixed field (x, y, z, object_id, ...) or an earlier label
-    gets a ``_score`` suffix (and a number if still taken).
+    Labels are free text, field names are ASCII identifiers. Accents fold to their letter
+    (``café`` -> ``cafe``); a label with characters that have no ASCII form (``把手``) becomes
+    what is left of it plus eight hex digits of its SHA-1 (``label_ec27dd7e``), and so does one
+    longer than :data:`MAX_FIELD_NAME` characters: the same label always gives the same field,
+    and two such labels do not share one. A name that would clash with a fixed field (x, y, z,
+    object_id, ...) or an earlier label gets a ``_score`` suffix (and a number if still taken).
+    The names are written into ``/afford/frame`` (``label_fields``), so readers never guess.
     """
     taken = set(POINT_FIELDS) | {PIXEL_FIELD}
     out: list[str] = []
     for label in labels:
-        name = re.sub(r"[^0-9A-Za-z_]", "_", label.strip()) or "label"
+        text = label.strip()
+        folded = "".join(
+            c for c in unicodedata.normalize("NFKD", text) if not unicodedata.combining(c)
+        )
+        name = re.sub(r"[^0-9A-Za-z_]", "_", folded) or "label"
+        if not folded.isascii() or len(name) > MAX_FIELD_NAME:
+            stem = re.sub(r"_+", "_", name).strip("_")[: MAX_FIELD_NAME - 9] or "label"
+            name = f"{stem}_{hashlib.sha1(text.encode()).hexdigest()[:8]}"
         if name[0].isdigit():
             name = "_" + name
         if name in taken:

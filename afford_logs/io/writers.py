@@ -504,7 +504,14 @@ def write_recording(
                     return_n = _write_sdk_bag(sink, it, trailing=trailing, T_accel_depth=T_accel)
             return return_n
         plugin = StoragePlugin.MCAP if suffix == ".mcap" else StoragePlugin.SQLITE3
-        folder = tmp if suffix == "" else tmp.with_name(tmp.name + ".rosbag2")
+        # rosbags names the storage file after its folder: write the bag as <holder>/<name>,
+        # so a rosbag2 folder holds <name>.db3 (not the temporary name), and the holder is a
+        # recognisable *.partial leftover if the process is killed
+        holder = (
+            tmp if suffix == "" else tmp.with_name(tmp.name[: -len(".partial")] + ".bag.partial")
+        )
+        holder.mkdir()
+        folder = holder / path.name
         try:
             with Writer2(folder, version=8, storage_plugin=plugin) as w2:
                 sink = _Sink(w2, MessageBuilder(ros2_store(), ros2=True))
@@ -515,7 +522,11 @@ def write_recording(
             if suffix:
                 storage = next(folder.glob(f"*{suffix}"))
                 storage.rename(tmp)
+            else:
+                for part in folder.iterdir():
+                    part.rename(tmp / part.name)
+                folder.rmdir()
         finally:
-            if suffix and folder.exists():
-                shutil.rmtree(folder, ignore_errors=True)
+            if suffix and holder.exists():
+                shutil.rmtree(holder, ignore_errors=True)
         return return_n

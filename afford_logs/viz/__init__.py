@@ -6,7 +6,13 @@ Public API, loaded lazily so that importing :mod:`afford_logs.viz` does not impo
 
 from __future__ import annotations
 
+import os
 from typing import TYPE_CHECKING, Any
+
+# Rerun's own log lines (a full disk, a viewer gone) would break afford-logs' one-line errors;
+# afford-logs reports those itself. Set before any module here imports rerun, which reads it
+# once; RUST_LOG=warn brings them back.
+os.environ.setdefault("RUST_LOG", "off")
 
 if TYPE_CHECKING:
     from afford_logs.viz.logger import RerunLogger

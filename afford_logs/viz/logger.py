@@ -6,6 +6,9 @@ Importing this module is cheap; rerun itself is imported when a logger is create
 from __future__ import annotations
 
 import contextlib
+import shutil
+import threading
+import time
 import uuid
 from collections.abc import Sequence
 from pathlib import Path
@@ -14,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from afford_logs.atomic import out_of_space
 from afford_logs.errors import AffordLogsError, OutputError
 from afford_logs.summary import dominant_labels
 from afford_logs.types import DepthFrame, FramePrediction, Intrinsics
@@ -23,6 +27,28 @@ if TYPE_CHECKING:
     import rerun as rr
 
 APPLICATION_ID = "afford-logs"
+#: seconds per flush round, and without progress before a flush counts as stuck
+FLUSH_ROUND_S = 1.0
+FLUSH_STALL_S = 20.0
+#: seconds abort waits for Rerun to let go of its sinks
+DISCONNECT_S = 5.0
+
+
+def _file_sink_failed(err: BaseException) -> bool:
+    """Whether a flush error comes from Rerun's file writer (not from a live viewer)."""
+    text = str(err).lower()
+    return "file" in text or out_of_space(err)
+
+
+def _why(err: BaseException, tmp: Path) -> str:
+    """Say why the .rrd failed: a full disk when its folder has (almost) no space left."""
+    try:
+        free = shutil.disk_usage(tmp.parent).free
+    except OSError:
+        free = None
+    if out_of_space(err) or (free is not None and free < 1 << 20):
+        return "no space left on its device"
+    return " ".join(str(err).split())[:200]
 
 
 class RerunLogger:
@@ -87,10 +113,12 @@ class RerunLogger:
         self._timings_logged = False
         self._images_logged: set[str] = set()
         sinks: list[Any] = []
+        self._tmp: Path | None = None  # the .rrd being written, under its temporary name
         if self.path is not None:
             if self.path.suffix.lower() != ".rrd":
                 raise OutputError(f"Rerun output {self.path} must end in .rrd")
             tmp = self._stack.enter_context(atomic_output(self.path, force=force))
+            self._tmp = tmp
             sinks.append(rr.FileSink(str(tmp)))
         if spawn:
             # Rerun's spawn: a viewer already listening on the port is used, else one starts
@@ -259,26 +287,90 @@ class RerunLogger:
         return self._frames
 
     def close(self) -> None:
-        """Flush the recording and move the ``.rrd`` into place."""
+        """Flush the recording and move the ``.rrd`` into place.
+
+        Raises:
+            OutputError: the ``.rrd`` could not be written (a full disk); it was removed.
+        """
         if self._closed:
             return
-        self._closed = True
         self._send_blueprint()
         try:
-            self.rec.flush()
-        except RuntimeError as err:  # a live viewer went away; the .rrd (if any) is complete
+            self._flush()
+        except RuntimeError as err:
+            if self._tmp is not None and _file_sink_failed(err):
+                self.abort()
+                raise OutputError(
+                    f"writing {self.path} failed ({_why(err, self._tmp)}); the temporary "
+                    "file was removed"
+                ) from err
+            # a live viewer went away; the .rrd (if any) is complete
             self.stream_error = f"the Rerun viewer at {self.url} went away: {err}"
+        except BaseException:
+            self.abort()
+            raise
+        self._closed = True
         self.rec.disconnect()
         self._stack.close()
+
+    def _flush(self) -> None:
+        """Flush, waiting only while the data makes progress (a full disk must not hang).
+
+        Rerun's ``flush()`` without a timeout blocks forever once its file writer died (a full
+        disk). Flush in short rounds instead; a round that times out while the ``.rrd`` still
+        grows is a slow disk, one that times out :data:`FLUSH_STALL_S` without growth is
+        stuck and raises RuntimeError.
+        """
+        last, since = self._tmp_size(), time.monotonic()
+        while True:
+            started = time.monotonic()
+            try:
+                self.rec.flush(timeout_sec=FLUSH_ROUND_S)
+                return
+            except RuntimeError:
+                if time.monotonic() - started < 0.9 * FLUSH_ROUND_S:
+                    raise  # failed, not timed out
+            size = self._tmp_size()
+            if size != last:
+                last, since = size, time.monotonic()
+            elif time.monotonic() - since > FLUSH_STALL_S:
+                raise RuntimeError(
+                    f"flush made no progress for {FLUSH_STALL_S:.0f} s (file writer stalled)"
+                )
+
+    def _tmp_size(self) -> int | None:
+        try:
+            return self._tmp.stat().st_size if self._tmp is not None else None
+        except OSError:
+            return None
 
     def abort(self) -> None:
         """Stop writing and delete the temporary ``.rrd`` (no output appears)."""
         if self._closed:
             return
         self._closed = True
-        with contextlib.suppress(Exception):
-            self.rec.disconnect()
+        self._disconnect_within(DISCONNECT_S)
         self._stack.__exit__(OutputError, OutputError("aborted"), None)
+
+    def _disconnect_within(self, seconds: float) -> None:
+        """Let go of the sinks, waiting at most ``seconds``.
+
+        A file writer that died on a full disk never answers: ``disconnect()`` (and Rerun's
+        flush at exit) would wait for it forever. Past the deadline the disconnect is left to
+        a daemon thread and Rerun's exit hook is dropped, so that the process can still end.
+        """
+
+        def disconnect() -> None:
+            with contextlib.suppress(Exception):
+                self.rec.disconnect()
+
+        worker = threading.Thread(target=disconnect, name="rerun-disconnect", daemon=True)
+        worker.start()
+        worker.join(seconds)
+        if worker.is_alive():
+            import rerun as rr
+
+            rr.unregister_shutdown()
 
     def __enter__(self) -> RerunLogger:
         return self

@@ -11,7 +11,8 @@ uint32 frame_index
 # each object index into this list; the last label is always "none" (background)
 string[] labels
 
-# point field name in /afford/points of each label's score (label with spaces as '_')
+# point field name in /afford/points of each label's score (the label as an ASCII
+# identifier: symbols as '_', accents folded, other text hashed; see schemas/README.md)
 string[] label_fields
 
 # the objects found in this frame, largest first
