@@ -385,7 +385,13 @@ def _carried(
         if (outside and msg.topic not in single) or msg.topic in skip:
             continue
         if msg.msgtype == CAMERA_INFO:
-            msg = replace(msg, cdr=fill_camera_info_projection(msg.cdr))
+            try:
+                msg = replace(msg, cdr=fill_camera_info_projection(msg.cdr))
+            except RecordingError as err:
+                raise RecordingError(  # recover keeps whole messages: it cannot mend this one
+                    f"{rec.path}: {msg.topic} at log time {msg.log_time_ns} ns: {err}; "
+                    "the recording is damaged there"
+                ) from err
         yield _Out(0, msg)
 
 

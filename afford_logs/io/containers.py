@@ -97,6 +97,12 @@ class Container:
         self.typestore: Typestore = ros2_store() if self.is2 else ros1_store()
         self._conns: dict[str, list[Any]] = {}
         for conn in self._reader.connections:
+            if not isinstance(conn.topic, str) or not isinstance(conn.msgtype, str):
+                self.close()  # a damaged topics table (SQLite NULLs) or connection record
+                raise RecordingError(
+                    f"{path} lists a connection without a topic name or type "
+                    f"(id {conn.id}); {recover_hint(path)}"
+                )
             self._conns.setdefault(conn.topic, []).append(conn)
             msgdef = getattr(conn.msgdef, "data", "") or ""
             fmt = getattr(getattr(conn.msgdef, "format", None), "name", "MSG")

@@ -8,6 +8,8 @@ mcap_ros2, only the message types the caller asks for; decoded messages become a
 
 from __future__ import annotations
 
+import contextlib
+import io
 import math
 from collections.abc import Collection, Iterator
 from dataclasses import dataclass
@@ -201,7 +203,9 @@ def _decoder(path: Path, schema: Any, channel: Any) -> Any:
     from mcap_ros2.decoder import DecoderFactory
 
     try:
-        decoder = DecoderFactory().decoder_for(channel.message_encoding, schema)
+        # its schema parser prints the bad line to stderr before it raises; the error says it
+        with contextlib.redirect_stderr(io.StringIO()):
+            decoder = DecoderFactory().decoder_for(channel.message_encoding, schema)
     except Exception as err:  # mcap_ros2's schema parser raises its own errors
         raise RecordingError(
             f"{path}: the schema of {schema.name} (topic {channel.topic}) cannot be parsed: "

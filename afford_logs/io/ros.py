@@ -49,7 +49,8 @@ def register_msgdef(store: Typestore, msgtype: str, msgdef: str) -> None:
     try:
         types = get_types_from_msg(msgdef, msgtype)
     except Exception as err:  # rosbags raises its own parse errors; any means the same here
-        raise RecordingError(f"message definition of {msgtype} cannot be parsed: {err}") from err
+        text = " ".join(str(err).split())[:200]  # a parse error quotes the whole text
+        raise RecordingError(f"message definition of {msgtype} cannot be parsed: {text}") from err
     types = {k: v for k, v in types.items() if k not in store.fielddefs}
     types.pop("std_msgs/msg/Header", None)
     if types:

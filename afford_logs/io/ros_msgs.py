@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from afford_logs.errors import RecordingError
 from afford_logs.io.ros import register_msgdef, shared_ros2_store
 from afford_logs.types import Intrinsics
 
@@ -259,10 +260,16 @@ def encode_tf_message(edges: Iterable[TfEdge], *, stamp_ns: int) -> bytes:
 def fill_camera_info_projection(cdr: bytes) -> bytes:
     """Fill P from K (and R with identity) in a ROS 2 CameraInfo that left them zero.
 
-    The RealSense SDK fills K only; viewers project with P.
+    The RealSense SDK fills K only; viewers project with P. Raises RecordingError when the
+    message does not decode (a damaged recording).
     """
     store = shared_ros2_store()
-    msg: Any = store.deserialize_cdr(cdr, CAMERA_INFO)
+    try:
+        msg: Any = store.deserialize_cdr(cdr, CAMERA_INFO)
+    except Exception as err:  # rosbags' SerdeError, or a string that is not UTF-8
+        raise RecordingError(
+            f"a CameraInfo message cannot be decoded ({' '.join(str(err).split())[:200]})"
+        ) from err
     k = np.asarray(msg.k, dtype=np.float64)
     if np.any(np.asarray(msg.p)) or not k.any():
         return cdr

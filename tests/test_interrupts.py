@@ -111,9 +111,10 @@ def test_sigkill_leaves_nothing_under_the_final_name(
 def test_terminated_is_a_keyboard_interrupt_with_the_exit_code() -> None:
     from afford_logs.interrupts import Terminated, exit_code, signals_as_interrupt
 
+    before = signal.getsignal(signal.SIGTERM)  # not SIG_DFL once ray (test_batch) ran here
     with signals_as_interrupt(), pytest.raises(KeyboardInterrupt) as caught:
         os.kill(os.getpid(), signal.SIGTERM)
         time.sleep(5)  # the handler raises before this ends
     assert isinstance(caught.value, Terminated) and exit_code(caught.value) == 143
     assert exit_code(KeyboardInterrupt()) == 130
-    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # restored
+    assert signal.getsignal(signal.SIGTERM) is before  # restored
