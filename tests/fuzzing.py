@@ -1,6 +1,6 @@
 """Seeded fuzzing of afford-logs' readers and commands with damaged recordings.
 
-Shared by ``tests/test_fuzz.py`` (a few hundred cases over every reader, in ``make test``) and
+Shared by ``tests/test_fuzzing.py`` (a few hundred cases over every reader, in ``make test``) and
 ``benchmarks/fuzz.py`` (thousands of cases through the commands, for long runs).
 
 Six input kinds are built small (:func:`build_inputs`): a RealSense SDK bag (the real one
