@@ -180,3 +180,34 @@ def test_topic_names_of_one_layout_with_types_of_another(tmp_path: Path) -> None
         msg = store.types["std_msgs/msg/String"](data="not an image")
         writer.write(conn, 1, store.serialize_ros1(msg, "std_msgs/msg/String"))
     one_line_error(["info", str(path)], "/camera/depth/image_rect_raw", "not sensor_msgs/Image")
+
+
+def test_view_and_eval_recording_check_chunk_crcs(small: dict[str, Path], tmp_path: Path) -> None:
+    """A flipped byte in an uncompressed chunk decodes fine: only its CRC tells (was unchecked)."""
+    from mcap.reader import make_reader
+
+    from afford_logs.convert import convert_recording
+    from afford_logs.infer import infer_recording
+
+    plain = tmp_path / "plain.mcap"
+    convert_recording(src=small["ros1.bag"], dst=plain, progress=False, compression="none")
+    inferred = tmp_path / "inferred.mcap"
+    infer_recording(src=small["ros1.bag"], dst=inferred, labels="grasp", progress=False)
+    for path, args in (
+        (plain, ["view", "{}", "--save", str(tmp_path / "v.rrd")]),
+        (inferred, ["eval-recording", "{}"]),
+    ):
+        with path.open("rb") as f:
+            chunk = make_reader(f).get_summary().chunk_indexes[0]
+        data = bytearray(path.read_bytes())
+        at = chunk.chunk_start_offset + chunk.chunk_length - 16  # inside the records
+        data[at] ^= 0x01
+        broken = tmp_path / f"flipped-{path.name}"
+        broken.write_bytes(bytes(data))
+        res = CliRunner().invoke(main, [a.format(broken) for a in args])
+        lines = [ln.rsplit("\r", 1)[-1].strip() for ln in res.stderr.splitlines()]
+        lines = [ln for ln in lines if ln and not ln.startswith("view:")]  # progress bars
+        assert res.exit_code == 1 and len(lines) == 1, res.stderr
+        assert lines[0].startswith("error: ") and broken.name in lines[0]
+        assert "crc" in lines[0].lower() or "damaged" in lines[0], lines[0]
+    assert not (tmp_path / "v.rrd").exists()
