@@ -5,13 +5,20 @@ Renders the recording (realsense-ros ROS 1 bag, ground truth included), runs
 clock and CPU), the median milliseconds of each stage per frame and its share of the frame
 time, objects per frame, and the object precision / recall and point mIoU / Acc / mAcc of
 ``eval-recording`` on the output. The model is the shipped default checkpoint (``--model`` for another).
+Then, on ``--localize-frames`` frames of the same recording (evenly spaced), the median
+milliseconds of afford-logs' localizer (the default, ``image``) and of an open3d reference
+(voxel 1 cm + ``segment_plane`` + ``cluster_dbscan`` with open3d's customary values, as in
+bench_localize.py), timed one after the other on each frame, and their ratio. The load
+average is printed at the start and the end (the figures need a quiet machine).
 
     python benchmarks/bench_infer.py [--frames 100] [--seed 1] [--device cpu] [--model CKPT]
+        [--localize-frames 20]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import resource
 import sys
 import tempfile
@@ -33,13 +40,45 @@ def _model(path: str | None) -> tuple[Path | None, str]:
     return None, f"shipped default ({default_checkpoint_path().name})"
 
 
+def _localize_vs_open3d(src: Path, total: int, frames: int) -> tuple[float, float]:
+    """Median ms of the default localizer and of the open3d reference on ``frames`` frames."""
+    import numpy as np
+    from bench_localize import open3d_reference  # benchmarks/ is the script's folder
+
+    from afford_logs.geometry.deproject import deproject
+    from afford_logs.geometry.localize import LocalizeConfig, PixelGrid, localize
+    from afford_logs.io.bags import open_recording
+
+    with open_recording(src) as rec:
+        clouds = []
+        for i, frame in enumerate(rec.depth_frames(stride=max(1, total // max(1, frames)))):
+            if i >= frames:
+                break
+            pts, pix = deproject(frame.depth_m, frame.intrinsics)
+            clouds.append((pts, PixelGrid(index=pix, shape=frame.depth_m.shape)))
+    cfg = LocalizeConfig()
+    localize(clouds[0][0], config=cfg, grid=clouds[0][1])  # warm-up: imports, caches
+    open3d_reference(clouds[0][0])
+    ours, ref = [], []
+    for pts, grid in clouds:
+        t = time.perf_counter()
+        localize(pts, config=cfg, grid=grid)
+        ours.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        open3d_reference(pts)
+        ref.append(time.perf_counter() - t)
+    return 1e3 * float(np.median(ours)), 1e3 * float(np.median(ref))
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=100)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--model", default=None, help="checkpoint (default: the shipped one)")
+    ap.add_argument("--localize-frames", type=int, default=20)
     args = ap.parse_args()
+    print(f"load average at the start: {os.getloadavg()[0]:.1f} ({os.cpu_count()} CPUs)")
 
     from afford_logs.data.scenes import synth_recording
     from afford_logs.evaluate_recording import evaluate_recording
@@ -68,6 +107,7 @@ def main() -> int:
         wall = time.perf_counter() - wall0
         cpu = _cpu_s() - cpu0
         ev = evaluate_recording(src=tmp / "scene-afford.mcap")
+        ours_ms, ref_ms = _localize_vs_open3d(src, args.frames, args.localize_frames)
 
     counts = summary.objects_per_frame
     total_ms = sum(summary.median_ms.values())
@@ -84,6 +124,11 @@ def main() -> int:
     for stage, ms in summary.median_ms.items():
         print(f"{stage:<12}{ms:>10.1f}{100 * ms / total_ms:>7.1f}%")
     print(f"{'sum':<12}{total_ms:>10.1f}")
+    print(
+        f"localize ms: afford-logs {ours_ms:.1f}, open3d reference {ref_ms:.1f}, "
+        f"ratio {ours_ms / ref_ms:.3f} (median of {args.localize_frames} frames, same frames)"
+    )
+    print(f"load average at the end: {os.getloadavg()[0]:.1f}")
     return 0
 
 

@@ -10,7 +10,15 @@ to ``openad_pn2``. Each number is the fastest of repeated runs (the least distur
 processes on a shared machine; the load average is printed); the faithful nets get fewer
 repeats (slow). ``--threads N`` sets torch's CPU threads (default: torch's choice).
 
-    python benchmarks/bench_model.py [--quick]
+``--runtime`` measures only the inference runtimes of ``infer``'s model step instead: one
+frame's batch of 3 FPS-ordered clouds through the shipped checkpoint (edge aggregation) and a
+student with the max aggregation (the new students'), each in eager torch with torch's
+default threads and with 1 thread (what infer's pipeline gives the model), torch.compile and
+ONNX Runtime (an exported graph), 1 thread each. Every runtime's probabilities are compared
+with eager torch's (max abs difference, must be <= 1e-4 to count); the fastest that matches
+is the one to keep. A runtime that fails to build says why.
+
+    python benchmarks/bench_model.py [--quick] [--runtime]
 """
 
 from __future__ import annotations
@@ -62,6 +70,103 @@ def timed(fn, repeats: int, name: str = "") -> float:
     if name:
         CPU.append((name, cpu))
     return wall
+
+
+class _Probs(torch.nn.Module):
+    """(B, N, 3) FPS-ordered clouds, (L, D) text -> (B, N, L) probabilities, as infer asks."""
+
+    def __init__(self, net: AffordanceNet) -> None:
+        super().__init__()
+        self.net = net
+
+    def forward(self, xyz: torch.Tensor, text: torch.Tensor) -> torch.Tensor:
+        return self.net(xyz, text, fps_sorted=True)[0].exp()
+
+
+def _onnx_session(model: torch.nn.Module, x: torch.Tensor, text: torch.Tensor, path: str):
+    import warnings
+
+    import onnxruntime as ort
+
+    with warnings.catch_warnings():  # the tracer's notes on Python ints in shapes
+        warnings.simplefilter("ignore")
+        torch.onnx.export(
+            model, (x, text), path, input_names=["xyz", "text"], output_names=["probs"],
+            dynamo=False,
+        )  # fmt: skip
+    opts = ort.SessionOptions()
+    opts.log_severity_level = 3  # errors only
+    opts.intra_op_num_threads = 1
+    opts.inter_op_num_threads = 1
+    sess = ort.InferenceSession(path, opts, providers=["CPUExecutionProvider"])
+    return lambda: sess.run(None, {"xyz": x.numpy(), "text": text.numpy()})[0]
+
+
+def _runtime_rows(
+    name: str, model: torch.nn.Module, x3: torch.Tensor, text: torch.Tensor, repeats: int
+) -> None:
+    """Print one model's rows of the ``--runtime`` table."""
+    import tempfile
+
+    default_threads = torch.get_num_threads()
+    with torch.inference_mode():
+        ref = model(x3, text).numpy()
+    rows: list[tuple[str, float, float]] = []
+    notes: list[str] = []
+
+    def add(label: str, build, threads: int) -> None:
+        torch.set_num_threads(threads)
+        try:
+            fn = build()
+            with torch.inference_mode():
+                out = np.asarray(fn())
+                ms = 1e3 * timed(fn, repeats)
+            rows.append((label, ms, float(np.abs(out - ref).max())))
+        except Exception as err:  # a runtime that cannot take this graph: say why
+            print(f"{name:<24}{label:<26}failed: {type(err).__name__}: {str(err)[:90]}")
+        finally:
+            torch.set_num_threads(default_threads)
+
+    def compiled():
+        fn = torch.compile(model, dynamic=False)
+        t = time.perf_counter()
+        with torch.inference_mode():
+            fn(x3, text)  # compile outside the timing
+        notes.append(f"torch.compile took {time.perf_counter() - t:.1f} s (once per batch size)")
+        return lambda: fn(x3, text)
+
+    add(f"eager, {default_threads} threads", lambda: lambda: model(x3, text), default_threads)
+    add("eager, 1 thread", lambda: lambda: model(x3, text), 1)
+    add("torch.compile, 1 thread", compiled, 1)
+    with tempfile.TemporaryDirectory() as tmp:
+        add("onnxruntime, 1 thread", lambda: _onnx_session(model, x3, text, f"{tmp}/m.onnx"), 1)
+    base = rows[1][1] if len(rows) > 1 else rows[0][1]
+    for label, ms, diff in rows:
+        ok = "" if diff <= 1e-4 else "  (does not match)"
+        print(f"{name:<24}{label:<26}{ms:>9.1f}{ms / base:>9.3f}{diff:>10.1e}{ok}")
+    for note in notes:
+        print(f"{name:<24}{note}")
+
+
+def runtimes(repeats: int) -> None:
+    """The ``--runtime`` table (see the module docstring)."""
+    from afford_logs.model.predictor import load_predictor
+
+    torch.manual_seed(0)
+    x3 = clouds(3, 5)
+    shipped = load_predictor().net
+    text = torch.nn.functional.normalize(torch.randn(4, shipped.cfg.dim), dim=-1)
+    student = AffordanceNet(ModelConfig.default(backbone="student", dim=shipped.cfg.dim)).eval()
+    default_threads = torch.get_num_threads()
+    print(
+        f"torch {torch.__version__}, default {default_threads} threads, {os.cpu_count()} CPUs; "
+        f"3 clouds x {N} points, 4 labels; load average {os.getloadavg()[0]:.1f}"
+    )
+    print(f"{'model':<24}{'runtime':<26}{'ms/frame':>9}{'x eager':>9}{'max |dp|':>10}")
+    for name, net in (("shipped (edge)", shipped), ("student (max)", student)):
+        _runtime_rows(name, _Probs(net).eval(), x3, text, repeats)
+    print("x eager: ratio to eager torch with 1 thread, measured in this run")
+    print(f"load average at the end: {os.getloadavg()[0]:.1f}")
 
 
 def backbone_table(
@@ -194,7 +299,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer repeats")
     ap.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+    ap.add_argument("--runtime", action="store_true", help="only the inference runtimes")
     args = ap.parse_args()
+    if args.runtime:
+        runtimes(5 if args.quick else 20)
+        return
     if args.threads:
         torch.set_num_threads(args.threads)
     torch.manual_seed(0)
