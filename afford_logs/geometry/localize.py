@@ -27,6 +27,8 @@ from enum import Enum
 import numpy as np
 from numpy.typing import NDArray
 
+_PRESCREEN = 512  # voxels every RANSAC candidate is scored on first, with a shortlist
+
 
 class Localizer(Enum):
     """How the objects are found once the structure planes are off (``--localizer``)."""
@@ -169,6 +171,7 @@ def _fit_plane(
     config: LocalizeConfig,
     *,
     removed: list[NDArray[np.float64]],
+    shortlist: int | None = None,
 ) -> NDArray[np.float64] | None:
     """RANSAC plane (a, b, c, d), normal towards the camera, or None when it is no structure.
 
@@ -180,7 +183,7 @@ def _fit_plane(
     """
     if len(voxels) < 3:
         return None
-    inliers = _ransac_plane(voxels, config)
+    inliers = _ransac_plane(voxels, config, shortlist=shortlist)
     if len(inliers) < config.min_plane_fraction * len(voxels):
         return None
     on_plane = voxels[np.asarray(inliers, np.int64)].astype(np.float64)
@@ -201,12 +204,16 @@ def _fit_plane(
     return plane  # type: ignore[no-any-return]
 
 
-def _ransac_plane(voxels: NDArray[np.float32], config: LocalizeConfig) -> NDArray[np.int64]:
+def _ransac_plane(
+    voxels: NDArray[np.float32], config: LocalizeConfig, *, shortlist: int | None = None
+) -> NDArray[np.int64]:
     """Return the inlier rows of the best RANSAC plane (vectorised numpy, seeded: repeatable).
 
     open3d's segment_plane runs its iterations on several threads and, seeded or not, does not
     give the same plane twice on near-ties; here all candidate planes are scored at once
-    against a fixed subsample of the voxels.
+    against a fixed subsample of the voxels. ``shortlist`` N: score every candidate on 512
+    voxels first and only the N best of them on the whole subsample (about 4x less work; the
+    best plane is near the top of any fair sample).
     """
     rng = np.random.default_rng(config.seed)
     pts = voxels.astype(np.float64)
@@ -221,14 +228,32 @@ def _ransac_plane(voxels: NDArray[np.float32], config: LocalizeConfig) -> NDArra
     offsets = -(normals * tri[ok, 0]).sum(axis=1)  # (I,)
     if len(normals) == 0:
         return np.zeros(0, np.int64)
-    # Elementwise rather than a matrix product: tiny (K, 3) @ (3, M) products pay BLAS thread
-    # start-up many times over.
-    pf, nf, of = probe.astype(np.float32), normals.astype(np.float32).T, offsets.astype(np.float32)
-    dist = pf[:, 0:1] * nf[0] + pf[:, 1:2] * nf[1] + pf[:, 2:3] * nf[2] + of  # (P, I)
-    counts = (np.abs(dist) < config.plane_dist_m).sum(axis=0)
+    nf, of = normals.astype(np.float32), offsets.astype(np.float32)
+    if shortlist is not None and len(nf) > shortlist and len(probe) > _PRESCREEN:
+        pre = probe[rng.choice(len(probe), _PRESCREEN, replace=False)]
+        first = _inlier_counts(pre, nf, of, config.plane_dist_m)
+        top = np.argsort(-first, kind="stable")[:shortlist]
+        counts = np.zeros(len(nf), np.int64)
+        counts[top] = _inlier_counts(probe, nf[top], of[top], config.plane_dist_m)
+    else:
+        counts = _inlier_counts(probe, nf, of, config.plane_dist_m)
     best = int(np.argmax(counts))
     plane = np.r_[normals[best], offsets[best]]
     return np.flatnonzero(np.abs(_signed_distance(voxels, plane)) < config.plane_dist_m)
+
+
+def _inlier_counts(
+    probe: NDArray[np.float64],
+    normals: NDArray[np.float32],
+    offsets: NDArray[np.float32],
+    dist_m: float,
+) -> NDArray[np.int64]:
+    """(I,) how many of ``probe`` (P, 3) lie within ``dist_m`` of each plane (I, 3) + (I,)."""
+    # Elementwise rather than a matrix product: tiny (K, 3) @ (3, M) products pay BLAS thread
+    # start-up many times over.
+    pf, nf = probe.astype(np.float32), normals.T
+    dist = pf[:, 0:1] * nf[0] + pf[:, 1:2] * nf[1] + pf[:, 2:3] * nf[2] + offsets  # (P, I)
+    return (np.abs(dist) < dist_m).sum(axis=0)  # type: ignore[no-any-return]
 
 
 def _largest_patch_extent(on_plane: NDArray[np.float64], config: LocalizeConfig) -> float:
@@ -317,31 +342,32 @@ def valid_rows(points: NDArray[np.float32], config: LocalizeConfig) -> NDArray[n
 
 def valid_mask(points: NDArray[np.float32], config: LocalizeConfig) -> NDArray[np.bool_]:
     """(N,) True for the rows of :func:`valid_rows`."""
-    z = points[:, 2]
-    keep = np.isfinite(points).all(axis=1)
+    # column by column: an (N, 3) .all(axis=1) costs ten times as much
+    x, y, z = points[:, 0], points[:, 1], points[:, 2]
+    keep = np.isfinite(x) & np.isfinite(y) & np.isfinite(z)
     keep &= (z >= config.depth_range_m[0]) & (z <= config.depth_range_m[1])
     if config.crop_box is not None:
-        lo = np.asarray(config.crop_box[0], np.float32)
-        hi = np.asarray(config.crop_box[1], np.float32)
-        keep &= ((points >= lo) & (points <= hi)).all(axis=1)
+        for k, col in enumerate((x, y, z)):
+            keep &= (col >= config.crop_box[0][k]) & (col <= config.crop_box[1][k])
     return keep
 
 
 def structure_planes(
-    voxels: NDArray[np.float32], config: LocalizeConfig
+    voxels: NDArray[np.float32], config: LocalizeConfig, *, shortlist: int | None = None
 ) -> list[tuple[NDArray[np.float64], bool]]:
     """Fit the structure planes of a scene's ``voxels`` (M, 3): ``(plane, is_support_like)``.
 
     Up to ``max_planes``, each fitted on the voxels the planes before it left. The first
     plane, and any parallel to it (a table top above the floor), is support-like: it goes
     with all beyond it (floor past the table edge, table legs); other structure (walls) only
-    with its noise band, since objects may stand in front of or behind it.
+    with its noise band, since objects may stand in front of or behind it. ``shortlist``:
+    see :func:`_ransac_plane`.
     """
     voxel_keep = np.ones(len(voxels), bool)
     planes: list[tuple[NDArray[np.float64], bool]] = []
     removed: list[NDArray[np.float64]] = []
     for _ in range(config.max_planes):
-        plane = _fit_plane(voxels[voxel_keep], config, removed=removed)
+        plane = _fit_plane(voxels[voxel_keep], config, removed=removed, shortlist=shortlist)
         if plane is None:
             break
         support = not removed or abs(float(plane[:3] @ removed[0][:3])) > np.cos(np.radians(10))

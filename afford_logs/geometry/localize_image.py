@@ -45,6 +45,7 @@ from afford_logs.geometry.support import with_support
 # compared once, from its first pixel.
 _HALF_NEIGHBOURS = ((0, 1), (1, -1), (1, 0), (1, 1))
 _RING2 = tuple((dr, dc) for dr in range(-2, 3) for dc in range(-2, 3) if max(abs(dr), abs(dc)) == 2)
+_PLANE_SHORTLIST = 32  # RANSAC candidates scored on the whole probe (of 300)
 _MERGE_ROUNDS = 6  # a chain of pieces joins one piece per round
 
 
@@ -68,7 +69,7 @@ def localize_image(
     probe = row_of_pixel.reshape(height, width)[::stride, ::stride].reshape(-1)
     probe = probe[probe >= 0]
     voxels, _ = voxelize(pts[probe[keep[probe]]], cfg.plane_voxel_m)
-    planes = structure_planes(voxels, cfg)
+    planes = structure_planes(voxels, cfg, shortlist=_PLANE_SHORTLIST)
     removed = [plane for plane, _ in planes]
     keep &= off_structure(pts, planes, cfg)
     fg_rows = np.flatnonzero(keep)
