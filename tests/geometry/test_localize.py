@@ -341,3 +341,24 @@ def test_support_of_the_real_recording_is_not_a_wall(real_bag: object, kind: Loc
     if loc.has_support:
         cone = np.degrees(np.arccos(-loc.support_normal[1]))
         assert cone < 60.0  # a floor or seat seen from a level camera, never a wall (~90)
+
+
+def test_a_ransac_shortlist_finds_the_planes_of_full_scoring() -> None:
+    """The image localizer's shortlist (candidates prescreened on 512 voxels): same planes."""
+    from afford_logs.geometry.localize import structure_planes
+
+    rng = np.random.default_rng(11)
+    wall = np.c_[
+        rng.uniform(-1.5, 1.5, 60_000), rng.uniform(-1.0, 0.6, 60_000), np.full(60_000, 2.0)
+    ]
+    floor = np.c_[
+        rng.uniform(-1.0, 1.0, 30_000), np.full(30_000, 0.6), rng.uniform(0.8, 1.95, 30_000)
+    ]
+    pts = np.vstack([wall, floor]) + rng.normal(0, 0.002, (90_000, 3))
+    voxels, _ = voxelize(pts.astype(np.float32), 0.02)
+    full = structure_planes(voxels, LocalizeConfig())
+    short = structure_planes(voxels, LocalizeConfig(), shortlist=32)
+    assert len(full) == len(short) == 2  # the wall and the floor
+    for (a, support_a), (b, support_b) in zip(full, short, strict=True):
+        np.testing.assert_allclose(a, b, atol=2e-3)
+        assert support_a == support_b
