@@ -166,6 +166,9 @@ class InferWorker:
                 force=overwrite,
                 progress=False,
                 on_frame=report,
+                # infer's pipeline threads would use more than the CPUs Ray granted this
+                # actor: workers side by side would then share cores they were not given
+                pipelined=self.threads > 1,
             )
             row.status = Status.OK
             row.frames, row.objects_per_frame = summary.frames, summary.objects_per_frame
