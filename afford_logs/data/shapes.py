@@ -420,12 +420,16 @@ From behind, half of the views of a monitor or a clock showed nothing but ``none
 """
 
 
-def random_viewpoint(shape: ShapeMesh, rng: np.random.Generator) -> NDArray[np.float64]:
-    """Return a camera position around the object, 10-60 degrees above it.
+def view_direction(
+    shape: ShapeMesh, rng: np.random.Generator, *, elevation_deg: tuple[float, float]
+) -> tuple[NDArray[np.float64], float, NDArray[np.float64]]:
+    """Draw the side a camera sees ``shape`` from: (centre (3,), radius, direction (3,)).
 
-    Any azimuth, except for :data:`FRONT_VIEW_CATEGORIES`: within 75 degrees of their front
-    (-y). The distance is 2.5-4 times the bounding radius, like a camera looking at an object
-    on a table or a robot looking at furniture.
+    ``centre`` is the middle of the shape's box, ``radius`` its bounding radius, ``direction``
+    the unit vector from the centre towards the camera. Any azimuth, except for
+    :data:`FRONT_VIEW_CATEGORIES`: within 75 degrees of their front (-y); the elevation is
+    drawn from ``elevation_deg``. Two draws of ``rng``, azimuth first: the callers draw their
+    distance after them.
     """
     center = (shape.vertices.min(axis=0) + shape.vertices.max(axis=0)) / 2
     radius = float(np.linalg.norm(shape.extent)) / 2
@@ -433,7 +437,7 @@ def random_viewpoint(shape: ShapeMesh, rng: np.random.Generator) -> NDArray[np.f
         azimuth = -np.pi / 2 + np.deg2rad(rng.uniform(-75.0, 75.0))
     else:
         azimuth = rng.uniform(0.0, 2 * np.pi)
-    elevation = np.deg2rad(rng.uniform(10.0, 60.0))
+    elevation = np.deg2rad(rng.uniform(*elevation_deg))
     direction = np.array(
         [
             np.cos(elevation) * np.cos(azimuth),
@@ -441,6 +445,16 @@ def random_viewpoint(shape: ShapeMesh, rng: np.random.Generator) -> NDArray[np.f
             np.sin(elevation),
         ]
     )
+    return center, radius, direction
+
+
+def random_viewpoint(shape: ShapeMesh, rng: np.random.Generator) -> NDArray[np.float64]:
+    """Return a camera position around the object, 10-60 degrees above it.
+
+    The direction as :func:`view_direction`; the distance is 2.5-4 times the bounding
+    radius, like a camera looking at an object on a table or a robot looking at furniture.
+    """
+    center, radius, direction = view_direction(shape, rng, elevation_deg=(10.0, 60.0))
     return center + direction * radius * rng.uniform(2.5, 4.0)
 
 

@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 
 from afford_logs.data.camera_path import look_at
 from afford_logs.data.sensor import DEPTH_INTRINSICS_640, apply_depth_noise
-from afford_logs.data.shapes import FRONT_VIEW_CATEGORIES, ShapeMesh, raycast_scene
+from afford_logs.data.shapes import ShapeMesh, raycast_scene, view_direction
 from afford_logs.types import Intrinsics
 
 DISTANCE_M: tuple[float, float] = (0.4, 1.5)
@@ -53,23 +53,10 @@ def robot_camera(
     See the module docstring for the ranges; ``distance_scale`` < 1 pulls the camera in (a
     retry after a view with too few points), never nearer than the fit distance.
     """
-    center = (shape.vertices.min(axis=0) + shape.vertices.max(axis=0)) / 2
-    radius = float(np.linalg.norm(shape.extent)) / 2
-    if shape.category in FRONT_VIEW_CATEGORIES:
-        azimuth = -np.pi / 2 + np.deg2rad(rng.uniform(-75.0, 75.0))
-    else:
-        azimuth = rng.uniform(0.0, 2 * np.pi)
-    elevation = np.deg2rad(rng.uniform(*ELEVATION_DEG))
+    center, radius, direction = view_direction(shape, rng, elevation_deg=ELEVATION_DEG)
     near = max(DISTANCE_M[0], FIT_RADII * radius)
     far = max(DISTANCE_M[1], near + 0.5)
     distance = max(near, rng.uniform(near, far) * distance_scale)
-    direction = np.array(
-        [
-            np.cos(elevation) * np.cos(azimuth),
-            np.cos(elevation) * np.sin(azimuth),
-            np.sin(elevation),
-        ]
-    )
     roll = np.deg2rad(rng.uniform(-ROLL_DEG, ROLL_DEG))
     return look_at(center + distance * direction, center, roll)
 
