@@ -27,11 +27,12 @@ numpy arrays and plain containers, so a dataset file cannot execute anything.
 
 from __future__ import annotations
 
+import functools
 import json
 import pickle
 import re
 import time
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, BinaryIO
@@ -40,6 +41,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from afford_logs.atomic import atomic_output
+from afford_logs.data.workers import map_chunks
 from afford_logs.errors import ConfigError, DatasetError, OutputError
 from afford_logs.labels import AFFORDANCES, NONE_ID
 
@@ -459,37 +461,6 @@ def _make_chunk(
     return [make_record(i, seed=seed, task=task, points=points, views=views) for i in indices]
 
 
-def _record_chunks(
-    shapes: int, *, seed: int, task: str, points: int, views: int, workers: int, progress: bool
-) -> Iterator[tuple[list[int], list[tuple[dict[str, Any], dict[str, Any] | None]]]]:
-    """Yield (shape indices, their :func:`make_record` records) in index order, 16 shapes at a
-    time, made here (``workers=1``) or by ``workers`` spawned processes; a progress bar."""
-    from tqdm import tqdm
-
-    chunk = 16
-    chunks = [list(range(a, min(a + chunk, shapes))) for a in range(0, shapes, chunk)]
-    with tqdm(total=shapes, desc=f"synth {task}", unit="shape", disable=not progress) as bar:
-        results: Iterable[list[tuple[dict[str, Any], dict[str, Any] | None]]]
-        if workers == 1:
-            results = (_make_chunk(c, seed, task, points, views) for c in chunks)
-            executor = None
-        else:
-            import multiprocessing as mp
-            from concurrent.futures import ProcessPoolExecutor
-
-            executor = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"))
-            results = executor.map(
-                _make_chunk, chunks, *([x] * len(chunks) for x in (seed, task, points, views))
-            )
-        try:
-            for indices, records in zip(chunks, results, strict=True):
-                yield indices, records
-                bar.update(len(indices))
-        finally:
-            if executor is not None:
-                executor.shutdown(cancel_futures=True)
-
-
 def generate_dataset(
     out_dir: str | Path,
     *,
@@ -539,16 +510,23 @@ def generate_dataset(
     partial: dict[str, list[dict[str, Any]]] = {s: [] for s in SPLITS}
     counts_full = np.zeros(len(names), np.int64)
     counts_partial = np.zeros(len(names), np.int64)
-    for indices, records in _record_chunks(
-        shapes, seed=seed, task=task, points=points, views=views, workers=workers, progress=progress
-    ):
-        for i, (rec, prec) in zip(indices, records, strict=True):
-            full[splits[i]].append(rec)
-            counts_full += np.bincount(rec["full_shape"]["label"], minlength=len(names))
-            if prec is not None:
-                partial[splits[i]].append(prec)
-                for view in prec["partial"].values():
-                    counts_partial += np.bincount(view["label"], minlength=len(names))
+    make = functools.partial(_make_chunk, seed=seed, task=task, points=points, views=views)
+    made = map_chunks(
+        make,
+        shapes,
+        chunk=16,
+        workers=workers,
+        desc=f"synth {task}",
+        unit="shape",
+        progress=progress,
+    )
+    for i, (rec, prec) in made:
+        full[splits[i]].append(rec)
+        counts_full += np.bincount(rec["full_shape"]["label"], minlength=len(names))
+        if prec is not None:
+            partial[splits[i]].append(prec)
+            for view in prec["partial"].values():
+                counts_partial += np.bincount(view["label"], minlength=len(names))
     files: dict[str, int] = {}
     for split in SPLITS:
         outputs = (

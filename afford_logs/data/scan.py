@@ -20,9 +20,9 @@ seeds ``synth recording`` is given, and splits go by scene (70/10/20): no scene 
 
 from __future__ import annotations
 
+import functools
 import json
 import time
-from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from afford_logs.data.workers import map_chunks
 from afford_logs.errors import ConfigError, OutputError
 from afford_logs.labels import AFFORDANCES
 
@@ -155,33 +156,6 @@ def _scan_chunk(
     return [scan_scene(cfg, i) for i in indices]
 
 
-def _scene_results(
-    cfg: ScanConfig, *, workers: int, progress: bool
-) -> Iterator[tuple[int, tuple[list[dict[str, Any]], dict[str, int]]]]:
-    """Yield (scene index, its records and counts) in index order, here or in ``workers``."""
-    from tqdm import tqdm
-
-    chunks = [list(range(a, min(a + 4, cfg.scenes))) for a in range(0, cfg.scenes, 4)]
-    results: Iterable[list[tuple[list[dict[str, Any]], dict[str, int]]]]
-    executor = None
-    if workers == 1:
-        results = (_scan_chunk(cfg, c) for c in chunks)
-    else:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
-
-        executor = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"))
-        results = executor.map(_scan_chunk, [cfg] * len(chunks), chunks)
-    with tqdm(total=cfg.scenes, desc="synth scan", unit="scene", disable=not progress) as bar:
-        try:
-            for indices, chunk in zip(chunks, results, strict=True):
-                yield from zip(indices, chunk, strict=True)
-                bar.update(len(indices))
-        finally:
-            if executor is not None:
-                executor.shutdown(cancel_futures=True)
-
-
 def generate_scan_dataset(
     out_dir: str | Path,
     *,
@@ -223,7 +197,11 @@ def generate_scan_dataset(
     totals = {"views": 0, "crops": 0, "records": 0, "background": 0}
     label_counts = np.zeros(len(AFFORDANCES), np.int64)
     categories: dict[str, int] = {}
-    for i, (records, counts) in _scene_results(cfg, workers=workers, progress=progress):
+    make = functools.partial(_scan_chunk, cfg)
+    made = map_chunks(
+        make, scenes, chunk=4, workers=workers, desc="synth scan", unit="scene", progress=progress
+    )
+    for i, (records, counts) in made:
         for key, value in counts.items():
             totals[key] = totals.get(key, 0) + value
         for rec in records:
