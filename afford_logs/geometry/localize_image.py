@@ -119,9 +119,6 @@ def _link_across(
     Looked for from the regions' border pixels only (those with an 8-neighbour of another
     region or none), at every offset of the 5x5 ring around them.
     """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
     h, w = z.shape
     border = np.zeros((h, w), bool)
     for dr, dc in _HALF_NEIGHBOURS:
@@ -141,9 +138,7 @@ def _link_across(
         joined = inside & (other >= 0) & (other != own) & (np.abs(z[rr, cc] - z_own) < eps_m)
         src.append(own[joined])
         dst.append(other[joined])
-    i, j = np.concatenate(src), np.concatenate(dst)
-    graph = coo_matrix((np.ones(i.size, np.int8), (i, j)), shape=(count, count))
-    return connected_components(graph, directed=False)[1].astype(np.int64)  # type: ignore[no-any-return]
+    return _components_of(src, dst, count)
 
 
 def _connected(
@@ -154,9 +149,6 @@ def _connected(
     Two neighbouring pixels link their nodes when both have one and their depths ``z``
     (H, W) differ by less than ``eps_m``.
     """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
     h, w = z.shape
     src, dst = [], []
     for dr, dc in _HALF_NEIGHBOURS:
@@ -165,6 +157,19 @@ def _connected(
         joined = (na >= 0) & (nb >= 0) & (np.abs(z[a] - z[b]) < eps_m)
         src.append(na[joined])
         dst.append(nb[joined])
+    return _components_of(src, dst, count)
+
+
+def _components_of(
+    src: list[NDArray[np.int64]], dst: list[NDArray[np.int64]], count: int
+) -> NDArray[np.int64]:
+    """(count,) connected component of each of ``count`` nodes linked by the edge lists.
+
+    ``src`` and ``dst``: arrays of the two ends of the edges, one pair of arrays per offset.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
     i, j = np.concatenate(src), np.concatenate(dst)
     graph = coo_matrix((np.ones(i.size, np.int8), (i, j)), shape=(count, count))
     return connected_components(graph, directed=False)[1].astype(np.int64)  # type: ignore[no-any-return]
