@@ -118,18 +118,12 @@ def interpolate(feats: Tensor, idx: Tensor, w: Tensor) -> Tensor:
     return out.reshape(b, idx.shape[1], c)
 
 
-def _mlp2d(in_ch: int, widths: tuple[int, ...] | list[int]) -> nn.Sequential:
+def _mlp(in_ch: int, widths: tuple[int, ...] | list[int], *, dims: int) -> nn.Sequential:
+    """Shared MLP: per width a 1x1 convolution, batch norm and ReLU, over ``dims`` (1 or 2)."""
+    conv, norm = (nn.Conv1d, nn.BatchNorm1d) if dims == 1 else (nn.Conv2d, nn.BatchNorm2d)
     layers: list[nn.Module] = []
     for w in widths:
-        layers += [nn.Conv2d(in_ch, w, 1), nn.BatchNorm2d(w), nn.ReLU(inplace=True)]
-        in_ch = w
-    return nn.Sequential(*layers)
-
-
-def _mlp1d(in_ch: int, widths: tuple[int, ...] | list[int]) -> nn.Sequential:
-    layers: list[nn.Module] = []
-    for w in widths:
-        layers += [nn.Conv1d(in_ch, w, 1), nn.BatchNorm1d(w), nn.ReLU(inplace=True)]
+        layers += [conv(in_ch, w, 1), norm(w), nn.ReLU(inplace=True)]
         in_ch = w
     return nn.Sequential(*layers)
 
@@ -162,7 +156,7 @@ class SetAbstraction(nn.Module):
     ) -> None:
         super().__init__()
         self.radius, self.nsample, self.group_all = radius, nsample, group_all
-        self.mlp = _mlp2d(in_channel + 3, mlp)
+        self.mlp = _mlp(in_channel + 3, mlp, dims=2)
         self.out_channel = mlp[-1]
 
     def neighbours(self, xyz: Tensor, new_xyz: Tensor) -> Tensor:
@@ -204,7 +198,7 @@ class SetAbstractionMsg(nn.Module):
     ) -> None:
         super().__init__()
         self.radii, self.nsamples = tuple(radii), tuple(nsamples)
-        self.mlps = nn.ModuleList(_mlp2d(in_channel + 3, m) for m in mlps)
+        self.mlps = nn.ModuleList(_mlp(in_channel + 3, m, dims=2) for m in mlps)
         self.out_channel = sum(m[-1] for m in mlps)
 
     def neighbours(self, xyz: Tensor, new_xyz: Tensor) -> list[Tensor]:
@@ -238,7 +232,7 @@ class FeaturePropagation(nn.Module):
 
     def __init__(self, in_channel: int, mlp: tuple[int, ...] | list[int]) -> None:
         super().__init__()
-        self.mlp = _mlp1d(in_channel, mlp)
+        self.mlp = _mlp(in_channel, mlp, dims=1)
         self.out_channel = mlp[-1]
 
     def forward(
