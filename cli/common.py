@@ -172,6 +172,12 @@ quiet_option: Decorator = click.option("--quiet", is_flag=True, help="No progres
 """``--quiet``: no progress bar."""
 
 
+def switch_option(name: str, *, help: str) -> Decorator:
+    """``--NAME/--no-NAME``: a switch that is on unless turned off, its default in --help."""
+    flag = name.removeprefix("--")
+    return click.option(f"--{flag}/--no-{flag}", default=True, show_default=True, help=help)
+
+
 def stride_option(help: str) -> Decorator:
     """``--stride N``: every N-th depth frame; ``help`` says what happens to the others."""
     return count_option("--stride", default=1, help=help)

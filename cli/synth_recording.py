@@ -12,6 +12,7 @@ from afford_logs.cli.common import (
     handle_errors,
     layout_option,
     seed_option,
+    switch_option,
 )
 from afford_logs.data.scenes import synth_recording
 from afford_logs.io.layouts import WRITABLE_LAYOUTS
@@ -41,13 +42,9 @@ def _parse_size(ctx: click.Context, param: click.Parameter, value: str) -> tuple
     help="Shapes on the table.",
 )
 @seed_option("Scene, camera path and noise.")
-@click.option(
-    "--noise/--no-noise", default=True, show_default=True, help="D435-like depth noise and holes."
-)
-@click.option(
-    "--accel/--no-accel",
-    default=True,
-    show_default=True,
+@switch_option("--noise", help="D435-like depth noise and holes.")
+@switch_option(
+    "--accel",
     help="A D435i's accelerometer stream (realsense-ros <ns>/accel/sample, SDK "
     "Accel_0/imu/data; sdk-db3 has none).",
 )

@@ -7,6 +7,7 @@ from typing import Any
 import click
 
 from afford_logs.cli.common import (
+    Decorator,
     choice_option,
     count_option,
     device_option,
@@ -14,8 +15,20 @@ from afford_logs.cli.common import (
     finite_float,
     handle_errors,
     seed_option,
+    switch_option,
 )
 from afford_logs.data.datasets import AFFORDANCE_TASKS
+
+
+def _weight_option(name: str, *, default: float, help: str) -> Decorator:
+    """A KD loss weight: a number of at least 0, its default shown in --help."""
+    return click.option(
+        name,
+        default=default,
+        show_default=True,
+        type=click.FloatRange(min=0.0),
+        help=help,
+    )
 
 
 @click.command("train")
@@ -82,16 +95,12 @@ from afford_logs.data.datasets import AFFORDANCE_TASKS
 @count_option(
     "--max-steps", default=None, help="Stop after this many optimiser steps (smoke runs)."
 )
-@click.option(
-    "--augment/--no-augment",
-    default=True,
-    show_default=True,
+@switch_option(
+    "--augment",
     help="Object-frame augmentation: random yaw, tilt up to 5 degrees, scale 0.85-1.1, jitter.",
 )
-@click.option(
-    "--cache/--no-cache",
-    default=True,
-    show_default=True,
+@switch_option(
+    "--cache",
     help="Compute FPS orders, neighbourhoods and teacher targets once per cloud and keep them "
     "beside the dataset (.afford-cache/).",
 )
@@ -99,19 +108,11 @@ from afford_logs.data.datasets import AFFORDANCE_TASKS
     "--patience", default=None, help="Stop when the val mIoU has not improved for this many epochs."
 )
 @count_option("--att-points", default=128, help="KD: FPS anchors of the attention transfer.")
-@click.option(
-    "--w-att",
-    default=0.9,
-    show_default=True,
-    type=click.FloatRange(min=0.0),
-    help="KD: weight of the attention-transfer loss (OpenKD's 0.9).",
+@_weight_option(
+    "--w-att", default=0.9, help="KD: weight of the attention-transfer loss (OpenKD's 0.9)."
 )
-@click.option(
-    "--w-geo",
-    default=0.7,
-    show_default=True,
-    type=click.FloatRange(min=0.0),
-    help="KD: weight of the geometry-transfer loss (OpenKD's 0.7).",
+@_weight_option(
+    "--w-geo", default=0.7, help="KD: weight of the geometry-transfer loss (OpenKD's 0.7)."
 )
 @choice_option(
     "--teacher-arch",
