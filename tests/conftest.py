@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -21,6 +23,24 @@ def real_bag() -> Path:
     if not REAL_BAG.is_file():
         pytest.skip(f"real recording not present ({REAL_BAG.name} under ../shared/data/realsense)")
     return REAL_BAG
+
+
+@pytest.fixture(scope="session")
+def synth_bag(tmp_path_factory: pytest.TempPathFactory) -> Callable[..., Path]:
+    """Make a synthetic realsense-ros ROS 1 bag in a folder of its own.
+
+    ``synth_bag(folder, name="scene.bag", **scene)``: ``scene`` goes to
+    :func:`~afford_logs.data.scenes.synth_recording` (frames, objects, seed, width, height).
+    """
+
+    def make(folder: str, *, name: str = "scene.bag", **scene: Any) -> Path:
+        from afford_logs.data.scenes import synth_recording
+
+        path = tmp_path_factory.mktemp(folder) / name
+        synth_recording(path, layout="realsense-ros1", progress=False, **scene)
+        return path
+
+    return make
 
 
 @pytest.fixture(scope="session")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -15,15 +16,8 @@ from afford_logs.labels import NONE_ID
 
 
 @pytest.fixture(scope="module")
-def small_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    from afford_logs.data.scenes import synth_recording
-
-    path = tmp_path_factory.mktemp("export") / "small.bag"
-    synth_recording(
-        path, layout="realsense-ros1", frames=2, objects=2, seed=4, width=320, height=240,
-        progress=False,
-    )  # fmt: skip
-    return path
+def small_bag(synth_bag: Callable[..., Path]) -> Path:
+    return synth_bag("export", name="small.bag", frames=2, objects=2, seed=4, width=320, height=240)
 
 
 def test_export_writes_openad_partial_records(small_bag: Path, tmp_path: Path) -> None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import json
 from collections import defaultdict
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -34,13 +35,9 @@ LABELS = "grasp, contain, cut"
 
 
 @pytest.fixture(scope="module")
-def scene_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def scene_bag(synth_bag: Callable[..., Path]) -> Path:
     """A 3-object, 2-frame, 640x480 synthetic recording (realsense-ros ROS 1 bag)."""
-    from afford_logs.data.scenes import synth_recording
-
-    path = tmp_path_factory.mktemp("scene") / "scene.bag"
-    synth_recording(path, layout="realsense-ros1", frames=2, objects=3, seed=1, progress=False)
-    return path
+    return synth_bag("scene", frames=2, objects=3, seed=1)
 
 
 @pytest.fixture(scope="module")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import threading
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -16,16 +17,9 @@ LABELS = "grasp, contain, cut"
 
 
 @pytest.fixture(scope="module")
-def small_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def small_bag(synth_bag: Callable[..., Path]) -> Path:
     """4 frames of 256x192, 3 objects: several frames in flight at once."""
-    from afford_logs.data.scenes import synth_recording
-
-    path = tmp_path_factory.mktemp("pipe") / "scene.bag"
-    synth_recording(
-        path, layout="realsense-ros1", frames=4, objects=3, seed=2, width=256, height=192,
-        progress=False,
-    )  # fmt: skip
-    return path
+    return synth_bag("pipe", frames=4, objects=3, seed=2, width=256, height=192)
 
 
 def _run(src: Path, dst: Path, model: Path, **kw: object) -> object:

@@ -8,6 +8,7 @@ import os
 import re
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -32,12 +33,8 @@ def documented_keys() -> tuple[list[str], dict[str, list[str]]]:
 
 
 @pytest.fixture(scope="module")
-def scene_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    from afford_logs.data.scenes import synth_recording
-
-    path = tmp_path_factory.mktemp("json") / "scene.bag"
-    synth_recording(path, layout="realsense-ros1", frames=2, objects=3, seed=1, progress=False)
-    return path
+def scene_bag(synth_bag: Callable[..., Path]) -> Path:
+    return synth_bag("json", frames=2, objects=3, seed=1)
 
 
 def _input_messages(path: Path) -> int:

@@ -13,7 +13,7 @@ import socket
 import subprocess
 import time
 import warnings
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -106,13 +106,9 @@ def receiver(copy: Path) -> Iterator[Receiver]:
 
 
 @pytest.fixture(scope="module")
-def scene_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def scene_bag(synth_bag: Callable[..., Path]) -> Path:
     """A 3-frame synthetic RealSense recording (realsense-ros ROS 1 bag, 3 objects)."""
-    from afford_logs.data.scenes import synth_recording
-
-    path = tmp_path_factory.mktemp("live") / "scene.bag"
-    synth_recording(path, layout="realsense-ros1", frames=3, objects=3, seed=1, progress=False)
-    return path
+    return synth_bag("live", frames=3, objects=3, seed=1)
 
 
 # ---------------------------------------------------------------- addresses
