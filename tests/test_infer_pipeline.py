@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import json
-import threading
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
 from test_output_digest import output_digest
+from test_pipeline import pipeline_threads
 
 from afford_logs.infer import infer_recording
 
@@ -28,7 +28,7 @@ def _run(src: Path, dst: Path, model: Path, **kw: object) -> object:
 
 def test_pipelined_and_in_turn_write_the_same_output(
     small_bag: Path,
-    tiny_model: Path,  # noqa: F811
+    tiny_model: Path,
     tmp_path: Path,
 ) -> None:
     a, b = tmp_path / "pipelined.mcap", tmp_path / "in_turn.mcap"
@@ -44,12 +44,12 @@ def test_pipelined_and_in_turn_write_the_same_output(
         assert fa.keys() == fb.keys()
         for k in fa:
             np.testing.assert_allclose(fa[k], fb[k], rtol=1e-5, atol=1e-4)
-    assert not [t for t in threading.enumerate() if t.name.startswith("afford-")]
+    assert pipeline_threads() == []
 
 
 def test_stride_and_max_frames_through_the_pipeline(
     small_bag: Path,
-    tiny_model: Path,  # noqa: F811
+    tiny_model: Path,
     tmp_path: Path,
 ) -> None:
     seen: list[int] = []
@@ -64,7 +64,7 @@ def test_stride_and_max_frames_through_the_pipeline(
 
 def test_an_interrupt_leaves_no_output_and_no_thread(
     small_bag: Path,
-    tiny_model: Path,  # noqa: F811
+    tiny_model: Path,
     tmp_path: Path,
 ) -> None:
     """Ctrl-C lands in the main thread while the stages work ahead: all of it stops."""
@@ -76,12 +76,12 @@ def test_an_interrupt_leaves_no_output_and_no_thread(
     with pytest.raises(KeyboardInterrupt):
         _run(small_bag, dst, tiny_model, on_frame=press_ctrl_c)
     assert list(tmp_path.iterdir()) == []  # neither the output nor its temporary file
-    assert not [t for t in threading.enumerate() if t.name.startswith("afford-")]
+    assert pipeline_threads() == []
 
 
 def test_cli_localizer_option_picks_the_clustering(
     small_bag: Path,
-    tiny_model: Path,  # noqa: F811
+    tiny_model: Path,
     tmp_path: Path,
 ) -> None:
     """``--localizer dbscan`` runs today's voxel + DBSCAN path; both find the 3 objects."""

@@ -10,7 +10,8 @@ import pytest
 from afford_logs.pipeline import ordered_map, staged
 
 
-def _pipeline_threads() -> list[str]:
+def pipeline_threads() -> list[str]:
+    """The names of the threads of afford_logs.pipeline still alive (afford-*)."""
     return [t.name for t in threading.enumerate() if t.name.startswith("afford-")]
 
 
@@ -21,7 +22,7 @@ def test_items_come_out_in_order_through_every_stage() -> None:
 
     out = list(staged(iter(range(50)), [slow_when_even, lambda x: x + 1], depth=2))
     assert out == [x * 10 + 1 for x in range(50)]
-    assert _pipeline_threads() == []
+    assert pipeline_threads() == []
 
 
 def test_stages_run_side_by_side() -> None:
@@ -54,7 +55,7 @@ def test_an_error_reaches_the_consumer_after_the_items_before_it(where: str) -> 
         for x in staged(source(), [stage]):
             got.append(x)
     assert got == [0, 1, 2]
-    assert _pipeline_threads() == []
+    assert pipeline_threads() == []
 
 
 def test_an_early_stop_ends_every_thread_and_reads_ahead_at_most_depth() -> None:
@@ -71,7 +72,7 @@ def test_an_early_stop_ends_every_thread_and_reads_ahead_at_most_depth() -> None
     # 3 taken, then at most: one per queue (depth each) and one in the hands of each thread
     assert len(read) <= 3 + 2 * 2 + 3
     gen.close()
-    assert _pipeline_threads() == []
+    assert pipeline_threads() == []
 
 
 def test_an_interrupt_in_the_consumer_stops_the_stages() -> None:
@@ -81,7 +82,7 @@ def test_an_interrupt_in_the_consumer_stops_the_stages() -> None:
             if x == 5:
                 raise KeyboardInterrupt
     gen.close()
-    assert _pipeline_threads() == []
+    assert pipeline_threads() == []
 
 
 @pytest.mark.parametrize("workers", [0, 1, 3])
