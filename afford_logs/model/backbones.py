@@ -38,6 +38,18 @@ from afford_logs.model.student import (
     scales_of,
 )
 
+
+def _fp_structure(xyz: Tensor, l1_xyz: Tensor, l2_xyz: Tensor) -> dict[str, Tensor]:
+    """The 3-NN interpolations of both fp steps of a two-level backbone, keyed for pair_of.
+
+    ``fp2``: the (B, N1, 3) ``l1_xyz`` from the ``l2_xyz`` points; ``fp1``: the (B, N, 3)
+    ``xyz`` from ``l1_xyz``. The clouds are FPS-ordered, so each level is a prefix.
+    """
+    fp2_idx, fp2_w = interpolation_weights(l1_xyz, l2_xyz)
+    fp1_idx, fp1_w = interpolation_weights(xyz, l1_xyz)
+    return {"fp2.idx": fp2_idx, "fp2.w": fp2_w, "fp1.idx": fp1_idx, "fp1.w": fp1_w}
+
+
 # ---------------------------------------------------------------------------------------------
 # OpenAD PN2 (MSG) and the OpenKD student
 
@@ -97,9 +109,7 @@ class PN2Msg(nn.Module):
         l2_xyz = l1_xyz[:, : self.cfg.sa2_npoint]
         out = {f"sa1.{i}": t for i, t in enumerate(self.sa1.neighbours(xyz, l1_xyz))}
         out.update({f"sa2.{i}": t for i, t in enumerate(self.sa2.neighbours(l1_xyz, l2_xyz))})
-        out["fp2.idx"], out["fp2.w"] = interpolation_weights(l1_xyz, l2_xyz)
-        out["fp1.idx"], out["fp1.w"] = interpolation_weights(xyz, l1_xyz)
-        return out
+        return out | _fp_structure(xyz, l1_xyz, l2_xyz)
 
     def forward(
         self, xyz: Tensor, *, fps_sorted: bool = False, structure: dict[str, Tensor] | None = None
@@ -206,9 +216,7 @@ class TeacherNet(nn.Module):
             "sa1.0": self.sa1.neighbours(xyz, l1_xyz),
             "sa2.0": self.sa2.neighbours(l1_xyz, l2_xyz),
         }
-        out["fp2.idx"], out["fp2.w"] = interpolation_weights(l1_xyz, l2_xyz)
-        out["fp1.idx"], out["fp1.w"] = interpolation_weights(xyz, l1_xyz)
-        return out
+        return out | _fp_structure(xyz, l1_xyz, l2_xyz)
 
     def features(
         self, xyz: Tensor, *, fps_sorted: bool = False, structure: dict[str, Tensor] | None = None
