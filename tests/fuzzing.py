@@ -18,8 +18,10 @@ from __future__ import annotations
 import hashlib
 import random
 import shutil
+import signal
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -160,6 +162,34 @@ def _unexpected(err: BaseException) -> Outcome:
     return Outcome("traceback", f"{type(err).__name__} at {where}: {str(err)[:200]}")
 
 
+@contextmanager
+def deadline(seconds: int, what: str = "") -> Iterator[None]:
+    """Fail instead of hanging (a FIFO blocks ``open`` forever; a damaged count can loop)."""
+
+    def fail(signum: int, frame: object) -> None:
+        raise TimeoutError(f"{what + ': ' if what else ''}still running after {seconds} s")
+
+    previous = signal.signal(signal.SIGALRM, fail)
+    signal.alarm(seconds)
+    try:
+        yield
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+def read_recording(path: Path) -> None:
+    """Read ``path`` through ``open_recording``: ``info()``, every depth frame, every message."""
+    from afford_logs.io.bags import open_recording
+
+    with open_recording(path) as rec:
+        rec.info()
+        for _ in rec.depth_frames():
+            pass
+        for _ in rec.messages():
+            pass
+
+
 def read_everything(path: Path) -> None:
     """Run every reader afford-logs has over ``path``, to the last message.
 
@@ -167,15 +197,9 @@ def read_everything(path: Path) -> None:
     for an .mcap, ``mcap_in`` (channels, metadata, every message decoded).
     """
     from afford_logs.io import mcap_in
-    from afford_logs.io.bags import open_recording
 
     try:
-        with open_recording(path) as rec:
-            rec.info()
-            for _ in rec.depth_frames():
-                pass
-            for _ in rec.messages():
-                pass
+        read_recording(path)
     finally:
         if path.suffix == ".mcap":
             mcap_in.list_channels(path)

@@ -9,10 +9,7 @@ clean AffordLogsError, within a deadline, and the damaged file is left as it was
 from __future__ import annotations
 
 import random
-import signal
 from collections import Counter
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 
 import fuzzing
@@ -20,22 +17,6 @@ import pytest
 
 CASES_PER_KIND = 40  # x 6 kinds: 240 cases
 CASE_DEADLINE_S = 30
-
-
-@contextmanager
-def deadline(seconds: int, what: str) -> Iterator[None]:
-    """Fail instead of hanging."""
-
-    def fail(signum: int, frame: object) -> None:
-        raise TimeoutError(f"{what}: still reading after {seconds} s")
-
-    previous = signal.signal(signal.SIGALRM, fail)
-    signal.alarm(seconds)
-    try:
-        yield
-    finally:
-        signal.alarm(0)
-        signal.signal(signal.SIGALRM, previous)
 
 
 @pytest.fixture(scope="module")
@@ -52,7 +33,7 @@ def test_every_reader_survives_damaged_inputs(inputs: dict[str, Path], tmp_path:
             how = fuzzing.MUTATIONS[case % len(fuzzing.MUTATIONS)]
             path, what = fuzzing.write_case(inputs, tmp_path / kind, rng, kind=kind, how=how)
             before = fuzzing.digest(path)
-            with deadline(CASE_DEADLINE_S, what):
+            with fuzzing.deadline(CASE_DEADLINE_S, what):
                 outcome = fuzzing.run_reader(fuzzing.read_everything, path)
             if fuzzing.digest(path) != before:
                 outcome = fuzzing.Outcome("changed", "the reader modified its input")

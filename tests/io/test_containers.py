@@ -8,36 +8,18 @@ metadata record, a ROS 2 copy of an SDK bag (rosbags-convert), a FIFO or /dev/ze
 from __future__ import annotations
 
 import os
-import signal
 import subprocess
 import sys
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
+from fuzzing import deadline, read_recording
 
 from afford_logs.cli.main import main
 from afford_logs.errors import AffordLogsError, RecordingError
 from afford_logs.io import mcap_in
 from afford_logs.io.bags import open_recording
-
-
-@contextmanager
-def deadline(seconds: int) -> Iterator[None]:
-    """Fail instead of hanging (a FIFO blocks ``open`` forever)."""
-
-    def fail(signum: int, frame: object) -> None:
-        raise TimeoutError(f"still running after {seconds} s")
-
-    previous = signal.signal(signal.SIGALRM, fail)
-    signal.alarm(seconds)
-    try:
-        yield
-    finally:
-        signal.alarm(0)
-        signal.signal(signal.SIGALRM, previous)
 
 
 @pytest.fixture(scope="module")
@@ -57,15 +39,6 @@ def small(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     out["convert.mcap"] = folder / "convert.mcap"
     convert_recording(src=out["ros1.bag"], dst=out["convert.mcap"], progress=False)
     return out
-
-
-def read_all(path: Path) -> None:
-    with open_recording(path) as rec:
-        rec.info()
-        for _ in rec.depth_frames():
-            pass
-        for _ in rec.messages():
-            pass
 
 
 def one_line_error(args: list[str], *needles: str) -> str:
@@ -88,7 +61,7 @@ def test_lz4_chunk_that_does_not_decompress(real_bag: Path, tmp_path: Path) -> N
     broken = tmp_path / "flipped.bag"
     broken.write_bytes(bytes(data))
     with pytest.raises(RecordingError, match="afford-logs recover"):
-        read_all(broken)
+        read_recording(broken)
     one_line_error(["info", str(broken)], "flipped.bag", "recover")
 
 
@@ -100,7 +73,7 @@ def test_malformed_sqlite_and_cut_files(small: dict[str, Path], tmp_path: Path) 
         data[at] = 0x42
     broken.write_bytes(bytes(data))
     with pytest.raises(RecordingError, match="recover"):
-        read_all(broken)
+        read_recording(broken)
     for name in ("ros1.bag", "ros2.db3", "convert.mcap"):
         cut = tmp_path / f"cut-{name}"
         cut.write_bytes(small[name].read_bytes()[: small[name].stat().st_size * 2 // 3])
@@ -124,7 +97,7 @@ def test_mcap_with_corrupt_schema_text_and_metadata(small: dict[str, Path], tmp_
     spoiled = data[:at] + b'"depth_topic\x01' + data[at + 13 :]
     (tmp_path / "meta.mcap").write_bytes(spoiled)
     with pytest.raises(AffordLogsError):
-        read_all(tmp_path / "meta.mcap")
+        read_recording(tmp_path / "meta.mcap")
 
 
 def test_fifo_and_dev_zero_are_refused_at_once(tmp_path: Path) -> None:
