@@ -12,6 +12,7 @@ import random
 import shutil
 import sqlite3
 from pathlib import Path
+from typing import Any
 
 import pytest
 from click.testing import CliRunner
@@ -26,6 +27,20 @@ CUTS = 10
 def _payloads(n: int, seed: int) -> list[bytes]:
     rng = random.Random(seed)
     return [bytes(rng.randrange(256) for _ in range(rng.randint(40, 2500))) for _ in range(n)]
+
+
+def _write_two_topics(writer: Any, store: Any, *, seed: int) -> list[tuple[str, int, bytes]]:
+    """Write 60 std_msgs/String payloads on /a and /b through a rosbags ``writer`` (ROS 1 or
+    rosbag2): every third on /b, 10 ms apart; return them as (topic, log time ns, data)."""
+    conns = {
+        t: writer.add_connection(t, "std_msgs/msg/String", typestore=store) for t in ("/a", "/b")
+    }
+    sent = []
+    for k, data in enumerate(_payloads(60, seed=seed)):
+        topic = "/a" if k % 3 else "/b"
+        writer.write(conns[topic], 1_000 + k * 10_000_000, data)
+        sent.append((topic, 1_000 + k * 10_000_000, data))
+    return sent
 
 
 def _cuts(size: int, seed: int, low: int) -> list[int]:
@@ -44,18 +59,10 @@ def bag(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[tuple[str,
 
     store = get_typestore(Stores.ROS1_NOETIC)
     path = tmp_path_factory.mktemp("recover") / "two.bag"
-    sent = []
     writer = Writer(path)
     writer.chunk_threshold = 4000
     with writer:
-        conns = {
-            t: writer.add_connection(t, "std_msgs/msg/String", typestore=store)
-            for t in ("/a", "/b")
-        }
-        for k, data in enumerate(_payloads(60, seed=1)):
-            topic = "/a" if k % 3 else "/b"
-            writer.write(conns[topic], 1_000 + k * 10_000_000, data)
-            sent.append((topic, 1_000 + k * 10_000_000, data))
+        sent = _write_two_topics(writer, store, seed=1)
     return path, sent
 
 
@@ -193,16 +200,8 @@ def db3(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[tuple[str,
 
     store = get_typestore(Stores.ROS2_HUMBLE)
     folder = tmp_path_factory.mktemp("recover") / "bag2"
-    sent = []
     with Writer(folder, version=8) as writer:
-        conns = {
-            t: writer.add_connection(t, "std_msgs/msg/String", typestore=store)
-            for t in ("/a", "/b")
-        }
-        for k, data in enumerate(_payloads(60, seed=7)):
-            topic = "/a" if k % 3 else "/b"
-            writer.write(conns[topic], 1_000 + k * 10_000_000, data)
-            sent.append((topic, 1_000 + k * 10_000_000, data))
+        sent = _write_two_topics(writer, store, seed=7)
     return folder, sent
 
 
