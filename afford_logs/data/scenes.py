@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from afford_logs.data.camera_path import FPS, device_stamps, sample_arc
+from afford_logs.data.placement import box_mesh, footprint, rects_overlap
 from afford_logs.data.primitives import rot_z
 from afford_logs.data.sensor import (
     COLOR_INTRINSICS_640,
@@ -121,43 +122,6 @@ def _pixel_rays(intr: Intrinsics) -> NDArray[np.float32]:
         [(u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy, np.ones_like(u)], axis=-1
     ).reshape(-1, 3)
     return dirs.astype(np.float32)
-
-
-def _box(
-    size: tuple[float, float, float], center: tuple[float, float, float]
-) -> tuple[NDArray[np.float64], NDArray[np.int32]]:
-    """Return vertices (8, 3) and outward-wound triangles (12, 3) of an axis-aligned box."""
-    corners = np.array(
-        [[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)], dtype=np.float64
-    )
-    vertices = (corners - 0.5) * np.asarray(size) + np.asarray(center)
-    tris = np.array(
-        [[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
-         [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]],
-        dtype=np.int32,
-    )  # fmt: skip
-    return vertices, tris
-
-
-def _footprint(shape: ShapeMesh, yaw: float, xy: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Return the (4, 2) corners of the shape's rotated xy bounding rectangle at ``xy``."""
-    lo, hi = shape.vertices[:, :2].min(axis=0), shape.vertices[:, :2].max(axis=0)
-    rect = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
-    return rect @ rot_z(yaw)[:2, :2].T + xy
-
-
-def _rects_overlap(a: NDArray[np.float64], b: NDArray[np.float64], margin: float) -> bool:
-    """Separating-axis test of two convex quads (4, 2), with a clearance of ``margin``."""
-    for quad in (a, b):
-        edges = np.roll(quad, -1, axis=0) - quad
-        axes = np.stack([-edges[:, 1], edges[:, 0]], axis=1)
-        axes /= np.linalg.norm(axes, axis=1, keepdims=True)
-        pa, pb = a @ axes.T, b @ axes.T  # (4, 4): corner x axis
-        if np.any(
-            (pa.max(axis=0) + margin < pb.min(axis=0)) | (pb.max(axis=0) + margin < pa.min(axis=0))
-        ):
-            return False
-    return True
 
 
 class Scene:
@@ -262,10 +226,10 @@ class Scene:
             for _ in range(256):
                 yaw = rng.uniform(-np.pi, np.pi)
                 xy = rng.uniform(-1, 1, 2) * half
-                rect = _footprint(shape, yaw, xy)
+                rect = footprint(shape, yaw, xy)
                 if np.any(np.abs(rect) > half):
                     continue
-                if any(_rects_overlap(rect, other, PLACEMENT_MARGIN_M) for other in rects):
+                if any(rects_overlap(rect, other, PLACEMENT_MARGIN_M) for other in rects):
                     continue
                 dist = float(np.linalg.norm(xy - anchor))
                 if best is None or dist < best[0]:
@@ -295,15 +259,15 @@ class Scene:
     ) -> Iterator[tuple[NDArray[np.float64], NDArray[np.int32], int]]:
         (sx, sy), h = self.table_size, self.table_height
         top = 0.03
-        yield (*_box((sx, sy, top), (0.0, 0.0, h - top / 2)), WOOD)
+        yield (*box_mesh((sx, sy, top), (0.0, 0.0, h - top / 2)), WOOD)
         leg = 0.05
         lx, ly = sx / 2 - 0.06, sy / 2 - 0.06
         for ix, iy in ((-1, -1), (-1, 1), (1, -1), (1, 1)):
-            yield (*_box((leg, leg, h - top), (ix * lx, iy * ly, (h - top) / 2)), METAL)
+            yield (*box_mesh((leg, leg, h - top), (ix * lx, iy * ly, (h - top) / 2)), METAL)
         # Room: the table stands somewhere in a 4-6 m room, at least 1.9 m from each wall.
         room = rng.uniform(4.0, 6.0, 2)
         centre = rng.uniform(-1, 1, 2) * (room / 2 - 1.9)
-        yield (*_box((FLOOR_SIZE_M, FLOOR_SIZE_M, 0.02), (centre[0], centre[1], -0.01)), FLOOR)
+        yield (*box_mesh((FLOOR_SIZE_M, FLOOR_SIZE_M, 0.02), (centre[0], centre[1], -0.01)), FLOOR)
         t = 0.05
         for axis in (0, 1):
             for side in (-1, 1):
@@ -311,7 +275,7 @@ class Scene:
                 c[axis] += side * (room[axis] / 2 + t / 2)
                 size = [room[0] + 2 * t, room[1] + 2 * t, WALL_HEIGHT_M]
                 size[axis] = t
-                yield (*_box((size[0], size[1], size[2]), (c[0], c[1], c[2])), WALL)
+                yield (*box_mesh((size[0], size[1], size[2]), (c[0], c[1], c[2])), WALL)
 
     # camera ------------------------------------------------------------------------------
 

@@ -41,6 +41,21 @@ class TopicTally:
     lost: int = 0
 
 
+def note_garbage(
+    scan: Any, start: int, resume: int | None, size: int, err: Exception
+) -> int | None:
+    """Record bytes ``start``..``resume`` (or the end) of a scan as damage of unknown loss.
+
+    ``scan`` is a bag or MCAP scan (its ``damage`` list and ``unknown_loss`` flag); returns
+    where the walk resumes, None when no later record start was found.
+    """
+    scan.damage.append(
+        f"bytes {start}..{resume if resume is not None else size} are not records ({err})"
+    )
+    scan.unknown_loss = True
+    return resume
+
+
 @dataclass
 class RecoverSummary:
     """What ``recover`` kept and lost, per topic, and where the input was damaged."""

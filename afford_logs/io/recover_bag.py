@@ -21,6 +21,8 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
+from afford_logs.io.recover import note_garbage
+
 MAGIC = b"#ROSBAG V2.0\n"
 OP_MSGDATA, OP_BAGHEADER, OP_IDXDATA, OP_CHUNK, OP_CHUNK_INFO, OP_CONNECTION = 2, 3, 4, 5, 6, 7
 _U32 = struct.Struct("<I")
@@ -272,11 +274,7 @@ def scan_bag(
             scan.unknown_loss = True
             break
         except BadRecord as err:
-            nxt = _next_chunk(buf, pos + 1, size)
-            scan.damage.append(
-                f"bytes {pos}..{nxt if nxt is not None else size} are not records ({err})"
-            )
-            scan.unknown_loss = True
+            nxt = note_garbage(scan, pos, _next_chunk(buf, pos + 1, size), size, err)
             if nxt is None:
                 break
             pos = nxt

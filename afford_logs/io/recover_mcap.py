@@ -19,6 +19,8 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
+from afford_logs.io.recover import note_garbage
+
 MAGIC = b"\x89MCAP0\r\n"
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 5, 6
 OP_MESSAGE_INDEX, OP_ATTACHMENT, OP_STATISTICS, OP_METADATA, OP_DATA_END = 7, 9, 11, 12, 15
@@ -273,11 +275,7 @@ def scan_mcap(buf: Any, scan: McapScan) -> Iterator[Schema | Channel | Message]:
                     scan.unknown_loss |= op == OP_MESSAGE
             return
         except (BadRecord, struct.error) as err:
-            nxt = _next_record(buf, pos + 1, size)
-            scan.damage.append(
-                f"bytes {pos}..{nxt if nxt is not None else size} are not records ({err})"
-            )
-            scan.unknown_loss = True
+            nxt = note_garbage(scan, pos, _next_record(buf, pos + 1, size), size, err)
             if nxt is None:
                 return
             pos = nxt

@@ -15,7 +15,7 @@ import pytest
 from click.testing import CliRunner
 
 from afford_logs.convert import convert_recording
-from afford_logs.data import scenes, shading
+from afford_logs.data import placement, scenes, shading
 from afford_logs.data.scenes import SceneConfig, build_scene, render_frames, synth_recording
 from afford_logs.errors import ConfigError, OutputError
 from afford_logs.geometry.deproject import deproject, project
@@ -53,18 +53,18 @@ def test_objects_rest_on_table_without_overlap(scene):
         assert np.all(np.abs(v[:, :2]) < half)  # inside the table's edges
         assert 0.01 < obj.shape.extent.max() < 0.7  # real-world size, metres
         yaw = np.arctan2(obj.T_world_object[1, 0], obj.T_world_object[0, 0])
-        rects.append(scenes._footprint(obj.shape, yaw, obj.T_world_object[:2, 3]))
+        rects.append(placement.footprint(obj.shape, yaw, obj.T_world_object[:2, 3]))
     for a, b in combinations(rects, 2):
-        assert not scenes._rects_overlap(a, b, scenes.PLACEMENT_MARGIN_M - 1e-6)
+        assert not placement.rects_overlap(a, b, scenes.PLACEMENT_MARGIN_M - 1e-6)
 
 
 def test_footprint_overlap_test():
     sq = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
-    assert scenes._rects_overlap(sq, sq + 0.5, 0.0)
-    assert not scenes._rects_overlap(sq, sq + [1.2, 0.0], 0.1)
-    assert scenes._rects_overlap(sq, sq + [1.2, 0.0], 0.3)  # closer than the margin
+    assert placement.rects_overlap(sq, sq + 0.5, 0.0)
+    assert not placement.rects_overlap(sq, sq + [1.2, 0.0], 0.1)
+    assert placement.rects_overlap(sq, sq + [1.2, 0.0], 0.3)  # closer than the margin
     diamond = (sq - 0.5) @ np.array([[1, -1], [1, 1]]) / np.sqrt(2) + [1.75, 1.75]
-    assert not scenes._rects_overlap(sq, diamond, 0.0)  # bounding boxes overlap, shapes do not
+    assert not placement.rects_overlap(sq, diamond, 0.0)  # bounding boxes overlap, shapes do not
 
 
 def test_camera_moves_smoothly_at_working_distance(scene):
