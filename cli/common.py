@@ -7,6 +7,7 @@ default; a command passes its own ``help`` where the option does something parti
 
 from __future__ import annotations
 
+import atexit
 import functools
 import json
 import math
@@ -46,6 +47,17 @@ def interrupted(interrupt: KeyboardInterrupt) -> None:
     """Say which signal stopped the command and exit with 130 (Ctrl-C) or 128 + signal."""
     what = f"terminated by {interrupt}" if isinstance(interrupt, Terminated) else "interrupted"
     click.echo(f"{what}; temporary outputs removed", err=True)
+    # About half of convert's Ctrl-Cs ended by SIGINT itself (status -2) instead of the status
+    # given to sys.exit, though the interrupt was caught (CPython does so when a Ctrl-C passed
+    # through exec()'d code, as rosbags' generated message classes are): run the exit hooks
+    # and leave with the status.
+    # Not with Rerun loaded: its file sink finishes (and removes) its temporary .rrd in the
+    # interpreter's own shutdown.
+    if type(interrupt) is KeyboardInterrupt and "rerun" not in sys.modules:
+        atexit._run_exitfuncs()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(exit_code(interrupt))
     sys.exit(exit_code(interrupt))
 
 
