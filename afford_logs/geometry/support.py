@@ -102,7 +102,7 @@ def _standing_objects(
     from scipy.spatial import cKDTree
 
     flat = [_plane_coords(points[o], normal, offset) for o in objects]
-    lows = [xy[h <= np.quantile(h, 0.1)] for xy, h in flat]
+    lows = [xy[h <= np.quantile(h, 0.1)] for xy, h in flat]  # (M_i, 2): the lowest tenth
     owner = np.arange(len(objects))
     for j in range(len(objects) - 1, 0, -1):  # largest first: j is smaller than every i < j
         for i in range(j):
@@ -114,22 +114,23 @@ def _standing_objects(
             if gap <= config.stack_gap_m:
                 owner[j] = owner[i]
                 break
-    merged = [
-        np.sort(np.concatenate([objects[k] for k in np.flatnonzero(owner == i)]))
-        for i in range(len(objects))
-        if owner[i] == i
-    ]
     pts = np.asarray(points, np.float32)
     support_xy, height = _plane_coords(pts[:: max(1, len(pts) // 50_000)], normal, offset)
     on_plane = _largest_patch(support_xy[np.abs(height) <= config.plane_dist_m])
-    if len(on_plane) == 0:
-        return tuple(merged)
-    tree = cKDTree(on_plane)
+    tree = cKDTree(on_plane) if len(on_plane) else None
     kept = []
-    for rows in merged:
-        xy, h = _plane_coords(pts[rows], normal, offset)
-        base = xy[h <= np.quantile(h, 0.1)]
-        if np.median(tree.query(base, k=1)[0]) <= config.support_reach_m:
-            kept.append(rows)
+    for i in np.flatnonzero(owner == np.arange(len(objects))):
+        members = np.flatnonzero(owner == i)
+        rows = np.sort(np.concatenate([objects[k] for k in members]))
+        if tree is not None:
+            if len(members) == 1:
+                base = lows[i]
+            else:  # an object with its foot: the lowest tenth of the two together
+                xy = np.concatenate([flat[k][0] for k in members])
+                h = np.concatenate([flat[k][1] for k in members])
+                base = xy[h <= np.quantile(h, 0.1)]
+            if np.median(tree.query(base, k=1)[0]) > config.support_reach_m:
+                continue
+        kept.append(rows)
     kept.sort(key=len, reverse=True)
     return tuple(kept)
