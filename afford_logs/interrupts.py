@@ -39,6 +39,24 @@ def exit_code(interrupt: KeyboardInterrupt) -> int:
     return interrupt.exit_code if isinstance(interrupt, Terminated) else 128 + signal.SIGINT
 
 
+def interrupt_behind(err: BaseException) -> KeyboardInterrupt | None:
+    """The Ctrl-C / SIGTERM that ``err`` was raised while handling, if any.
+
+    An interrupt can land inside the standard library's own clean-up and come out as another
+    error: ``Thread.join`` interrupted just as the thread ends releases its lock twice and
+    raises ``RuntimeError: cannot release un-acquired lock`` (CPython bpo-45274, bpo-46726),
+    with the KeyboardInterrupt as its ``__context__``. The command was interrupted all the same.
+    """
+    seen: set[int] = set()
+    cause: BaseException | None = err
+    while cause is not None and id(cause) not in seen:
+        if isinstance(cause, KeyboardInterrupt):
+            return cause
+        seen.add(id(cause))
+        cause = cause.__cause__ or cause.__context__
+    return None
+
+
 @contextmanager
 def signals_as_interrupt() -> Iterator[None]:
     """Raise :class:`Terminated` on SIGTERM / SIGHUP while the block runs (main thread only).

@@ -19,7 +19,7 @@ from typing import Any, TypeVar
 import click
 
 from afford_logs.errors import AffordLogsError
-from afford_logs.interrupts import Terminated, exit_code
+from afford_logs.interrupts import Terminated, exit_code, interrupt_behind
 
 F = TypeVar("F", bound=Callable[..., Any])
 Decorator = Callable[[F], F]
@@ -81,6 +81,9 @@ def handle_errors(func: F) -> F:
         except (click.exceptions.Exit, click.ClickException, click.Abort):
             raise  # click's own: usage errors, --help
         except Exception as err:
+            interrupt = interrupt_behind(err)
+            if interrupt is not None:  # an interrupt that came out of a clean-up as another error
+                interrupted(interrupt)
             if debug_enabled():
                 raise
             text = one_line(err, limit=300)

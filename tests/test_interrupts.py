@@ -118,3 +118,43 @@ def test_terminated_is_a_keyboard_interrupt_with_the_exit_code() -> None:
     assert isinstance(caught.value, Terminated) and exit_code(caught.value) == 143
     assert exit_code(KeyboardInterrupt()) == 130
     assert signal.getsignal(signal.SIGTERM) is before  # restored
+
+
+_INTERRUPTED_CLEAN_UP = """
+import sys, threading
+import click
+from cli.common import handle_errors
+
+@click.command()
+@handle_errors
+def command():
+    try:
+        raise KeyboardInterrupt
+    finally:  # the standard library's clean-up failing on the interrupt's way out
+        threading.Lock().release()
+
+command()
+"""
+
+
+def test_an_interrupt_that_a_clean_up_turns_into_another_error_still_exits_130() -> None:
+    # Thread.join interrupted as its thread ends raises "cannot release un-acquired lock"
+    # with the KeyboardInterrupt behind it (CI saw convert exit 1 with that message once)
+    from afford_logs.interrupts import interrupt_behind
+
+    root = Path(__file__).resolve().parents[1]
+    done = subprocess.run(
+        [sys.executable, "-c", _INTERRUPTED_CLEAN_UP], cwd=root, capture_output=True, text=True
+    )
+    assert done.returncode == 130, done.stderr
+    assert "interrupted; temporary outputs removed" in done.stderr
+    assert "unexpected" not in done.stderr and "Traceback" not in done.stderr
+    try:
+        try:
+            raise KeyboardInterrupt
+        finally:
+            threading_error = RuntimeError("cannot release un-acquired lock")
+            raise threading_error
+    except RuntimeError as err:
+        assert isinstance(interrupt_behind(err), KeyboardInterrupt)
+    assert interrupt_behind(ValueError("no interrupt behind")) is None
