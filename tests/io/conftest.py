@@ -6,6 +6,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from depth_frames import depth_frame
 
 from afford_logs.types import DepthFrame, GroundTruth, Intrinsics
 
@@ -84,14 +85,12 @@ def make_frames(
             ids = box.astype(np.uint16)
             truth = GroundTruth(object_ids=ids, affordance_ids=(ids * 3).astype(np.uint8))
         out.append(
-            DepthFrame(
-                index=k,
-                topic="",
+            depth_frame(
+                k,
+                depth,
+                intrinsics(w, h),
+                stamp0_ns=1_700_000_000_000_000_000,
                 frame_id=frame_id,
-                stamp_ns=1_700_000_000_000_000_000 + k * 33_333_333,
-                log_time_ns=k * 33_333_333,
-                depth_m=depth,
-                intrinsics=intrinsics(w, h),
                 depth_scale=depth_scale,
                 color=rgb,
                 color_intrinsics=color_intrinsics(w, h) if color else None,

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from depth_frames import depth_frame
 from frame_predictions import make_prediction
 from viz_rrd_helpers import read_rrd
 
@@ -22,14 +23,15 @@ INTR = Intrinsics(width=32, height=24, fx=30.0, fy=30.0, cx=16.0, cy=12.0)
 def _frame(i: int, *, color: bool = True) -> DepthFrame:
     T = np.eye(4)
     T[0, 3] = -0.015  # colour camera 15 mm right of depth: points move left in its frame
-    return DepthFrame(
+    return depth_frame(
+        i,
+        np.full((24, 32), 1.0, np.float32),
+        INTR,
         index=10 + i,
         topic="/device_0/sensor_0/Depth_0/image/data",
         frame_id="camera_depth_optical_frame",
         stamp_ns=5_000_000_000 + i,
         log_time_ns=i * 33_000_000,  # SDK bag clock: starts near zero
-        depth_m=np.full((24, 32), 1.0, np.float32),
-        intrinsics=INTR,
         color=np.full((24, 32, 3), 90, np.uint8) if color else None,
         color_intrinsics=INTR if color else None,
         T_color_depth=T if color else None,
@@ -100,15 +102,8 @@ def test_logger_writes_frames_cameras_and_labels(tmp_path: Path) -> None:
 
 def test_logger_without_colour_calibration_and_boxes_given(tmp_path: Path) -> None:
     out = tmp_path / "plain.rrd"
-    frame = DepthFrame(
-        index=0,
-        topic="/d",
-        frame_id="cam",
-        stamp_ns=0,
-        log_time_ns=0,
-        depth_m=np.ones((24, 32), np.float32),
-        intrinsics=INTR,
-        color=np.zeros((24, 32, 3), np.uint8),
+    frame = depth_frame(
+        0, np.ones((24, 32), np.float32), INTR, topic="/d", color=np.zeros((24, 32, 3), np.uint8)
     )
     pts = np.zeros((4, 3), np.float32)
     scores = np.tile(np.float32([0.1, 0.1, 0.8]), (4, 1))

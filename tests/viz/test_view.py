@@ -369,22 +369,20 @@ def test_view_output_of_the_real_convert_pipeline(
     tmp_path: Path, layout: str, points_only: bool
 ) -> None:
     """A recording written by io.writers, converted by convert.convert_recording, then viewed."""
+    from depth_frames import depth_frame
     from viz_rrd_helpers import blueprint_views, read_rrd
 
     from afford_logs.convert import convert_recording
     from afford_logs.io.writers import write_recording
-    from afford_logs.types import DepthFrame
 
     T_color_depth = np.linalg.inv(T_DEPTH_COLOR)
     frames = [
-        DepthFrame(
-            index=i,
-            topic="",
+        depth_frame(
+            i,
+            _depth(i).astype(np.float32) / 1000.0,
+            INTR,
+            stamp0_ns=1_000_000_000,
             frame_id=DEPTH_FRAME,
-            stamp_ns=1_000_000_000 + i * 33_333_333,
-            log_time_ns=i * 33_333_333,
-            depth_m=_depth(i).astype(np.float32) / 1000.0,
-            intrinsics=INTR,
             color=np.full((H, W, 3), (200, 40, 40), np.uint8),
             color_intrinsics=INTR,
             T_color_depth=T_color_depth,
