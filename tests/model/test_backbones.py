@@ -8,6 +8,7 @@ import fpsample
 import numpy as np
 import pytest
 import torch
+from small_nets import clouds
 
 from afford_logs.model.backbones import (
     PN2Msg,
@@ -25,12 +26,6 @@ from afford_logs.model.pointnet2 import ball_query, farthest_point_sample, squar
 from afford_logs.model.sampling import fps_order_batch
 
 
-def _clouds(b: int, n: int, seed: int = 0) -> np.ndarray:
-    rng = np.random.default_rng(seed)
-    pts = rng.normal(size=(b, n, 3)).astype(np.float32)
-    return pts / np.linalg.norm(pts, axis=-1).max(axis=1)[:, None, None]
-
-
 def test_openad_pn2_has_openads_parameter_count() -> None:
     net = AffordanceNet(ModelConfig.default(backbone="openad_pn2", dim=512))
     assert count_parameters(net) == 1_782_765  # OpenAD's number: backbone + logit_scale
@@ -46,7 +41,7 @@ def test_openkd_student_parameter_count() -> None:
 @pytest.mark.parametrize("cfg", [PN2MsgConfig(out_dim=32), openkd_student_config(32)])
 def test_faithful_backbones_forward_small(cfg: PN2MsgConfig) -> None:
     net = PN2Msg(cfg).eval()
-    x = torch.from_numpy(_clouds(2, 160))
+    x = torch.from_numpy(clouds(2, 160))
     with torch.inference_mode():
         out = net(x)
     assert out.shape == (2, 160, 32) and torch.isfinite(out).all()
@@ -55,7 +50,7 @@ def test_faithful_backbones_forward_small(cfg: PN2MsgConfig) -> None:
 def test_teacher_forward_shapes() -> None:
     net = TeacherNet(TeacherConfig(num_classes=7, sa1_npoint=64, sa2_npoint=16)).eval()
     with torch.inference_mode():
-        log_probs, feats = net(torch.from_numpy(_clouds(2, 256)))
+        log_probs, feats = net(torch.from_numpy(clouds(2, 256)))
     assert log_probs.shape == (2, 256, 7) and feats.shape == (2, 256, 128)
     assert torch.allclose(log_probs.exp().sum(-1), torch.ones(2, 256), atol=1e-4)
 
@@ -65,14 +60,14 @@ def test_student_forward_shapes_any_number_of_labels(num_labels: int) -> None:
     net = AffordanceNet(ModelConfig.default(backbone="student", dim=384)).eval()
     text = torch.nn.functional.normalize(torch.randn(num_labels, 384), dim=-1)
     with torch.inference_mode():
-        log_probs, feats = net(torch.from_numpy(_clouds(2, 2048)), text)
+        log_probs, feats = net(torch.from_numpy(clouds(2, 2048)), text)
     assert log_probs.shape == (2, 2048, num_labels) and feats.shape == (2, 2048, 384)
     assert torch.allclose(log_probs.exp().sum(-1), torch.ones(2, 2048), atol=1e-4)
 
 
 def test_student_fps_order_equals_torch_fps() -> None:
     """Ordering clouds with C++ FPS gives the same features as sampling in torch."""
-    pts = _clouds(3, 2048, seed=1)
+    pts = clouds(3, 2048, seed=1)
     net = StudentNet(StudentConfig(out_dim=64)).eval()
     order = fps_order_batch(pts)
     sorted_pts = np.take_along_axis(pts, order[..., None], axis=1)
@@ -85,7 +80,7 @@ def test_student_fps_order_equals_torch_fps() -> None:
 
 
 def test_torch_fps_matches_fpsample_and_prefix_property() -> None:
-    pts = _clouds(2, 1024, seed=2)
+    pts = clouds(2, 1024, seed=2)
     idx = farthest_point_sample(torch.from_numpy(pts), 256).numpy()
     for b in range(2):
         ref = np.asarray(fpsample.fps_sampling(pts[b], 256, start_idx=0))
@@ -94,7 +89,7 @@ def test_torch_fps_matches_fpsample_and_prefix_property() -> None:
 
 
 def test_ball_query_matches_brute_force() -> None:
-    pts = torch.from_numpy(_clouds(2, 300, seed=3))
+    pts = torch.from_numpy(clouds(2, 300, seed=3))
     centres = pts[:, :20]
     idx = ball_query(square_distance(centres, pts), 0.3, 16).numpy()
     d = np.linalg.norm(pts.numpy()[:, None] - centres.numpy()[:, :, None], axis=-1)  # (B, S, N)

@@ -8,16 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from small_nets import SMALL_NETS, clouds
 
 from afford_logs.model.augment import AugmentConfig, augment, random_rotations
-from afford_logs.model.backbones import (
-    PN2Msg,
-    PN2MsgConfig,
-    StudentConfig,
-    StudentNet,
-    TeacherConfig,
-    TeacherNet,
-)
+from afford_logs.model.backbones import StudentConfig, StudentNet, TeacherConfig, TeacherNet
 from afford_logs.model.distill import (
     DistillConfig,
     Distiller,
@@ -25,7 +19,6 @@ from afford_logs.model.distill import (
     teacher_targets,
 )
 from afford_logs.model.network import AffordanceNet, ModelConfig
-from afford_logs.model.sampling import fps_order_batch
 from afford_logs.model.structure import (
     array_digest,
     batch_tensors,
@@ -35,37 +28,17 @@ from afford_logs.model.structure import (
 )
 
 
-def _clouds(b: int, n: int = 2048, seed: int = 0) -> np.ndarray:
-    rng = np.random.default_rng(seed)
-    pts = rng.normal(size=(b, n, 3)).astype(np.float32)
-    pts -= pts.mean(axis=1, keepdims=True)
-    pts /= np.linalg.norm(pts, axis=-1).max(axis=1)[:, None, None]
-    order = fps_order_batch(pts)
-    return np.ascontiguousarray(np.take_along_axis(pts, order[..., None], axis=1))
-
-
-NETS = {
-    "student-edge": lambda: StudentNet(StudentConfig(out_dim=64, aggregation="edge")),
-    "student-max": lambda: StudentNet(StudentConfig(out_dim=64, aggregation="max")),
-    "teacher-wide": lambda: TeacherNet(TeacherConfig(num_classes=5, arch="wide")),
-    "teacher-pn2": lambda: TeacherNet(TeacherConfig(num_classes=5)),
-    "openkd": lambda: PN2Msg(
-        PN2MsgConfig(out_dim=32, sa3_mlp=(64,), fp3_mlp=(32,), fp2_mlp=(32,), fp1_mlp=(32,))
-    ),
-}
-
-
 def _features(net: torch.nn.Module, x: torch.Tensor, st: dict | None) -> torch.Tensor:
     if isinstance(net, TeacherNet):
         return net.features(x, fps_sorted=True, structure=st)
     return net(x, fps_sorted=True, structure=st)
 
 
-@pytest.mark.parametrize("name", sorted(NETS))
+@pytest.mark.parametrize("name", sorted(SMALL_NETS))
 def test_cached_forward_equals_uncached(name: str, tmp_path: Path) -> None:
     torch.manual_seed(0)
-    net = NETS[name]().eval()
-    pts = _clouds(3)
+    net = SMALL_NETS[name]().eval()
+    pts = clouds(3, fps_sorted=True)
     arrays = cached_arrays(
         root=tmp_path,
         name="structure",
@@ -92,7 +65,7 @@ def test_training_mode_gradients_equal_with_cached_structure() -> None:
             backbone_config=asdict(StudentConfig(out_dim=32, aggregation="max")),
         )
     ).train()
-    x = torch.from_numpy(_clouds(4, n=512, seed=1))
+    x = torch.from_numpy(clouds(4, n=512, seed=1, fps_sorted=True))
     text = torch.randn(5, 32)
     grads = []
     for st in (None, net.backbone.structure(x)):
@@ -106,7 +79,7 @@ def test_training_mode_gradients_equal_with_cached_structure() -> None:
 def test_structure_unchanged_by_rotation_and_uniform_scale() -> None:
     """What makes caching exact under the training augmentation."""
     net = StudentNet(StudentConfig(out_dim=16, aggregation="max"))
-    x = torch.from_numpy(_clouds(2, seed=3))
+    x = torch.from_numpy(clouds(2, seed=3, fps_sorted=True))
     cfg = AugmentConfig(jitter=0.0)
     moved = augment(x, cfg, generator=torch.Generator().manual_seed(7))
     assert not torch.allclose(moved, x)
@@ -121,7 +94,7 @@ def test_structure_unchanged_by_rotation_and_uniform_scale() -> None:
 
 
 def test_cache_key_separates_datasets_and_settings(tmp_path: Path) -> None:
-    pts = _clouds(2, n=256)
+    pts = clouds(2, n=256, fps_sorted=True)
     calls = []
 
     def compute(a: int, b: int) -> dict[str, np.ndarray]:
@@ -155,7 +128,7 @@ def test_interrupted_build_leaves_nothing_under_the_final_name(tmp_path: Path) -
 def test_cached_teacher_targets_give_the_live_losses() -> None:
     torch.manual_seed(0)
     teacher = TeacherNet(TeacherConfig(num_classes=4, arch="wide")).eval()
-    x = torch.from_numpy(_clouds(2, seed=5))
+    x = torch.from_numpy(clouds(2, seed=5, fps_sorted=True))
     cfg = DistillConfig(att_points=128)
     idx = anchor_neighbours(x)
     with torch.no_grad():
