@@ -3,9 +3,10 @@
 Each command runs in this process on a 30-frame and a 300-frame recording (same scene, small
 frames). Two measures per run: the process's peak RSS (``VmHWM``, reset through
 ``/proc/self/clear_refs`` before the run), which must stay within 1.25x; and the peak of
-Python and numpy allocations made during the run (``tracemalloc``), which sees what the
-process's large baseline (torch, open3d) hides: before issue 16, eval-recording kept every
-frame's points and export every view and index entry, about 100 KB a frame here.
+Python and numpy allocations made during the run (``tracemalloc``), which may grow by a small
+slack only and sees what the process's large baseline (torch, open3d) hides: before issue 16,
+eval-recording kept every frame's points (12 KB a frame here) and export every view and index
+entry (60 KB a frame); both tests failed on that code.
 """
 
 from __future__ import annotations
@@ -21,9 +22,12 @@ pytestmark = pytest.mark.slow
 
 SHORT, LONG = 30, 300
 RSS_RATIO = 1.25
-#: allocations that differ between the runs whatever the length (rosbags' MCAP reader holds
-#: about 3 MB more chunk data and index for 300 frames than for 30 here)
-TRACED_SLACK = 4 << 20
+#: allocations that differ between the runs whatever the length: the commands that read the
+#: bag hold rosbags' index of it (about 2 MB more for 300 frames than for 30 here); view and
+#: eval-recording read infer's MCAP chunk by chunk and hold no index. Before issue 16,
+#: eval-recording's allocations grew by 3.4 MB (12 KB a frame of this small scene).
+TRACED_SLACK = {"view": 1 << 20, "eval-recording": 1 << 20}
+BAG_TRACED_SLACK = 4 << 20
 
 
 def _hwm_kib() -> int:
@@ -110,7 +114,8 @@ def test_memory_does_not_grow_with_the_recording(
         peaks[frames] = _peaks(_command(name, recordings[frames], out))
     (rss_short, traced_short), (rss_long, traced_long) = peaks[SHORT], peaks[LONG]
     assert rss_long <= RSS_RATIO * rss_short, f"{name}: peak RSS {rss_short} -> {rss_long} KiB"
-    assert traced_long <= RSS_RATIO * traced_short + TRACED_SLACK, (
+    slack = TRACED_SLACK.get(name, BAG_TRACED_SLACK)
+    assert traced_long - traced_short <= slack, (
         f"{name}: allocations peaked at {traced_short >> 10} KiB for {SHORT} frames, "
         f"{traced_long >> 10} KiB for {LONG}"
     )
