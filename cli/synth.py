@@ -12,6 +12,7 @@ from afford_logs.cli.common import (
     count_option,
     force_option,
     handle_errors,
+    quiet_option,
     seed_option,
 )
 from afford_logs.cli.synth_recording import recording
@@ -102,8 +103,9 @@ def synth() -> None:
     help="Processes generating shapes (the result does not depend on it).",
 )
 @force_option("Replace dataset files already in OUT_DIR.")
+@quiet_option
 @handle_errors
-def dataset(out_dir: Path, task: str, force: bool, **options: Any) -> None:
+def dataset(out_dir: Path, task: str, force: bool, quiet: bool, **options: Any) -> None:
     """Write a synthetic affordance dataset of procedural shapes into OUT_DIR.
 
     Splits are train/val/test 70/10/20, stratified by category (by scene with --task scan).
@@ -124,11 +126,11 @@ def dataset(out_dir: Path, task: str, force: bool, **options: Any) -> None:
         from afford_logs.data.scan import generate_scan_dataset
 
         options.pop("shapes")
-        summary = generate_scan_dataset(out_dir, scenes=scenes, progress=True, **options)
+        summary = generate_scan_dataset(out_dir, scenes=scenes, progress=not quiet, **options)
         click.echo(format_scan_summary(summary))
         return
     # the other options are generate_dataset's keyword arguments, by name
-    summary = generate_dataset(out_dir, task=task, progress=True, **options)
+    summary = generate_dataset(out_dir, task=task, progress=not quiet, **options)
     click.echo(format_label_table(summary))
 
 

@@ -11,6 +11,7 @@ from afford_logs.cli.common import (
     force_option,
     handle_errors,
     layout_option,
+    quiet_option,
     seed_option,
     switch_option,
 )
@@ -56,6 +57,7 @@ def _parse_size(ctx: click.Context, param: click.Parameter, value: str) -> tuple
     help="Depth and colour resolution WIDTHxHEIGHT (intrinsics scale with it).",
 )
 @force_option("Overwrite OUT if it exists.")
+@quiet_option
 @handle_errors
 def recording(
     out: str,
@@ -67,6 +69,7 @@ def recording(
     size: tuple[int, int],
     accel: bool,
     force: bool,
+    quiet: bool,
 ) -> None:
     """Render a tabletop scene into a RealSense-style recording OUT with ground truth.
 
@@ -92,7 +95,7 @@ def recording(
         objects=objects,
         seed=seed,
         noise=noise,
-        progress=True,
+        progress=not quiet,
         width=width,
         height=height,
         force=force,

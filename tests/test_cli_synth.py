@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 from click.testing import CliRunner
 from PIL import Image
 
@@ -73,3 +74,17 @@ def test_synth_preview_png(tmp_path: Path) -> None:
     assert bad.exit_code == 1 and "unknown or no categories" in bad.output
     exists = CliRunner().invoke(main, ["synth", "preview", str(png), "--categories", "mug"])
     assert exists.exit_code == 1 and "--force" in exists.output
+
+
+@pytest.mark.parametrize("command", ["recording", "dataset"])
+def test_synth_quiet_shows_no_progress_bar(tmp_path: Path, command: str) -> None:
+    out = str(tmp_path / ("r.bag" if command == "recording" else "ds"))
+    args = {
+        "recording": ["synth", "recording", out, "--frames", "3", "--size", "64x48"],
+        "dataset": ["synth", "dataset", out, "--shapes", "23", "--points", "64"],
+    }[command]
+    loud = CliRunner().invoke(main, args)
+    quiet = CliRunner().invoke(main, [*args, "--force", "--quiet"])
+    assert loud.exit_code == 0 and quiet.exit_code == 0, loud.output + quiet.output
+    assert "%|" in loud.stderr and quiet.stderr == ""
+    assert quiet.stdout.startswith("wrote") if command == "recording" else "grasp" in quiet.stdout
