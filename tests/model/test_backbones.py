@@ -144,3 +144,18 @@ def test_tpc_literal_head_is_the_papers_formula() -> None:
     torch.testing.assert_close(head(feats, text), expected)
     # and it is not the weighted-mean reading of the default head
     assert not torch.allclose(head(feats, text), TPCHead()(feats, text), atol=1e-3)
+
+
+def test_gather_max_without_gradients_equals_embedding_bags_max() -> None:
+    """Inference's gather + amax gives exactly the values of training's embedding_bag max."""
+    from afford_logs.model.student import gather_max
+
+    gen = torch.Generator().manual_seed(0)
+    feats = torch.randn(3, 200, 8, generator=gen)
+    idx = torch.randint(0, 200, (3, 50, 16), generator=gen)
+    with torch.no_grad():
+        fast = gather_max(feats, idx)
+    trained = gather_max(feats.clone().requires_grad_(True), idx)
+    rows = torch.stack([feats[b][idx[b]].amax(dim=1) for b in range(3)])  # by hand
+    assert torch.equal(fast, trained.detach()) and torch.equal(fast, rows)
+    assert trained.requires_grad and not fast.requires_grad
