@@ -28,12 +28,14 @@ DEMO_LABELS = "grasp, contain, wrap_grasp, pourable, support, cut"
 # their pixel sets differ at the rims); the output of the DBSCAN one is unchanged.
 # Both infer digests re-recorded for issue 11's shipped model (the distilled student trained
 # on shapes + scan crops): the labels and scores change, the objects do not.
+# Both re-recorded for issue 13: the model's neighbourhoods at inference come from KD-trees,
+# exact where float32 cdist rounded (11 of 329,286 points change label, the objects do not).
 CONVERT_DIGEST = "03e3f4f654593548484abb782dae3567647321a068a7fa8bd21313ed4d5c489e"
-INFER_DIGEST = "bc411d68858fb978b9bc39c0b6274a460a1b4085eacf7d3cf55498a202aec0b6"
+INFER_DIGEST = "2bd20a6aebbb71e16ee3263aa85d01dcb081a2decfd45754f26ac8a2e03a61ca"
 INFER_SCORES = Path(__file__).parent / "digests" / "infer_scores.json"
 # --localizer dbscan: the localizer of every digest before the image one became the default
 # (issue 13); its output must stay what it was
-INFER_DIGEST_DBSCAN = "911b72e3fd7b470bde70cebfee6f7a15a390921c60a7002f1dc35017a08e4211"
+INFER_DIGEST_DBSCAN = "556426803dd213b8a962ab120f13353d9a0b6ed6b231a8fcfc1a1847d92c6506"
 INFER_SCORES_DBSCAN = Path(__file__).parent / "digests" / "infer_scores_dbscan.json"
 
 _FIELD_DTYPES = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}

@@ -19,6 +19,7 @@ from afford_logs.model.distill import (
     teacher_targets,
 )
 from afford_logs.model.network import AffordanceNet, ModelConfig
+from afford_logs.model.sampling import fps_order_batch
 from afford_logs.model.structure import (
     array_digest,
     batch_tensors,
@@ -153,3 +154,36 @@ def test_random_rotations_are_rotations_with_bounded_tilt() -> None:
     z = rot[:, :, 2]  # image of the up axis
     tilt = torch.rad2deg(torch.acos(z[:, 2].clamp(-1, 1)))
     assert tilt.max() <= 5.0 + 1e-3 and tilt.max() > 1.0
+
+
+def test_kdtree_structure_is_the_exact_one() -> None:
+    """Inference's KD-tree neighbourhoods: the torch ones on clouds without near ties, and on
+    a crop-like surface the features that exact (float64) distances give, where float32
+    cdist's rounding picks other neighbours."""
+    net = StudentNet(StudentConfig(out_dim=32, aggregation="max")).eval()
+    pts = torch.from_numpy(clouds(2, seed=4, fps_sorted=True))
+    with torch.inference_mode():
+        torch_st, kd_st = net.structure(pts), net.structure_kdtree(pts)
+        for name, ref in torch_st.items():
+            got = kd_st[name]
+            assert got.shape == ref.shape and got.dtype == ref.dtype, name
+            if ref.dtype == torch.int64:
+                assert torch.equal(got.sort(-1).values, ref.sort(-1).values), name
+            else:
+                assert torch.allclose(got.sort(-1).values, ref.sort(-1).values, atol=1e-4)
+        # a depth-like surface: a pixel lattice (near ties everywhere, as in a real crop),
+        # sampled to 2048 with repeats as a small object's sample is
+        rng = np.random.default_rng(5)
+        u, v = np.meshgrid(np.linspace(-0.7, 0.7, 30), np.linspace(-0.7, 0.7, 30))
+        grid = np.stack([u.ravel(), v.ravel(), 0.3 * u.ravel() + 0.1], 1)
+        grid = (grid + rng.normal(scale=1e-6, size=grid.shape)).astype(np.float32)
+        crop = grid[np.r_[np.arange(900), rng.integers(0, 900, 2048 - 900)]][None]
+        order = fps_order_batch(crop)
+        xyz = torch.from_numpy(np.ascontiguousarray(np.take_along_axis(crop, order[..., None], 1)))
+        exact = {k: v.float() if v.is_floating_point() else v
+                 for k, v in net.structure(xyz.double()).items()}  # fmt: skip
+        kd = net(xyz, fps_sorted=True)  # eval, CPU, no gradients: the KD-tree path
+        assert torch.equal(kd, net(xyz, fps_sorted=True, structure=net.structure_kdtree(xyz)))
+        rounded = net(xyz, fps_sorted=True, structure=net.structure(xyz))  # float32 cdist
+        assert (kd - rounded).abs().max() > 1e-5  # its rounding picks other neighbours here
+        assert (kd - net(xyz, fps_sorted=True, structure=exact)).abs().max() < 1e-6
