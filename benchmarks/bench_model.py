@@ -11,12 +11,12 @@ processes on a shared machine; the load average is printed); the faithful nets g
 repeats (slow). ``--threads N`` sets torch's CPU threads (default: torch's choice).
 
 ``--runtime`` measures only the inference runtimes of ``infer``'s model step instead: one
-frame's batch of 3 FPS-ordered clouds through the shipped checkpoint (edge aggregation) and a
-student with the max aggregation (the new students'), each in eager torch with torch's
-default threads and with 1 thread (what infer's pipeline gives the model), torch.compile and
-ONNX Runtime (an exported graph), 1 thread each. Every runtime's probabilities are compared
-with eager torch's (max abs difference, must be <= 1e-4 to count); the fastest that matches
-is the one to keep. A runtime that fails to build says why.
+frame's batch of 3 FPS-ordered clouds through the shipped checkpoint (its aggregation is
+named) and a student with the edge aggregation (the checkpoints before 2026-12), each in
+eager torch with torch's default threads and with 1 thread (what infer's pipeline gives the
+model), torch.compile and ONNX Runtime (an exported graph), 1 thread each. Every runtime's
+probabilities are compared with eager torch's (max abs difference, must be <= 1e-4 to
+count); the fastest that matches is the one to keep. A runtime that fails to build says why.
 
     python benchmarks/bench_model.py [--quick] [--runtime]
 """
@@ -156,14 +156,17 @@ def runtimes(repeats: int) -> None:
     x3 = clouds(3, 5)
     shipped = load_predictor().net
     text = torch.nn.functional.normalize(torch.randn(4, shipped.cfg.dim), dim=-1)
-    student = AffordanceNet(ModelConfig.default(backbone="student", dim=shipped.cfg.dim)).eval()
+    edge = ModelConfig.default(backbone="student", dim=shipped.cfg.dim)
+    edge.backbone_config["aggregation"] = "edge"
+    student = AffordanceNet(edge).eval()
+    aggregation = shipped.cfg.backbone_config.get("aggregation", "edge")
     default_threads = torch.get_num_threads()
     print(
         f"torch {torch.__version__}, default {default_threads} threads, {os.cpu_count()} CPUs; "
         f"3 clouds x {N} points, 4 labels; load average {os.getloadavg()[0]:.1f}"
     )
     print(f"{'model':<24}{'runtime':<26}{'ms/frame':>9}{'x eager':>9}{'max |dp|':>10}")
-    for name, net in (("shipped (edge)", shipped), ("student (max)", student)):
+    for name, net in ((f"shipped ({aggregation})", shipped), ("student (edge)", student)):
         _runtime_rows(name, _Probs(net).eval(), x3, text, repeats)
     print("x eager: ratio to eager torch with 1 thread, measured in this run")
     print(f"load average at the end: {os.getloadavg()[0]:.1f}")
