@@ -40,7 +40,7 @@ from torch import Tensor, nn
 
 from afford_logs.labels import IGNORE_INDEX
 from afford_logs.model.parallel import DistContext, all_reduce_sum
-from afford_logs.model.pointnet2 import square_distance
+from afford_logs.model.pointnet2 import flat_rows, square_distance
 
 
 @dataclass
@@ -89,9 +89,8 @@ def relations(feats: Tensor, idx: Tensor) -> Tensor:
     """
     b, n, c = feats.shape
     n_anchor, k = idx.shape[1], idx.shape[2]
-    offset = (torch.arange(b, device=idx.device) * n).view(b, 1, 1)
     # one gather-and-mean kernel, no (B, A, K, C) tensor
-    mean = F.embedding_bag((idx + offset).reshape(-1, k), feats.reshape(b * n, c), mode="mean")
+    mean = F.embedding_bag(flat_rows(idx, n).reshape(-1, k), feats.reshape(b * n, c), mode="mean")
     return mean.reshape(b, n_anchor, c) - feats[:, :n_anchor]
 
 

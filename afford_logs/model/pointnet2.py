@@ -27,6 +27,12 @@ def square_distance(src: Tensor, dst: Tensor) -> Tensor:
     return dist.clamp_min_(0.0)
 
 
+def flat_rows(idx: Tensor, n: int) -> Tensor:
+    """Rows ``idx`` (B, ...) into each cloud's N rows -> rows of the flattened (B * N) batch."""
+    b = idx.shape[0]
+    return idx + (torch.arange(b, device=idx.device) * n).view(b, *([1] * (idx.dim() - 1)))
+
+
 def index_points(points: Tensor, idx: Tensor) -> Tensor:
     """Gather rows: ``points`` (B, N, C), ``idx`` (B, *S) int64 -> (B, *S, C).
 
@@ -34,8 +40,7 @@ def index_points(points: Tensor, idx: Tensor) -> Tensor:
     ``torch.gather`` with an index expanded over the channels.
     """
     b, n, c = points.shape
-    offset = (torch.arange(b, device=idx.device) * n).view(b, *([1] * (idx.dim() - 1)))
-    flat = (idx + offset).reshape(-1)
+    flat = flat_rows(idx, n).reshape(-1)
     return points.reshape(b * n, c).index_select(0, flat).reshape(*idx.shape, c)
 
 
@@ -108,9 +113,8 @@ def interpolate(feats: Tensor, idx: Tensor, w: Tensor) -> Tensor:
     4x faster on a CPU than gathering (B, N, k, C) and summing.
     """
     b, s, c = feats.shape
-    offset = (torch.arange(b, device=idx.device) * s).view(b, 1, 1)
     out = F.embedding_bag(
-        (idx + offset).reshape(-1, idx.shape[-1]),
+        flat_rows(idx, s).reshape(-1, idx.shape[-1]),
         feats.reshape(b * s, c),
         per_sample_weights=w.reshape(-1, w.shape[-1]).to(feats.dtype),
         mode="sum",
@@ -260,6 +264,7 @@ __all__ = [
     "SetAbstractionMsg",
     "ball_query",
     "farthest_point_sample",
+    "flat_rows",
     "group",
     "index_points",
     "interpolate",

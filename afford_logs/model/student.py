@@ -26,7 +26,7 @@ import torch.nn.functional as F
 from numpy.typing import NDArray
 from torch import Tensor, nn
 
-from afford_logs.model.pointnet2 import index_points, interpolate, knn
+from afford_logs.model.pointnet2 import flat_rows, index_points, interpolate, knn
 
 
 class _RowMLP(nn.Module):
@@ -120,20 +120,13 @@ def gather_max(feats: Tensor, idx: Tensor) -> Tensor:
     backward scatters to the arg-max rows only, instead of building a (B, S, K, C) gradient
     as ``amax`` does; without (inference), a gather and ``amax`` give the same values faster.
     """
+    if not feats.requires_grad:  # a gather and amax: ~8x faster than embedding_bag's max
+        return index_points(feats, idx).amax(dim=2)
     b, n, c = feats.shape
-    if not feats.requires_grad:  # the gather and a max: ~8x faster than embedding_bag's max
-        rows = feats.reshape(b * n, c).index_select(0, (idx + offset_of(b, n, idx)).reshape(-1))
-        return rows.view(b, idx.shape[1], idx.shape[2], c).amax(dim=2)
-    offset = offset_of(b, n, idx)
     out = F.embedding_bag(
-        (idx + offset).reshape(-1, idx.shape[-1]), feats.reshape(b * n, c), mode="max"
+        flat_rows(idx, n).reshape(-1, idx.shape[-1]), feats.reshape(b * n, c), mode="max"
     )
     return out.reshape(b, idx.shape[1], c)
-
-
-def offset_of(b: int, n: int, idx: Tensor) -> Tensor:
-    """(B, 1, 1) offsets that turn per-cloud row indices into rows of the flattened batch."""
-    return (torch.arange(b, device=idx.device) * n).view(b, 1, 1)
 
 
 class MaxAggregation(EdgeAggregation):
