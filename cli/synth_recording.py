@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+from typing import Any
 
 import click
 
@@ -59,18 +60,7 @@ def _parse_size(ctx: click.Context, param: click.Parameter, value: str) -> tuple
 @force_option("Overwrite OUT if it exists.")
 @quiet_option
 @handle_errors
-def recording(
-    out: str,
-    layout: str,
-    frames: int,
-    objects: int,
-    seed: int,
-    noise: bool,
-    size: tuple[int, int],
-    accel: bool,
-    force: bool,
-    quiet: bool,
-) -> None:
+def recording(out: str, size: tuple[int, int], accel: bool, quiet: bool, **scene: Any) -> None:
     """Render a tabletop scene into a RealSense-style recording OUT with ground truth.
 
     A table with OBJECTS procedural shapes on it, seen by a D435-like camera moving on a
@@ -88,22 +78,14 @@ def recording(
       afford-logs synth recording table.bag --layout sdk-bag --frames 100 --objects 3
     """
     width, height = size
+    # the other options (layout, frames, objects, seed, noise, force) are synth_recording's
+    # keyword arguments, by name
     summary = synth_recording(
-        out,
-        layout=layout,
-        frames=frames,
-        objects=objects,
-        seed=seed,
-        noise=noise,
-        progress=not quiet,
-        width=width,
-        height=height,
-        force=force,
-        accelerometer=accel,
+        out, width=width, height=height, accelerometer=accel, progress=not quiet, **scene
     )
     names = ", ".join(o["category"] for o in summary["objects"])
     click.echo(
-        f"wrote {summary['path']}: {layout}, {summary['frames']} frames {width}x{height}, "
+        f"wrote {summary['path']}: {scene['layout']}, {summary['frames']} frames {width}x{height}, "
         f"{len(summary['objects'])} objects ({names}), {summary['seconds']:.1f} s "
         f"({summary['render_ms_per_frame']:.0f} ms/frame rendering)"
     )
