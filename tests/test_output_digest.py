@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -33,30 +34,58 @@ DEMO_LABELS = "grasp, contain, wrap_grasp, pourable, support, cut"
 # INFER_DIGEST re-recorded for issue 13's faster image localizer: each plane's noise band is
 # measured on the pixel subgrid and tested in float32 (3 of 329,286 points change object at
 # a band's edge, 2 labels follow); the DBSCAN output is unchanged.
-CONVERT_DIGEST = "03e3f4f654593548484abb782dae3567647321a068a7fa8bd21313ed4d5c489e"
-INFER_DIGEST = "38e2cb3f2be3a4c17b0bc2e90557604e37326ca33b3f27dc8574c19a34496815"
-INFER_SCORES = Path(__file__).parent / "digests" / "infer_scores.json"
+# All three re-recorded from the same code (commit cf985ac) when the floats left the digests:
+# on another CPU (AMD EPYC with AVX2, where they were recorded on one with other vector units)
+# that code wrote the same labels and scores to 1e-6 for the image localizer, but floats that
+# differed in the last bits, and a digest of floats rounded to 1e-6 flipped on them. Now every
+# float of a computed message is compared as sums with a tolerance, integers exactly.
+# To re-record (only in a commit that changes the output on purpose and says so):
+# AFFORD_LOGS_RECORD_DIGESTS=1 pytest tests/test_output_digest.py -s, then paste the digests.
+DIGESTS = Path(__file__).parent / "digests"
+CONVERT_DIGEST = "a9bd2450d5142443d7f4c1a4b95ecf0a53a56892457979a87a78ace45602ff6b"
+CONVERT_SUMS = DIGESTS / "convert_sums.json"
+INFER_DIGEST = "558f2f02918c511f86c8d6d3d2be8eb40b983b2e6e1ac2730525b149afc19afa"
+INFER_SUMS = DIGESTS / "infer_sums.json"
 # --localizer dbscan: the localizer of every digest before the image one became the default
-# (issue 13); its output must stay what it was
-INFER_DIGEST_DBSCAN = "556426803dd213b8a962ab120f13353d9a0b6ed6b231a8fcfc1a1847d92c6506"
-INFER_SCORES_DBSCAN = Path(__file__).parent / "digests" / "infer_scores_dbscan.json"
+# (issue 13); its output must stay what it was. Its voxel grid and DBSCAN take coordinates
+# that differ in the last bits on another CPU, so its points may differ there: on that CPU
+# its sums moved by up to 0.5 % (the image localizer's by 1e-6).
+INFER_DIGEST_DBSCAN = "158c3db00a53f54b8295d798d5cd6317c3133cb55b60b795ff1325572d23447e"
+INFER_SUMS_DBSCAN = DIGESTS / "infer_sums_dbscan.json"
 
 _FIELD_DTYPES = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
 
 
-def _canonical(value: object) -> object:
-    """Turn a decoded ROS 2 message into plain JSON-able data (floats rounded to 1e-6)."""
+def _canonical(value: object, floats: dict[str, list[float]], path: str = "") -> object:
+    """Turn a decoded ROS 2 message into plain JSON-able data; its floats go to ``floats``.
+
+    Every float is replaced by ``"f"`` in the structure that is hashed and added, under its
+    field path (list positions left out), to a running [sum, sum of squares] in ``floats``:
+    a value computed in float32 may differ in its last bit on another CPU, and a digest of
+    rounded values then flips wherever a value lies near a rounding edge.
+    """
     if isinstance(value, float):
-        return round(value, 6)
+        acc = floats.setdefault(path or "value", [0.0, 0.0])
+        acc[0] += value
+        acc[1] += value * value
+        return "f"
     if isinstance(value, (bytes, bytearray, memoryview)):
         return hashlib.sha256(bytes(value)).hexdigest()
     if isinstance(value, (list, tuple)):
-        return [_canonical(v) for v in value]
+        return [_canonical(v, floats, path) for v in value]
     if isinstance(value, np.ndarray):
-        return _canonical(value.tolist())
+        if value.dtype.kind == "f":
+            return _canonical(value.tolist(), floats, path)
+        return hashlib.sha256(np.ascontiguousarray(value).tobytes()).hexdigest()
+    if isinstance(value, dict):
+        return {str(k): _canonical(v, floats, f"{path}.{k}".lstrip(".")) for k, v in value.items()}
     if hasattr(value, "__slots__") or hasattr(value, "__dict__"):
         names = getattr(value, "__slots__", None) or sorted(vars(value))
-        return {n: _canonical(getattr(value, n)) for n in names if not n.startswith("_")}
+        return {
+            n: _canonical(getattr(value, n), floats, f"{path}.{n}".lstrip("."))
+            for n in names
+            if not n.startswith("_")
+        }
     return value
 
 
@@ -73,42 +102,48 @@ def _cloud_arrays(msg: object) -> np.ndarray:
     return np.frombuffer(bytes(msg.data), dtype=dtype)  # type: ignore[attr-defined]
 
 
-def _cloud_digest(msg: object, scores: list[dict[str, list[float]]]) -> str:
-    """Digest of a PointCloud2 but its float32 score fields, whose sums go to ``scores``.
+def _cloud_digest(msg: object, floats: dict[str, list[float]]) -> str:
+    """Digest of a PointCloud2 but its float32 fields, whose sums go to ``floats``.
 
-    Coordinates, ids, labels and pixel indices must be identical; the model's probabilities
-    may move in the last bits (a numerically equivalent rewrite, another CPU's float sums), so
-    per field their sum and sum of squares are kept to be compared with a tolerance.
+    The layout, the header, the point count and every integer field (object ids, labels, pixel
+    indices) must be identical; packed colour (``rgb``) is compared as its 32 bits. Coordinates
+    and probabilities may move in the last bits (a numerically equivalent rewrite, another
+    CPU's float sums), so per field their sum and sum of squares are kept to be compared with a
+    tolerance.
     """
     fields = msg.fields  # type: ignore[attr-defined]
     arr = _cloud_arrays(msg)
     h = hashlib.sha256()
     h.update(json.dumps([(f.name, f.datatype, f.offset) for f in fields]).encode())
-    h.update(json.dumps(_canonical(msg.header)).encode())  # type: ignore[attr-defined]
-    frame: dict[str, list[float]] = {}
+    h.update(json.dumps(_canonical(msg.header, floats, "header")).encode())  # type: ignore[attr-defined]
+    h.update(str(len(arr)).encode())
     for name in arr.dtype.names or ():
         col = arr[name]
-        if name in ("x", "y", "z") or col.dtype.kind != "f":
+        if name in ("rgb", "rgba") or col.dtype.kind != "f":
             h.update(name.encode())
             h.update(np.ascontiguousarray(col).tobytes())
         else:
             c = col.astype(np.float64)
-            frame[name] = [float(c.sum()), float((c * c).sum())]
-    scores.append(frame)
+            floats[name] = [float(c.sum()), float((c * c).sum())]
     return h.hexdigest()
 
 
-def output_digest(path: Path) -> tuple[str, list[dict[str, list[float]]]]:
-    """Return a sha256 over the metadata and every message of an MCAP, and the score sums.
+# what afford-logs writes from its own computation: decoded and split as above; every other
+# message is carried over from the input (or a copy of its bytes) and hashed as it is
+_COMPUTED_TOPICS = ("/afford/frame", "/afford/points", "/camera/depth/points")
 
-    See the module docstring; the second item has one entry per ``/afford/frame`` and
-    ``/afford/points`` message.
+
+def output_digest(path: Path) -> tuple[str, list[dict[str, list[float]]]]:
+    """Return a sha256 over the metadata and every message of an MCAP, and the float sums.
+
+    See the module docstring; the second item has one entry per computed message (topics in
+    ``_COMPUTED_TOPICS``), with [sum, sum of squares] per float field.
     """
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 
     h = hashlib.sha256()
-    scores: list[dict[str, list[float]]] = []
+    sums: list[dict[str, list[float]]] = []
     with path.open("rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         for meta in reader.iter_metadata():
@@ -117,24 +152,21 @@ def output_digest(path: Path) -> tuple[str, list[dict[str, list[float]]]]:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         for schema, channel, message in reader.iter_messages(log_time_order=True):
             h.update(f"{channel.topic}|{schema.name}|{message.log_time}|".encode())
-            if channel.topic == "/afford/frame":
-                decoded = _canonical(reader_decode(reader, schema, channel, message))
-                assert isinstance(decoded, dict)
-                decoded.pop("timings", None)
-                # the highest probability per label is a score like the point fields
-                scores.append(
-                    {
-                        f"object{i}.label_max_score": [sum(o.pop("label_max_score")), 0.0]
-                        for i, o in enumerate(decoded["objects"])
-                    }
-                )
-                h.update(json.dumps(decoded, sort_keys=True).encode())
-            elif channel.topic == "/afford/points":
-                cloud = reader_decode(reader, schema, channel, message)
-                h.update(_cloud_digest(cloud, scores).encode())
-            else:
+            if channel.topic not in _COMPUTED_TOPICS:
                 h.update(hashlib.sha256(message.data).digest())
-    return h.hexdigest(), scores
+                continue
+            floats: dict[str, list[float]] = {}
+            decoded = reader_decode(reader, schema, channel, message)
+            if hasattr(decoded, "fields"):
+                h.update(_cloud_digest(decoded, floats).encode())
+            else:
+                data = _canonical(decoded, floats)
+                assert isinstance(data, dict)
+                data.pop("timings", None)
+                floats = {k: v for k, v in floats.items() if not k.startswith("timings")}
+                h.update(json.dumps(data, sort_keys=True).encode())
+            sums.append(floats)
+    return h.hexdigest(), sums
 
 
 def reader_decode(reader: object, schema: object, channel: object, message: object) -> object:
@@ -167,29 +199,27 @@ def demo_outputs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     return {"convert": conv, "infer": inf, "infer-dbscan": inf_dbscan}
 
 
-def test_convert_output_matches_recorded_digest(demo_outputs: dict[str, Path]) -> None:
-    digest, scores = output_digest(demo_outputs["convert"])
-    assert digest == CONVERT_DIGEST
-    assert scores == []
-
-
 @pytest.mark.parametrize(
-    ("output", "expected", "scores_file"),
+    ("output", "expected", "sums_file"),
     [
-        ("infer", INFER_DIGEST, INFER_SCORES),
-        ("infer-dbscan", INFER_DIGEST_DBSCAN, INFER_SCORES_DBSCAN),
+        ("convert", CONVERT_DIGEST, CONVERT_SUMS),
+        ("infer", INFER_DIGEST, INFER_SUMS),
+        ("infer-dbscan", INFER_DIGEST_DBSCAN, INFER_SUMS_DBSCAN),
     ],
-    ids=["image", "dbscan"],
+    ids=["convert", "infer-image", "infer-dbscan"],
 )
-def test_infer_output_matches_recorded_digest(
-    demo_outputs: dict[str, Path], output: str, expected: str, scores_file: Path
+def test_output_matches_recorded_digest(
+    demo_outputs: dict[str, Path], output: str, expected: str, sums_file: Path
 ) -> None:
-    digest, scores = output_digest(demo_outputs[output])
+    digest, sums = output_digest(demo_outputs[output])
+    if os.environ.get("AFFORD_LOGS_RECORD_DIGESTS"):  # re-recording: see the comment above
+        sums_file.write_text(json.dumps(sums) + "\n")
+        print(f"{output}: {digest}")
     assert digest == expected
-    recorded = json.loads(scores_file.read_text())
-    assert len(scores) == len(recorded)
-    for frame, ref in zip(scores, recorded, strict=True):
-        assert sorted(frame) == sorted(ref)
+    recorded = json.loads(sums_file.read_text())
+    assert len(sums) == len(recorded)
+    for k, (message, ref) in enumerate(zip(sums, recorded, strict=True)):
+        assert sorted(message) == sorted(ref), k
         for name, (total, squares) in ref.items():
-            assert frame[name][0] == pytest.approx(total, rel=1e-5, abs=1e-3), name
-            assert frame[name][1] == pytest.approx(squares, rel=1e-5, abs=1e-3), name
+            assert message[name][0] == pytest.approx(total, rel=1e-5, abs=1e-3), (k, name)
+            assert message[name][1] == pytest.approx(squares, rel=1e-5, abs=1e-3), (k, name)
