@@ -543,7 +543,9 @@ def merge_fragments(
     config: LocalizeConfig,
 ) -> NDArray[np.int64]:
     """Relabel small clusters that lie next to a much larger one (see LocalizeConfig)."""
-    import open3d as o3d
+    # scipy's KD-tree, not open3d's: the depth-image localizer then never loads open3d, which
+    # costs 0.7 s at the first frame of every infer / batch worker process
+    from scipy.spatial import cKDTree
 
     if point_label.max(initial=-1) < 1:
         return point_label
@@ -556,11 +558,11 @@ def merge_fragments(
     in_small = np.isin(voxel_label, small)
     if not in_big.any() or not in_small.any():  # (voxels given near the fragments only)
         return point_label
-    nns = o3d.core.nns.NearestNeighborSearch(o3d.core.Tensor.from_numpy(voxels[in_big]))
-    nns.knn_index()
-    idx, dist2 = nns.knn_search(o3d.core.Tensor.from_numpy(voxels[in_small]), 1)
-    near_label = voxel_label[in_big][idx.numpy().reshape(-1)]
-    dist = np.sqrt(dist2.numpy().reshape(-1))
+    big_voxels = np.ascontiguousarray(voxels[in_big], np.float32)
+    small_voxels = np.ascontiguousarray(voxels[in_small], np.float32)
+    _, idx = cKDTree(big_voxels).query(small_voxels, k=1, workers=1)
+    near_label = voxel_label[in_big][idx]
+    dist = np.sqrt(np.square(small_voxels - big_voxels[idx]).sum(axis=1))  # float32, exact pair
     own = voxel_label[in_small]
     # each fragment's voxel nearest to a big cluster (the first of equals, as argmin): sorted
     # by fragment, then distance (a stable sort keeps the voxels' order among equals)
