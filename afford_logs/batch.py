@@ -37,7 +37,6 @@ from afford_logs.batch_worker import (
     InferWorker,
     ManifestRow,
     Status,
-    worker_env,
 )
 from afford_logs.errors import CheckpointError, ConfigError, OutputError, RecordingError
 from afford_logs.labels import parse_labels
@@ -394,9 +393,7 @@ class _WorkerPool:
     def __init__(self, ray: Any, n: int, cpus: int, options: dict[str, Any]) -> None:
         self.ray = ray
         self.counter = ray.remote(num_cpus=0)(FrameCounter).remote()
-        self._cls = ray.remote(InferWorker).options(
-            num_cpus=cpus, max_restarts=0, runtime_env={"env_vars": worker_env(cpus)}
-        )
+        self._cls = ray.remote(InferWorker).options(num_cpus=cpus, max_restarts=0)
         self._options = options
         self.idle = [self._new() for _ in range(n)]
         self.busy: dict[Any, tuple[Any, int]] = {}  # ObjectRef -> (actor, item index)

@@ -3,7 +3,11 @@
 Kept apart from :mod:`afford_logs.batch` (the driver) so that a worker process imports only
 what it runs. A worker holds ``threads`` CPUs and keeps torch, OpenMP (torch, open3d) and BLAS
 to that many threads: N workers on N cores with N threads each would oversubscribe the machine
-and together run slower than one alone.
+and together run slower than one alone. The limits are set in the actor's own environment when
+it starts, before it imports numpy or torch, not through a Ray ``runtime_env``: an actor with a
+runtime environment gets a freshly spawned worker process instead of one of the idle ones Ray
+keeps ready, about a second more per worker (measured on 2 cores: 2.8-3.0 s against 1.8-2.2 s
+from creating the actor to torch loaded in it).
 """
 
 from __future__ import annotations
@@ -101,6 +105,8 @@ class InferWorker:
         threads: int,
         counter: Any | None = None,
     ) -> None:
+        # Read by OpenMP, BLAS and torch when they load, which in this process is after this.
+        os.environ.update(worker_env(threads))
         self.labels = tuple(labels)
         self.model = model
         self.device = device
@@ -112,12 +118,16 @@ class InferWorker:
         self._predictor: Any = None
 
     def describe(self) -> dict[str, Any]:
-        """Return where this worker runs and how many threads torch uses in it."""
-        from afford_logs.model.threads import limit_threads
+        """Return where this worker runs and how many threads torch and BLAS start with in it."""
+        import numpy  # noqa: F401  (loads its BLAS, for threadpoolctl to see)
+        from threadpoolctl import threadpool_info
+
+        from afford_logs.model.threads import torch_threads
 
         return {
             "worker": self.name,
-            "torch_threads": limit_threads(self.threads),
+            "torch_threads": torch_threads(),
+            "blas_threads": sorted({p["num_threads"] for p in threadpool_info()}),
             "omp_num_threads": os.environ.get("OMP_NUM_THREADS"),
         }
 

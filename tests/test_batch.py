@@ -272,8 +272,16 @@ def test_each_worker_holds_one_thread(ray_cluster: Any, tiny_model: Path) -> Non
     finally:
         pool.kill()
     assert [s["torch_threads"] for s in seen] == [1, 1]
+    assert [s["blas_threads"] for s in seen] == [[1], [1]]
     assert [s["omp_num_threads"] for s in seen] == ["1", "1"]
     assert len({s["worker"] for s in seen}) == 2
+    # and a worker of 2 CPUs gets 2 of each
+    pool = _WorkerPool(ray, 1, 2, {**options, "max_frames": None, "threads": 2})
+    try:
+        wide = ray.get(pool.idle[0].describe.remote())
+    finally:
+        pool.kill()
+    assert (wide["torch_threads"], wide["blas_threads"], wide["omp_num_threads"]) == (2, [2], "2")
 
 
 def test_joins_a_running_cluster_and_leaves_it_running(
