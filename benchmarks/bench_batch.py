@@ -15,7 +15,11 @@ started from one session can beat it.
 
     python benchmarks/bench_batch.py [--recordings 8] [--frames 20] [--objects 2] [--model CKPT]
 
-Goal (issue 14): 2 workers >= 1.6x the throughput of 1 worker on 2 cores.
+Goal (issue 14): 2 workers >= 1.6x the throughput of 1 worker on 2 cores. The wall times include
+each worker's start-up (importing torch and the rest, loading the model, the first frame's
+warm-up: about 3 s), which N workers pay side by side, once; with recordings of 20 frames that
+is a fifth of the 1-worker run. So it also prints the throughput after start-up (each
+worker's recordings but its first) and the start-up itself, from the manifest rows.
 """
 
 from __future__ import annotations
@@ -50,6 +54,28 @@ def _parallel_ceiling() -> float:
         one = pool.map(_spin, [0])[0]
         two = max(pool.map(_spin, [0, 1]))
     return 2 * one / two
+
+
+def _steady(rows: list) -> tuple[float, float]:
+    """(frames/s of each worker's recordings but its first, summed over workers; start-up s).
+
+    A worker's first recording also pays for its start-up (imports, model load, warm-up); the
+    others are what a fleet of long recordings sees. Start-up: the mean over workers of the
+    first recording's seconds minus the median of its others.
+    """
+    import statistics
+
+    by_worker: dict[str, list] = {}
+    for row in rows:
+        by_worker.setdefault(row.worker, []).append(row)
+    rate, extra = 0.0, []
+    for runs in by_worker.values():
+        rest = runs[1:]  # rows are in input order, which is each worker's order here
+        if not rest:
+            continue
+        rate += sum(r.frames for r in rest) / sum(r.seconds for r in rest)
+        extra.append(runs[0].seconds - statistics.median(r.seconds for r in rest))
+    return rate, statistics.mean(extra) if extra else float("nan")
 
 
 def main() -> int:
@@ -92,6 +118,8 @@ def main() -> int:
         print(f"Ray start-up {time.perf_counter() - t0:.1f} s ({session.description})")
         walls: dict[str, float] = {}
         loads: dict[str, str] = {}
+        steady: dict[int, float] = {}
+        startup: dict[int, float] = {}
         try:
             for workers in (1, 2):
                 name = f"batch, {workers} worker{'s' if workers > 1 else ''}"
@@ -102,6 +130,7 @@ def main() -> int:
                 assert not summary.failed and summary.frames == frames, summary.failed
                 walls[name] = summary.wall_s
                 loads[name] = _load()
+                steady[workers], startup[workers] = _steady(summary.rows)
         finally:
             session.close()
         ceiling.append(_parallel_ceiling())
@@ -130,6 +159,16 @@ def main() -> int:
     print(f"2 workers / 1 worker throughput: {one / two:.2f}x (goal >= 1.6x on 2 cores)")
     print(f"parallel ceiling before / after the batch runs: {ceiling[0]:.2f}x / {ceiling[1]:.2f}x")
     print(f"2 workers / {args.recordings} sequential infer: {walls[seq] / two:.2f}x")
+    print(
+        f"after start-up (each worker's recordings but its first, frames / seconds of running "
+        f"them): 1 worker {steady[1]:.2f} frames/s, 2 workers {steady[2]:.2f} frames/s, "
+        f"{steady[2] / steady[1]:.2f}x"
+    )
+    print(
+        "start-up per worker (its first recording's seconds over the median of its others: "
+        f"imports, model load, first-frame warm-up): 1 worker {startup[1]:.1f} s, 2 workers "
+        f"{startup[2]:.1f} s"
+    )
     print(f"load {_load()} at end")
     return 0
 
