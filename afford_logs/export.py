@@ -76,7 +76,7 @@ def export_recording(
     started = time.perf_counter()
     src = Path(src)
     out, pkl, index_path = _output_paths(Path(out_dir), split=split, force=force, src=src)
-    cropper = FrameCropper(localize=localize, num_points=num_points)
+    cropper = FrameCropper(localize=localize, num_points=num_points, map_back=False)
     made = [p for p in (out, *out.parents) if not p.exists()]  # removed again on failure
     try:
         out.mkdir(parents=True, exist_ok=True)

@@ -125,7 +125,8 @@ def scan_scene(cfg: ScanConfig, index: int) -> tuple[list[dict[str, Any]], dict[
     for view in range(cfg.views):
         frame = scene.render(view, color=False).frame
         assert frame.ground_truth is not None
-        cropper = FrameCropper(num_points=cfg.points)  # views are not a sequence: no tracking
+        # views are not a sequence (no tracking); the samples are all a record keeps
+        cropper = FrameCropper(num_points=cfg.points, map_back=False)
         _, pixel_index, crops = cropper.crops(frame)
         gt_objects = frame.ground_truth.object_ids.reshape(-1)
         for crop in crops:

@@ -101,17 +101,25 @@ def sample_labels(
 class FrameCropper:
     """Crop the objects of successive depth frames; object ids are tracked across calls.
 
+    ``map_back`` False: the crops carry no ``nearest`` (for export and the scan dataset, which
+    keep the samples only; :func:`map_to_points` would still work, computing it then).
+
     ``last_up`` / ``last_up_source``: the "up" (camera frame) and its source of the last
     frame cropped, which every crop of that frame shares.
     """
 
     def __init__(
-        self, *, localize: LocalizeConfig | None = None, num_points: int = NUM_POINTS
+        self,
+        *,
+        localize: LocalizeConfig | None = None,
+        num_points: int = NUM_POINTS,
+        map_back: bool = True,
     ) -> None:
         from afford_logs.geometry.frame import CAMERA_UP
 
         self.config = localize or LocalizeConfig()
         self.num_points = num_points
+        self.map_back = map_back  # see crop_object: False where nothing is mapped back
         self.tracker = CentroidTracker()
         self.last_up: NDArray[np.float64] = CAMERA_UP.copy()
         self.last_up_source = UpSource.CAMERA
@@ -175,6 +183,7 @@ class FrameCropper:
                 num_points=self.num_points,
                 rotation=rotation,
                 up_source=source,
+                map_back=self.map_back,
             )
             for rows, oid in zip(found.objects, ids, strict=True)
         ]

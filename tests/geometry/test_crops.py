@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -86,3 +89,37 @@ def test_frame_cropper_crops_the_objects_of_a_frame_and_tracks_them() -> None:
         assert (gt == np.bincount(gt).argmax()).mean() > 0.9  # one object each
     again = cropper.crops(frames[1])[2]
     assert sorted(c.id for c in again) == [1, 2]  # the same objects keep their ids
+
+
+def test_frame_cropper_without_map_back_gives_the_same_samples_and_no_nearest() -> None:
+    """export and the scan dataset keep the samples only: no nearest sample per point."""
+    from afford_logs.data.scenes import SceneConfig, render_frames
+
+    frame = next(
+        iter(render_frames(SceneConfig(frames=1, objects=2, seed=5, width=320, height=240)))
+    )
+    full = FrameCropper().crops(frame)[2]
+    bare = FrameCropper(map_back=False).crops(frame)[2]
+    assert len(full) == len(bare) == 2
+    for a, b in zip(full, bare, strict=True):
+        assert a.nearest is not None and b.nearest is None
+        assert (a.rows == b.rows).all() and (a.sample == b.sample).all()
+        assert (a.normalised == b.normalised).all()
+        values = np.arange(len(a.sample))
+        assert (map_to_points(b, values) == map_to_points(a, values)).all()  # computed then
+
+
+def test_export_loads_no_open3d(tmp_path: Path, synth_bag: Callable[..., Path]) -> None:
+    """The image localizer and a cropper without map back need no open3d (0.7 s to import)."""
+    import subprocess
+    import sys
+
+    bag = synth_bag("noo3d", frames=2, objects=2, seed=6, width=256, height=192)
+    code = (
+        "import sys\n"
+        "from afford_logs.export import export_recording\n"
+        f"export_recording(src={str(bag)!r}, out_dir={str(tmp_path / 'out')!r}, progress=False)\n"
+        "print('open3d' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip().splitlines()[-1] == "False", out.stdout + out.stderr
