@@ -320,7 +320,11 @@ def _serve(
     with _sigterm_as_interrupt():
         with log_path.open("wb") as log_file:
             proc = subprocess.Popen(
-                cmd, stdout=subprocess.DEVNULL, stderr=log_file, start_new_session=True
+                cmd,
+                stdout=subprocess.DEVNULL,
+                stderr=log_file,
+                start_new_session=True,
+                preexec_fn=_die_with_parent(),  # noqa: PLW1509  (only prctl runs in the child)
             )
         try:
             _wait_listening(proc, log_path, web_port=web_port, grpc_port=grpc_port)
@@ -337,6 +341,33 @@ def _serve(
                 except subprocess.TimeoutExpired:
                     proc.kill()
                     proc.wait(timeout=5)
+
+
+def _die_with_parent() -> Callable[[], None] | None:
+    """A ``preexec_fn`` that has Linux SIGTERM the server when view dies, however it dies.
+
+    view stops the server on Ctrl-C, SIGTERM and errors; a SIGKILL (an out-of-memory kill, a
+    CI runner giving up) would leave it running in its own session, holding its ports. Only
+    ``prctl`` runs in the child (looked up here, before the fork). None off Linux.
+    """
+    if not sys.platform.startswith("linux"):
+        return None
+    import ctypes
+    import os
+    import signal
+
+    try:
+        prctl = ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+    parent = os.getpid()
+
+    def set_parent_death_signal() -> None:
+        prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG
+        if os.getppid() != parent:  # view died before the line above: nobody would send it
+            os._exit(1)
+
+    return set_parent_death_signal
 
 
 def _wait_listening(

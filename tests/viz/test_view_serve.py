@@ -47,3 +47,52 @@ def test_serve_process_stops_its_server(tmp_path: Path, sig: signal.Signals) -> 
     assert code == 0, (tmp_path / "view.log").read_text()[-2000:]
     # the rerun server (its own session, so the signal did not reach it) was stopped by view
     assert not _listening(web) and not _listening(grpc)
+
+
+def _children(pid: int) -> list[int]:
+    """Pids whose parent is ``pid`` (Linux /proc)."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue  # gone meanwhile
+        if int(fields[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="parent-death signal: Linux")
+def test_serve_server_goes_when_view_is_killed(tmp_path: Path) -> None:
+    """A SIGKILL to view (no cleanup runs) still stops the server: no port stays held."""
+    import os
+    import time
+
+    src = write_infer_like(tmp_path / "run-afford.mcap", frames=2)
+    web, grpc = _free_port(), _free_port()
+    cmd = [sys.executable, "-m", "afford_logs.cli.main", "view", str(src), "--serve"]
+    cmd += ["--web-port", str(web), "--grpc-port", str(grpc)]
+    with (tmp_path / "view.log").open("w") as log:
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=log, text=True)
+    servers: list[int] = []
+    try:
+        assert proc.stdout is not None
+        line = proc.stdout.readline()
+        assert re.search(rf"http://127\.0\.0\.1:{web}/", line), line
+        servers = _children(proc.pid)
+        assert servers, "view started no server process"
+        proc.kill()
+        proc.wait(timeout=20)
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and (_listening(web) or _listening(grpc)):
+            time.sleep(0.2)
+        assert not _listening(web) and not _listening(grpc)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        for pid in servers:  # whatever the outcome, leave nothing running
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
