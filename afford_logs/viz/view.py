@@ -324,7 +324,7 @@ def _serve(
                 stdout=subprocess.DEVNULL,
                 stderr=log_file,
                 start_new_session=True,
-                preexec_fn=_die_with_parent(),  # noqa: PLW1509  (only prctl runs in the child)
+                preexec_fn=_die_with_parent(),  # only prctl runs in the child
             )
         try:
             _wait_listening(proc, log_path, web_port=web_port, grpc_port=grpc_port)
