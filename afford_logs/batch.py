@@ -287,7 +287,7 @@ def run_batch(
             "max_frames": max_frames,
             "threads": cpus_per_worker,
         }
-        pool = _WorkerPool(ray, n_workers, cpus_per_worker, worker_options)
+        pool = _WorkerPool(ray, n_workers, cpus_per_worker, worker_options, count_frames=progress)
         _dispatch(pool, items, rows, resume=resume, force=force, progress=progress)
     except KeyboardInterrupt:
         with _sigint_ignored():
@@ -390,9 +390,13 @@ def _worker_count(ray: Any, workers: int | None, cpus_per_worker: int, n_items: 
 class _WorkerPool:
     """The InferWorker actors of a run; a worker whose process dies is replaced by a fresh one."""
 
-    def __init__(self, ray: Any, n: int, cpus: int, options: dict[str, Any]) -> None:
+    def __init__(
+        self, ray: Any, n: int, cpus: int, options: dict[str, Any], *, count_frames: bool = True
+    ) -> None:
         self.ray = ray
-        self.counter = ray.remote(num_cpus=0)(FrameCounter).remote()
+        # the frame counter feeds the progress bar only: without one, no actor (a process of
+        # its own starting beside the workers) and no reports from the workers
+        self.counter = ray.remote(num_cpus=0)(FrameCounter).remote() if count_frames else None
         self._cls = ray.remote(InferWorker).options(num_cpus=cpus, max_restarts=0)
         self._options = options
         self.idle = [self._new() for _ in range(n)]
@@ -423,6 +427,8 @@ class _WorkerPool:
         return done
 
     def frames(self) -> int:
+        if self.counter is None:
+            return 0
         return int(self.ray.get(self.counter.total.remote()))
 
     def kill(self) -> None:

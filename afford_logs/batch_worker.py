@@ -187,7 +187,7 @@ class InferWorker:
         except Exception as err:  # a bug on one recording must not end the whole batch
             row.error = f"unexpected {type(err).__name__} while running infer: {err}"
         finally:
-            report.flush()
+            report.flush(wait=True)  # counted before the row reaches the driver
         row.seconds = time.perf_counter() - t0
         return row
 
@@ -223,7 +223,15 @@ class _FrameReporter:
         if time.monotonic() - self.last >= FRAME_REPORT_S:
             self.flush()
 
-    def flush(self) -> None:
+    def flush(self, *, wait: bool = False) -> None:
+        """Send the frames counted since the last report (``wait``: until the counter has them)."""
         if self.counter is not None and self.pending:
-            self.counter.add.remote(self.pending)  # fire and forget: progress only
+            ref = self.counter.add.remote(self.pending)  # otherwise fire and forget
+            if wait:
+                import ray
+
+                try:
+                    ray.get(ref, timeout=10)
+                except Exception:  # progress only: never fail a recording on it
+                    pass
         self.pending, self.last = 0, time.monotonic()

@@ -383,3 +383,26 @@ def test_ctrl_c_stops_the_cluster_and_leaves_no_partial_output(
         else:  # finished before the interrupt: complete under its final name
             check_infer_output(row["output"], labels=QUERY)
     json.dumps(rows)
+
+
+def test_progress_bar_counts_the_frames_workers_report(
+    ray_cluster: Any, fleet: Path, tiny_model: Path, tmp_path: Path, capsys: Any
+) -> None:
+    """With the bar on, workers report frames to a counter actor; with it off, no counter."""
+    import ray
+
+    from afford_logs.batch import _WorkerPool
+
+    summary = run_batch(
+        sources=[fleet / "a.bag"], out_dir=tmp_path / "on", labels=LABELS, model=tiny_model,
+        progress=True,
+    )  # fmt: skip
+    assert summary.frames == 2
+    bar = capsys.readouterr().err
+    assert "1/1" in bar and "frames=2" in bar, bar
+    options = {"labels": QUERY, "model": str(tiny_model), "device": "cpu", "stride": 1}
+    pool = _WorkerPool(ray, 1, 1, {**options, "max_frames": None, "threads": 1}, count_frames=False)
+    try:
+        assert pool.counter is None and pool.frames() == 0
+    finally:
+        pool.kill()
