@@ -25,18 +25,28 @@ def _listening(port: int) -> bool:
         return s.connect_ex(("127.0.0.1", port)) == 0
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
-def test_serve_process_stops_its_server(tmp_path: Path, sig: signal.Signals) -> None:
+def _start_serve(tmp_path: Path) -> tuple[subprocess.Popen[str], int, int]:
+    """``view --serve`` of a small infer output as a process: (process, web port, gRPC port)."""
     src = write_infer_like(tmp_path / "run-afford.mcap", frames=2)
     web, grpc = _free_port(), _free_port()
     cmd = [sys.executable, "-m", "afford_logs.cli.main", "view", str(src), "--serve"]
     cmd += ["--web-port", str(web), "--grpc-port", str(grpc)]
     with (tmp_path / "view.log").open("w") as log:
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=log, text=True)
+    return proc, web, grpc
+
+
+def _wait_serving(proc: subprocess.Popen[str], web: int) -> None:
+    assert proc.stdout is not None
+    line = proc.stdout.readline()
+    assert re.search(rf"http://127\.0\.0\.1:{web}/", line), line
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
+def test_serve_process_stops_its_server(tmp_path: Path, sig: signal.Signals) -> None:
+    proc, web, grpc = _start_serve(tmp_path)
     try:
-        assert proc.stdout is not None
-        line = proc.stdout.readline()
-        assert re.search(rf"http://127\.0\.0\.1:{web}/", line), line
+        _wait_serving(proc, web)
         assert _listening(web) and _listening(grpc)
         proc.send_signal(sig)
         code = proc.wait(timeout=20)
@@ -68,17 +78,10 @@ def test_serve_server_goes_when_view_is_killed(tmp_path: Path) -> None:
     import os
     import time
 
-    src = write_infer_like(tmp_path / "run-afford.mcap", frames=2)
-    web, grpc = _free_port(), _free_port()
-    cmd = [sys.executable, "-m", "afford_logs.cli.main", "view", str(src), "--serve"]
-    cmd += ["--web-port", str(web), "--grpc-port", str(grpc)]
-    with (tmp_path / "view.log").open("w") as log:
-        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=log, text=True)
+    proc, web, grpc = _start_serve(tmp_path)
     servers: list[int] = []
     try:
-        assert proc.stdout is not None
-        line = proc.stdout.readline()
-        assert re.search(rf"http://127\.0\.0\.1:{web}/", line), line
+        _wait_serving(proc, web)
         servers = _children(proc.pid)
         assert servers, "view started no server process"
         proc.kill()
