@@ -543,8 +543,8 @@ def merge_fragments(
     config: LocalizeConfig,
 ) -> NDArray[np.int64]:
     """Relabel small clusters that lie next to a much larger one (see LocalizeConfig)."""
-    # scipy's KD-tree, not open3d's: the depth-image localizer then never loads open3d, which
-    # costs 0.7 s at the first frame of every infer / batch worker process
+    # scipy's KD-tree, not open3d's: the depth-image localizer then needs no open3d (0.7 s to
+    # import), and export, which maps nothing back, never loads it
     from scipy.spatial import cKDTree
 
     if point_label.max(initial=-1) < 1:
