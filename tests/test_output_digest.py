@@ -2,9 +2,10 @@
 
 A refactor must not change what afford-logs writes. The digests cover every message (topic,
 log time, payload) and the metadata records; the stage timings of ``/afford/frame`` vary run to
-run and are left out, and per-point scores are compared at 1e-4 (the model's float sums may
-differ in the last bits between CPUs). Re-record the digests only in a commit that changes the
-output on purpose and says so.
+run and are left out. Floats of the messages afford-logs computes are compared as sums to 1e-5
+and each message's point labels as a histogram to a few points (float sums may differ in the
+last bits between CPUs); everything else is exact. Re-record the digests only in a commit that
+changes the output on purpose and says so.
 """
 
 from __future__ import annotations
@@ -34,23 +35,24 @@ DEMO_LABELS = "grasp, contain, wrap_grasp, pourable, support, cut"
 # INFER_DIGEST re-recorded for issue 13's faster image localizer: each plane's noise band is
 # measured on the pixel subgrid and tested in float32 (3 of 329,286 points change object at
 # a band's edge, 2 labels follow); the DBSCAN output is unchanged.
-# All three re-recorded from the same code (commit cf985ac) when the floats left the digests:
-# on another CPU (AMD EPYC with AVX2, where they were recorded on one with other vector units)
-# that code wrote the same labels and scores to 1e-6 for the image localizer, but floats that
-# differed in the last bits, and a digest of floats rounded to 1e-6 flipped on them. Now every
-# float of a computed message is compared as sums with a tolerance, integers exactly.
+# All three re-recorded from the same code (commit cf985ac) when the floats and the labels left
+# the digests: on another CPU (AMD EPYC with AVX2) that code failed all three, while the image
+# localizer's score sums agreed to 1e-6 and the DBSCAN one's to 0.5 %; floats differing in
+# their last bits from CPU to CPU, hashed rounded to 1e-6 or bit for bit, are the likely cause.
+# Now every float of a computed message is compared as sums with a tolerance, each message's
+# labels as a histogram (LABEL_FLIPS), the other integers exactly.
 # To re-record (only in a commit that changes the output on purpose and says so):
 # AFFORD_LOGS_RECORD_DIGESTS=1 pytest tests/test_output_digest.py -s, then paste the digests.
 DIGESTS = Path(__file__).parent / "digests"
 CONVERT_DIGEST = "a9bd2450d5142443d7f4c1a4b95ecf0a53a56892457979a87a78ace45602ff6b"
 CONVERT_SUMS = DIGESTS / "convert_sums.json"
-INFER_DIGEST = "558f2f02918c511f86c8d6d3d2be8eb40b983b2e6e1ac2730525b149afc19afa"
+INFER_DIGEST = "04016f2932794d76773c4c47fabbeb0e6e6be365efaf5620672593cfa963da1c"
 INFER_SUMS = DIGESTS / "infer_sums.json"
 # --localizer dbscan: the localizer of every digest before the image one became the default
 # (issue 13); its output must stay what it was. Its voxel grid and DBSCAN take coordinates
 # that differ in the last bits on another CPU, so its points may differ there: on that CPU
 # its sums moved by up to 0.5 % (the image localizer's by 1e-6).
-INFER_DIGEST_DBSCAN = "158c3db00a53f54b8295d798d5cd6317c3133cb55b60b795ff1325572d23447e"
+INFER_DIGEST_DBSCAN = "001a1a2390feb6c6424856da9265c2496cf75a1852f250d0fa88f2d40891165e"
 INFER_SUMS_DBSCAN = DIGESTS / "infer_sums_dbscan.json"
 
 _FIELD_DTYPES = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
@@ -102,14 +104,20 @@ def _cloud_arrays(msg: object) -> np.ndarray:
     return np.frombuffer(bytes(msg.data), dtype=dtype)  # type: ignore[attr-defined]
 
 
+_NOT_LABELS = ("x", "y", "z", "rgb", "rgba", "score")  # the float fields that are no label
+LABEL_FLIPS = 3  # labels per message that may go to another label (ties to 1e-6, see below)
+
+
 def _cloud_digest(msg: object, floats: dict[str, list[float]]) -> str:
     """Digest of a PointCloud2 but its float32 fields, whose sums go to ``floats``.
 
-    The layout, the header, the point count and every integer field (object ids, labels, pixel
+    The layout, the header, the point count and every integer field (object ids, pixel
     indices) must be identical; packed colour (``rgb``) is compared as its 32 bits. Coordinates
     and probabilities may move in the last bits (a numerically equivalent rewrite, another
     CPU's float sums), so per field their sum and sum of squares are kept to be compared with a
-    tolerance.
+    tolerance. The label of each point is the argmax of its probabilities, which such last
+    bits can flip where two labels tie to 1e-6 (about one point in 10^5-10^6): the labels go
+    to ``floats`` as their histogram (``affordance_id.counts``), compared to a few points.
     """
     fields = msg.fields  # type: ignore[attr-defined]
     arr = _cloud_arrays(msg)
@@ -117,9 +125,13 @@ def _cloud_digest(msg: object, floats: dict[str, list[float]]) -> str:
     h.update(json.dumps([(f.name, f.datatype, f.offset) for f in fields]).encode())
     h.update(json.dumps(_canonical(msg.header, floats, "header")).encode())  # type: ignore[attr-defined]
     h.update(str(len(arr)).encode())
+    label_fields = [f.name for f in fields if f.datatype == 7 and f.name not in _NOT_LABELS]
     for name in arr.dtype.names or ():
         col = arr[name]
-        if name in ("rgb", "rgba") or col.dtype.kind != "f":
+        if name == "affordance_id":
+            counts = np.bincount(col.astype(np.int64), minlength=len(label_fields))
+            floats["affordance_id.counts"] = [float(c) for c in counts]
+        elif name in ("rgb", "rgba") or col.dtype.kind != "f":
             h.update(name.encode())
             h.update(np.ascontiguousarray(col).tobytes())
         else:
@@ -220,6 +232,12 @@ def test_output_matches_recorded_digest(
     assert len(sums) == len(recorded)
     for k, (message, ref) in enumerate(zip(sums, recorded, strict=True)):
         assert sorted(message) == sorted(ref), k
-        for name, (total, squares) in ref.items():
+        for name, values in ref.items():
+            if name.endswith(".counts"):  # a label histogram: each flip moves one point
+                assert len(message[name]) == len(values), (k, name)
+                moved = sum(abs(a - b) for a, b in zip(message[name], values, strict=True))
+                assert moved <= 2 * LABEL_FLIPS, (k, name, message[name], values)
+                continue
+            total, squares = values
             assert message[name][0] == pytest.approx(total, rel=1e-5, abs=1e-3), (k, name)
             assert message[name][1] == pytest.approx(squares, rel=1e-5, abs=1e-3), (k, name)
