@@ -259,7 +259,9 @@ def test_batch_outputs_manifest_and_resume(
     assert sorted(p.name for p in out.iterdir() if p.name.startswith(".")) == []
 
 
-def test_each_worker_holds_one_thread(ray_cluster: Any, tiny_model: Path) -> None:
+def test_each_worker_holds_one_thread(
+    ray_cluster: Any, tiny_model: Path, fleet: Path, tmp_path: Path
+) -> None:
     """N workers on N cores: torch, OpenMP and BLAS keep to the CPUs each worker holds."""
     import ray
 
@@ -275,6 +277,18 @@ def test_each_worker_holds_one_thread(ray_cluster: Any, tiny_model: Path) -> Non
     assert [s["blas_threads"] for s in seen] == [[1], [1]]
     assert [s["omp_num_threads"] for s in seen] == ["1", "1"]
     assert len({s["worker"] for s in seen}) == 2
+    # open3d (TBB, which OMP_NUM_THREADS does not bound) too, once a recording has loaded it
+    from afford_logs.batch_worker import BatchItem
+
+    pool = _WorkerPool(ray, 1, 1, {**options, "max_frames": None, "threads": 1})
+    try:
+        worker = pool.idle[0]
+        item = BatchItem(src=fleet / "a.bag", dst=tmp_path / "a-afford.mcap")
+        row = ray.get(worker.run.remote(item, resume=False, force=False))
+        after = ray.get(worker.describe.remote())
+    finally:
+        pool.kill()
+    assert row.status.value == "ok" and after["open3d_threads"] == 1
     # and a worker of 2 CPUs gets 2 of each
     pool = _WorkerPool(ray, 1, 2, {**options, "max_frames": None, "threads": 2})
     try:

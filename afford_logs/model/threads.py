@@ -19,6 +19,19 @@ def limit_threads(n: int) -> int:
     return int(torch.get_num_threads())
 
 
+def limit_open3d_threads(n: int) -> int:
+    """Use at most ``n`` threads in open3d (the map back's nearest-neighbour search); return it.
+
+    open3d runs its parallel loops on oneAPI TBB, which ``OMP_NUM_THREADS`` does not bound: a
+    ``batch`` worker holding one CPU otherwise searched on every core (1.8 CPU seconds per
+    wall second here), taking the CPUs of the workers beside it. Loads open3d.
+    """
+    import open3d as o3d
+
+    o3d.utility.set_max_threads(max(1, int(n)))
+    return int(o3d.utility.get_max_threads())
+
+
 def torch_threads() -> int:
     """Return the intra-op threads torch uses now."""
     import torch
