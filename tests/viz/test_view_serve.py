@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 import signal
 import socket
@@ -31,8 +32,10 @@ def _start_serve(tmp_path: Path) -> tuple[subprocess.Popen[str], int, int]:
     web, grpc = _free_port(), _free_port()
     cmd = [sys.executable, "-m", "afford_logs.cli.main", "view", str(src), "--serve"]
     cmd += ["--web-port", str(web), "--grpc-port", str(grpc)]
+    # view's temporary folder under tmp_path: a view killed by a test leaves it behind there
+    env = dict(os.environ, TMPDIR=str(tmp_path))
     with (tmp_path / "view.log").open("w") as log:
-        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=log, text=True)
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=log, text=True, env=env)
     return proc, web, grpc
 
 
@@ -75,7 +78,6 @@ def _children(pid: int) -> list[int]:
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="parent-death signal: Linux")
 def test_serve_server_goes_when_view_is_killed(tmp_path: Path) -> None:
     """A SIGKILL to view (no cleanup runs) still stops the server: no port stays held."""
-    import os
     import time
 
     proc, web, grpc = _start_serve(tmp_path)
