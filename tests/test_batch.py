@@ -259,42 +259,45 @@ def test_batch_outputs_manifest_and_resume(
     assert sorted(p.name for p in out.iterdir() if p.name.startswith(".")) == []
 
 
-def test_each_worker_holds_one_thread(
-    ray_cluster: Any, tiny_model: Path, fleet: Path, tmp_path: Path
-) -> None:
-    """N workers on N cores: torch, OpenMP and BLAS keep to the CPUs each worker holds."""
+def _described(
+    model: Path, workers: int, cpus: int, run: Any | None = None
+) -> tuple[list[dict[str, Any]], list[Any]]:
+    """``describe()`` of each worker of a fresh pool (after it ran ``run``, a BatchItem, if
+    given), and the rows of those runs; the pool is killed after."""
     import ray
 
     from afford_logs.batch import _WorkerPool
 
-    options = {"labels": QUERY, "model": str(tiny_model), "device": "cpu", "stride": 1}
-    pool = _WorkerPool(ray, 2, 1, {**options, "max_frames": None, "threads": 1})
+    options = {"labels": QUERY, "model": str(model), "device": "cpu", "stride": 1}
+    pool = _WorkerPool(ray, workers, cpus, {**options, "max_frames": None, "threads": cpus})
     try:
-        seen = ray.get([w.describe.remote() for w in pool.idle])
+        rows = (
+            [ray.get(w.run.remote(run, resume=False, force=False)) for w in pool.idle]
+            if run
+            else []
+        )
+        return ray.get([w.describe.remote() for w in pool.idle]), rows
     finally:
         pool.kill()
+
+
+def test_each_worker_holds_one_thread(
+    ray_cluster: Any, tiny_model: Path, fleet: Path, tmp_path: Path
+) -> None:
+    """N workers on N cores: torch, OpenMP, BLAS and open3d keep to the CPUs each one holds."""
+    from afford_logs.batch_worker import BatchItem
+
+    seen, _ = _described(tiny_model, 2, 1)
     assert [s["torch_threads"] for s in seen] == [1, 1]
     assert [s["blas_threads"] for s in seen] == [[1], [1]]
     assert [s["omp_num_threads"] for s in seen] == ["1", "1"]
     assert len({s["worker"] for s in seen}) == 2
     # open3d (TBB, which OMP_NUM_THREADS does not bound) too, once a recording has loaded it
-    from afford_logs.batch_worker import BatchItem
-
-    pool = _WorkerPool(ray, 1, 1, {**options, "max_frames": None, "threads": 1})
-    try:
-        worker = pool.idle[0]
-        item = BatchItem(src=fleet / "a.bag", dst=tmp_path / "a-afford.mcap")
-        row = ray.get(worker.run.remote(item, resume=False, force=False))
-        after = ray.get(worker.describe.remote())
-    finally:
-        pool.kill()
+    item = BatchItem(src=fleet / "a.bag", dst=tmp_path / "a-afford.mcap")
+    (after,), (row,) = _described(tiny_model, 1, 1, run=item)
     assert row.status.value == "ok" and after["open3d_threads"] == 1
     # and a worker of 2 CPUs gets 2 of each
-    pool = _WorkerPool(ray, 1, 2, {**options, "max_frames": None, "threads": 2})
-    try:
-        wide = ray.get(pool.idle[0].describe.remote())
-    finally:
-        pool.kill()
+    (wide,), _ = _described(tiny_model, 1, 2)
     assert (wide["torch_threads"], wide["blas_threads"], wide["omp_num_threads"]) == (2, [2], "2")
 
 
