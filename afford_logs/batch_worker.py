@@ -1,8 +1,8 @@
 """What runs on each Ray worker of ``batch``: the InferWorker actor and the rows it returns.
 
 Kept apart from :mod:`afford_logs.batch` (the driver) so that a worker process imports only
-what it runs. A worker holds ``threads`` CPUs and keeps torch, OpenMP, BLAS and open3d (TBB)
-to that many threads: N workers on N cores with N threads each would oversubscribe the machine
+what it runs. A worker holds ``threads`` CPUs and keeps torch, OpenMP, BLAS and pykdtree (its
+own OpenMP) to that many threads: N workers on N cores with N threads each would oversubscribe the machine
 and together run slower than one alone. The limits are set in the actor's own environment when
 it starts, before it imports numpy or torch, not through a Ray ``runtime_env``: an actor with a
 runtime environment gets a freshly spawned worker process instead of one of the idle ones Ray
@@ -15,7 +15,6 @@ from __future__ import annotations
 import enum
 import os
 import socket
-import sys
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
@@ -67,7 +66,7 @@ class ManifestRow:
 
 
 def worker_env(threads: int) -> dict[str, str]:
-    """Worker environment: OpenMP (torch, open3d), BLAS, tokenizers at ``threads``; no hub."""
+    """Worker environment: OpenMP (torch, pykdtree), BLAS, tokenizers at ``threads``; no hub."""
     n = str(max(1, threads))
     return {
         "OMP_NUM_THREADS": n,
@@ -123,29 +122,27 @@ class InferWorker:
         import numpy  # noqa: F401  (loads its BLAS, for threadpoolctl to see)
         from threadpoolctl import threadpool_info
 
-        from afford_logs.model.threads import torch_threads
+        from afford_logs.model.threads import kdtree_threads, torch_threads
 
         return {
             "worker": self.name,
             "torch_threads": torch_threads(),
-            "blas_threads": sorted({p["num_threads"] for p in threadpool_info()}),
-            "omp_num_threads": os.environ.get("OMP_NUM_THREADS"),
-            # open3d's TBB threads, once a recording has loaded it (None before)
-            "open3d_threads": (
-                int(sys.modules["open3d"].utility.get_max_threads())
-                if "open3d" in sys.modules
-                else None
+            "blas_threads": sorted(
+                {p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"}
             ),
+            "omp_num_threads": os.environ.get("OMP_NUM_THREADS"),
+            # pykdtree's own OpenMP runtime (the map back, the model's neighbourhoods)
+            "kdtree_threads": kdtree_threads(),
         }
 
     def _load(self) -> Any:
         # Loaded on first use: a --resume run that skips everything never pays for it.
         if self._predictor is None:
             from afford_logs.model.predictor import load_predictor
-            from afford_logs.model.threads import limit_open3d_threads, limit_threads
+            from afford_logs.model.threads import limit_kdtree_threads, limit_threads
 
             limit_threads(self.threads)
-            limit_open3d_threads(self.threads)
+            limit_kdtree_threads(self.threads)
             self._predictor = load_predictor(self.model, device=self.device)
         return self._predictor
 

@@ -284,21 +284,24 @@ def _described(
 def test_each_worker_holds_one_thread(
     ray_cluster: Any, tiny_model: Path, fleet: Path, tmp_path: Path
 ) -> None:
-    """N workers on N cores: torch, OpenMP, BLAS and open3d keep to the CPUs each one holds."""
+    """N workers on N cores: torch, OpenMP, BLAS and pykdtree keep to the CPUs each one holds."""
     from afford_logs.batch_worker import BatchItem
 
     seen, _ = _described(tiny_model, 2, 1)
     assert [s["torch_threads"] for s in seen] == [1, 1]
     assert [s["blas_threads"] for s in seen] == [[1], [1]]
     assert [s["omp_num_threads"] for s in seen] == ["1", "1"]
+    assert [s["kdtree_threads"] for s in seen] == [1, 1]
     assert len({s["worker"] for s in seen}) == 2
-    # open3d (TBB, which OMP_NUM_THREADS does not bound) too, once a recording has loaded it
+    # and still after a recording has run (map back, the model's neighbourhoods)
     item = BatchItem(src=fleet / "a.bag", dst=tmp_path / "a-afford.mcap")
     (after,), (row,) = _described(tiny_model, 1, 1, run=item)
-    assert row.status.value == "ok" and after["open3d_threads"] == 1
+    assert row.status.value == "ok"
+    assert (after["torch_threads"], after["kdtree_threads"]) == (1, 1)
     # and a worker of 2 CPUs gets 2 of each
     (wide,), _ = _described(tiny_model, 1, 2)
     assert (wide["torch_threads"], wide["blas_threads"], wide["omp_num_threads"]) == (2, [2], "2")
+    assert wide["kdtree_threads"] == 2
 
 
 def test_joins_a_running_cluster_and_leaves_it_running(

@@ -41,6 +41,10 @@ DEMO_LABELS = "grasp, contain, wrap_grasp, pourable, support, cut"
 # their last bits from CPU to CPU, hashed rounded to 1e-6 or bit for bit, are the likely cause.
 # Now every float of a computed message is compared as sums with a tolerance, each message's
 # labels as a histogram (LABEL_FLIPS), the other integers exactly.
+# Both infer sums re-recorded for issue 13's pykdtree map back: a point of an object of at most
+# 2048 points (every point sampled, the sample repeated) takes the first of its copies in FPS
+# order, where open3d's KD-tree took any copy (the model scores copies a little apart); the
+# digests, every label and every object are unchanged, the score sums moved by up to 1.3e-5.
 # To re-record (only in a commit that changes the output on purpose and says so):
 # AFFORD_LOGS_RECORD_DIGESTS=1 pytest tests/test_output_digest.py -s, then paste the digests.
 DIGESTS = Path(__file__).parent / "digests"

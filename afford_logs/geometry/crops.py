@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from afford_logs.geometry.localize import CentroidTracker, LocalizeConfig, PixelGrid
-from afford_logs.geometry.sample import NUM_POINTS, farthest_point_sample, nearest_index
+from afford_logs.geometry.sample import NUM_POINTS, farthest_point_sample, nearest_sample
 from afford_logs.labels import NONE_ID
 from afford_logs.types import DepthFrame, GroundTruth, ObjectCrop, UpSource
 
@@ -52,7 +52,7 @@ def crop_object(
     obj = cloud[rows]  # (K, 3)
     sample = farthest_point_sample(obj, num_points)  # (S,)
     normalised, centroid, scale = normalize_points(obj[sample])
-    nearest = nearest_index(obj, obj[sample]) if map_back else None
+    nearest = nearest_sample(obj, sample) if map_back else None
     if rotation is not None:
         # a rotation about the centroid keeps the mean at 0 and the radius at 1
         normalised = (normalised.astype(np.float64) @ R).astype(np.float32)  # rows: R.T @ p
@@ -77,7 +77,7 @@ def map_to_points(crop: ObjectCrop, values: NDArray) -> NDArray:
         raise ValueError(f"values has {len(vals)} rows, the crop has {len(crop.sample)} samples")
     nearest = crop.nearest
     if nearest is None:
-        nearest = nearest_index(crop.points, crop.points[crop.sample])
+        nearest = nearest_sample(crop.points, crop.sample)
     return vals[nearest]
 
 

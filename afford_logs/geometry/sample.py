@@ -5,7 +5,7 @@ run is deterministic. The sample comes in "FPS order": its first ``FPS_PREFIX`` 
 greedy FPS selection order, so every prefix of them is itself an FPS sample and the networks
 take their level centres as prefixes (:mod:`afford_logs.model.sampling` orders training clouds
 with the same :func:`fps_order`). Mapping back gives each point of the cluster the values of
-its nearest sampled point (an open3d KD-tree query, vectorised over all points).
+its nearest sampled point (one pykdtree KD-tree query over all points: C, OpenMP).
 """
 
 from __future__ import annotations
@@ -74,8 +74,14 @@ def farthest_point_sample(points: NDArray[np.float32], n: int = NUM_POINTS) -> N
 def nearest_index(
     points_all: NDArray[np.float32], sampled_points: NDArray[np.float32]
 ) -> NDArray[np.int64]:
-    """Return, for each row of ``points_all`` (N, 3), the row of its nearest ``sampled_points`` (S, 3)."""
-    import open3d as o3d
+    """Return, for each row of ``points_all`` (N, 3), the row of its nearest ``sampled_points`` (S, 3).
+
+    pykdtree's KD-tree in float32: 1.7x faster than open3d's for 20,000 points against 2,048
+    (5.7 vs 9.7 ms on one thread) with the same rows, and 1 ms to import instead of open3d's
+    0.7 s, which every infer run and batch worker paid. Its OpenMP threads:
+    :func:`afford_logs.model.threads.limit_kdtree_threads`.
+    """
+    from pykdtree.kdtree import KDTree
 
     query = np.ascontiguousarray(points_all, np.float32).reshape(-1, 3)
     ref = np.ascontiguousarray(sampled_points, np.float32).reshape(-1, 3)
@@ -83,10 +89,27 @@ def nearest_index(
         raise ValueError("nearest_index needs at least one sampled point")
     if len(query) == 0:
         return np.zeros(0, np.int64)
-    nns = o3d.core.nns.NearestNeighborSearch(o3d.core.Tensor.from_numpy(ref))
-    nns.knn_index()
-    idx, _ = nns.knn_search(o3d.core.Tensor.from_numpy(query), 1)
-    return idx.numpy().reshape(-1).astype(np.int64)
+    _, idx = KDTree(ref, leafsize=16).query(query, k=1)
+    return np.asarray(idx, np.int64).reshape(-1)
+
+
+def nearest_sample(points: NDArray[np.float32], sample: NDArray[np.int64]) -> NDArray[np.int64]:
+    """For each row of ``points`` (N, 3), the position in ``sample`` (S,) of its nearest sampled
+    point, where ``sample`` are rows of ``points`` (as :func:`farthest_point_sample` gives).
+
+    When every row is sampled (an object of at most S points, its sample padded by repeating
+    it) each point is its own nearest, and it takes its first copy in FPS order: no search,
+    and the same copy whatever the KD-tree (between exact copies a search picks any). Larger
+    objects: :func:`nearest_index`.
+    """
+    rows = np.asarray(sample, np.int64).reshape(-1)
+    count = len(np.asarray(points).reshape(-1, 3))
+    if len(rows) >= count:
+        taken, first = np.unique(rows, return_index=True)
+        if len(taken) == count:  # every row 0..count-1 is in the sample
+            return first.astype(np.int64)
+    pts = np.asarray(points, np.float32).reshape(-1, 3)
+    return nearest_index(pts, pts[rows])
 
 
 def propagate_to_points(

@@ -226,15 +226,16 @@ class StudentNet(nn.Module):
         return out
 
     def structure_kdtree(self, xyz: Tensor) -> dict[str, Tensor]:
-        """:meth:`structure` from C++ KD-trees (scipy's cKDTree), for inference on the CPU.
+        """:meth:`structure` from C++ KD-trees (pykdtree's), for inference on the CPU.
 
         One tree per level and cloud instead of (B, S, N) distance matrices and their top-k:
         2.5x less CPU for the shipped student's three 2048-point clouds (26 -> 10 ms on one
-        thread). The distances are exact, where :meth:`structure`'s float32 ``cdist`` rounds
-        (and rounds differently on other CPUs): the neighbour sets are the same except where
-        two candidates lie within that rounding of each other.
+        thread, with scipy's cKDTree; pykdtree gives the same rows and distances in 0.6x
+        cKDTree's time). The distances are exact (float64), where :meth:`structure`'s float32
+        ``cdist`` rounds (and rounds differently on other CPUs): the neighbour sets are the
+        same except where two candidates lie within that rounding of each other.
         """
-        from scipy.spatial import cKDTree
+        from pykdtree.kdtree import KDTree
 
         pts = xyz.detach().cpu().numpy().astype(np.float64)
         b = pts.shape[0]
@@ -245,11 +246,12 @@ class StudentNet(nn.Module):
         knn_rows: list[list[NDArray[np.int64]]] = [[] for _ in ks]
         up_rows: list[list[tuple[NDArray[np.float64], NDArray[np.int64]]]] = [[] for _ in ks]
         for cloud in pts:
-            trees = [cKDTree(cloud[:size]) for size in sizes]
+            trees = [KDTree(np.ascontiguousarray(cloud[:size])) for size in sizes]
             for i, k in enumerate(ks):
-                knn_rows[i].append(trees[i].query(cloud[: sizes[i + 1]], k)[1])
+                knn_rows[i].append(_rows(trees[i].query(cloud[: sizes[i + 1]], k)[1]))
                 lvl = len(ks) - i  # decoder step i: level lvl - 1's points from level lvl's
-                up_rows[i].append(trees[lvl].query(cloud[: sizes[lvl - 1]], min(3, sizes[lvl])))
+                dd, jj = trees[lvl].query(cloud[: sizes[lvl - 1]], min(3, sizes[lvl]))
+                up_rows[i].append((dd, _rows(jj)))
         out: dict[str, Tensor] = {}
         for i, rows in enumerate(knn_rows):
             out[f"knn{i}"] = torch.from_numpy(np.stack(rows).reshape(b, sizes[i + 1], ks[i]))
@@ -317,6 +319,11 @@ class StudentNet(nn.Module):
                 self.out.bias * scale + shift, flat, (self.out.weight * scale[:, None]).T
             )
         return out.reshape(b, n, -1)  # (B, N, D)
+
+
+def _rows(idx: NDArray) -> NDArray[np.int64]:
+    """pykdtree's uint32 neighbour rows as the int64 that torch indexes with."""
+    return np.asarray(idx, np.int64)
 
 
 def check_structure(

@@ -8,6 +8,7 @@ import pytest
 from afford_logs.geometry.sample import (
     farthest_point_sample,
     nearest_index,
+    nearest_sample,
     propagate_to_points,
 )
 
@@ -54,6 +55,25 @@ def test_propagation_gives_each_point_its_nearest_sample() -> None:
     assert propagate_to_points(pts, sampled, scores).shape == (20_000, 4)
     with pytest.raises(ValueError):
         propagate_to_points(pts, sampled, values[:10])
+
+
+def test_nearest_sample_of_a_small_object_is_its_first_copy() -> None:
+    """At most 2048 points: every point is sampled (the sample repeats), and each takes the
+    first copy of itself in FPS order, not whichever copy a KD-tree finds first."""
+    pts = np.random.default_rng(5).uniform(0, 1, (700, 3)).astype(np.float32)
+    sample = farthest_point_sample(pts, 2048)
+    near = nearest_sample(pts, sample)
+    assert (sample[near] == np.arange(700)).all()  # itself
+    first = {}
+    for pos, row in enumerate(sample.tolist()):
+        first.setdefault(row, pos)
+    assert near.tolist() == [first[r] for r in range(700)]  # its first copy
+    # a larger object: the KD-tree's nearest, as a brute force finds it
+    big = np.random.default_rng(6).uniform(0, 1, (3000, 3)).astype(np.float32)
+    sample = farthest_point_sample(big, 2048)
+    near = nearest_sample(big, sample)
+    brute = np.linalg.norm(big[:400, None] - big[sample][None], axis=2).argmin(axis=1)
+    assert (near[:400] == brute).all() and (near[sample] == np.arange(2048)).all()
 
 
 @pytest.mark.parametrize("count", [700, 5000, 25_000])
