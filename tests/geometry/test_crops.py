@@ -123,3 +123,21 @@ def test_export_loads_no_open3d(tmp_path: Path, synth_bag: Callable[..., Path]) 
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip().splitlines()[-1] == "False", out.stdout + out.stderr
+
+
+def test_infer_loads_no_open3d(tmp_path: Path, synth_bag: Callable[..., Path]) -> None:
+    """infer's map back is pykdtree's: an infer run (and every batch worker) spares open3d's
+    0.7 s import."""
+    import subprocess
+    import sys
+
+    bag = synth_bag("noo3d_infer", frames=2, objects=2, seed=6, width=256, height=192)
+    code = (
+        "import sys\n"
+        "from afford_logs.infer import infer_recording\n"
+        f"infer_recording(src={str(bag)!r}, dst={str(tmp_path / 'o.mcap')!r}, labels='grasp',"
+        " progress=False)\n"
+        "print('open3d' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip().splitlines()[-1] == "False", out.stdout + out.stderr
