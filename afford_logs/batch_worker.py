@@ -1,9 +1,9 @@
 """What runs on each Ray worker of ``batch``: the InferWorker actor and the rows it returns.
 
 Kept apart from :mod:`afford_logs.batch` (the driver) so that a worker process imports only
-what it runs. A worker holds ``threads`` CPUs and keeps torch, OpenMP, BLAS and pykdtree (its
-own OpenMP) to that many threads: N workers on N cores with N threads each would oversubscribe the machine
-and together run slower than one alone. The limits are set in the actor's own environment when
+what it runs. A worker holds ``threads`` CPUs and keeps torch, OpenMP and BLAS to that many
+threads (pykdtree to one: :mod:`afford_logs.geometry.kdtree`): N workers on N cores with N
+threads each would oversubscribe the machine and together run slower than one alone. The limits are set in the actor's own environment when
 it starts, before it imports numpy or torch, not through a Ray ``runtime_env``: an actor with a
 runtime environment gets a freshly spawned worker process instead of one of the idle ones Ray
 keeps ready, about a second more per worker (measured on 2 cores: 2.8-3.0 s against 1.8-2.2 s
@@ -122,7 +122,8 @@ class InferWorker:
         import numpy  # noqa: F401  (loads its BLAS, for threadpoolctl to see)
         from threadpoolctl import threadpool_info
 
-        from afford_logs.model.threads import kdtree_threads, torch_threads
+        from afford_logs.geometry.kdtree import kdtree_threads
+        from afford_logs.model.threads import torch_threads
 
         return {
             "worker": self.name,
@@ -131,7 +132,7 @@ class InferWorker:
                 {p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"}
             ),
             "omp_num_threads": os.environ.get("OMP_NUM_THREADS"),
-            # pykdtree's own OpenMP runtime (the map back, the model's neighbourhoods)
+            # pykdtree's own OpenMP runtime in this thread (one, once a tree was built here)
             "kdtree_threads": kdtree_threads(),
         }
 
@@ -139,10 +140,9 @@ class InferWorker:
         # Loaded on first use: a --resume run that skips everything never pays for it.
         if self._predictor is None:
             from afford_logs.model.predictor import load_predictor
-            from afford_logs.model.threads import limit_kdtree_threads, limit_threads
+            from afford_logs.model.threads import limit_threads
 
             limit_threads(self.threads)
-            limit_kdtree_threads(self.threads)
             self._predictor = load_predictor(self.model, device=self.device)
         return self._predictor
 

@@ -404,13 +404,13 @@ def infer_recording(
 
 @contextlib.contextmanager
 def _model_threads(pipelined: bool) -> Iterator[None]:
-    """One BLAS thread for the geometry's small products, and one torch thread and one
-    pykdtree thread while the pipeline runs the geometry next to the model.
+    """One BLAS thread for the geometry's small products, and one torch thread for the model
+    while the pipeline runs the geometry next to it (pykdtree keeps each thread to one of its
+    own: :mod:`afford_logs.geometry.kdtree`).
 
     On a machine of a few cores, torch's default (a thread per core) spins against the
     geometry thread for the same cores and the forward pass gets several times slower; so do
-    OpenBLAS's threads, woken for every (N, 3) @ (3,) product of the localizer, and
-    pykdtree's (its own OpenMP runtime), in the map back and the model's neighbourhoods.
+    OpenBLAS's threads, woken for every (N, 3) @ (3,) product of the localizer.
     """
     from afford_logs.model.threads import one_blas_thread
 
@@ -418,21 +418,14 @@ def _model_threads(pipelined: bool) -> Iterator[None]:
         if not pipelined:
             yield
             return
-        from afford_logs.model.threads import (
-            kdtree_threads,
-            limit_kdtree_threads,
-            limit_threads,
-            torch_threads,
-        )
+        from afford_logs.model.threads import limit_threads, torch_threads
 
-        before = torch_threads(), kdtree_threads()
+        before = torch_threads()
         limit_threads(1)
-        limit_kdtree_threads(1)
         try:
             yield
         finally:
-            limit_threads(before[0])
-            limit_kdtree_threads(before[1])
+            limit_threads(before)
 
 
 def _check_live(*, connect: str | None, spawn: bool) -> None:

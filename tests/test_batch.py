@@ -291,9 +291,8 @@ def test_each_worker_holds_one_thread(
     assert [s["torch_threads"] for s in seen] == [1, 1]
     assert [s["blas_threads"] for s in seen] == [[1], [1]]
     assert [s["omp_num_threads"] for s in seen] == ["1", "1"]
-    assert [s["kdtree_threads"] for s in seen] == [1, 1]
     assert len({s["worker"] for s in seen}) == 2
-    # and still after a recording has run (map back, the model's neighbourhoods)
+    # pykdtree (its own OpenMP runtime) on one thread once a recording has run in the worker
     item = BatchItem(src=fleet / "a.bag", dst=tmp_path / "a-afford.mcap")
     (after,), (row,) = _described(tiny_model, 1, 1, run=item)
     assert row.status.value == "ok"
@@ -301,7 +300,6 @@ def test_each_worker_holds_one_thread(
     # and a worker of 2 CPUs gets 2 of each
     (wide,), _ = _described(tiny_model, 1, 2)
     assert (wide["torch_threads"], wide["blas_threads"], wide["omp_num_threads"]) == (2, [2], "2")
-    assert wide["kdtree_threads"] == 2
 
 
 def test_joins_a_running_cluster_and_leaves_it_running(

@@ -311,24 +311,20 @@ def plane_coords(
 def largest_patch(xy: NDArray[np.float64], cell_m: float, *, grow: int = 0) -> NDArray[np.bool_]:
     """(N,) True for the points of ``xy`` (N, 2) in the largest connected patch of a grid.
 
-    Cells of ``cell_m`` holding points, 8-connected; ``grow`` cells of dilation first make
-    cells that far apart neighbours (gaps of ``grow`` empty cells join). The table top, not
-    the line where the table's plane meets a wall far behind it.
+    Cells of ``cell_m`` holding points, 8-connected; ``grow`` cells of dilation first (as
+    ``ndimage.binary_dilation`` with a 3x3 square ``grow`` times, then ``ndimage.label``)
+    join cells up to ``2 grow + 1`` apart, across gaps of up to ``2 grow`` empty cells. The
+    table top, not the line where the table's plane meets a wall far behind it.
     """
-    from scipy import ndimage
+    from afford_logs.geometry.components import grid_patches
 
     if len(xy) == 0:
         return np.zeros(0, bool)
-    cell = np.floor((xy - xy.min(axis=0)) / cell_m).astype(np.int64) + grow
-    grid = np.zeros(cell.max(axis=0) + 1 + grow, bool)
-    grid[cell[:, 0], cell[:, 1]] = True
-    square = np.ones((3, 3), bool)
-    grown = ndimage.binary_dilation(grid, square, iterations=grow) if grow else grid
-    labels, count = ndimage.label(grown, structure=square)
+    cell = np.floor((xy - xy.min(axis=0)) / cell_m).astype(np.int64)
+    of_point, count = grid_patches(cell, grow)
     if count <= 1:
         return np.ones(len(xy), bool)
-    of_point = labels[cell[:, 0], cell[:, 1]]
-    return of_point == np.argmax(np.bincount(of_point)[1:]) + 1  # type: ignore[no-any-return]
+    return of_point == np.argmax(np.bincount(of_point))  # type: ignore[no-any-return]
 
 
 def _noise_band(
@@ -543,9 +539,9 @@ def merge_fragments(
     config: LocalizeConfig,
 ) -> NDArray[np.int64]:
     """Relabel small clusters that lie next to a much larger one (see LocalizeConfig)."""
-    # scipy's KD-tree, not open3d's: the depth-image localizer then needs no open3d (0.7 s to
-    # import), and export, which maps nothing back, never loads it
-    from scipy.spatial import cKDTree
+    # pykdtree's KD-tree (float64, exact as scipy's), not open3d's or scipy's: the
+    # depth-image localizer then loads neither (0.7 s and 0.4 s to import)
+    from afford_logs.geometry.kdtree import kd_tree
 
     if point_label.max(initial=-1) < 1:
         return point_label
@@ -560,7 +556,8 @@ def merge_fragments(
         return point_label
     big_voxels = np.ascontiguousarray(voxels[in_big], np.float32)
     small_voxels = np.ascontiguousarray(voxels[in_small], np.float32)
-    _, idx = cKDTree(big_voxels).query(small_voxels, k=1, workers=1)
+    _, idx = kd_tree(big_voxels.astype(np.float64)).query(small_voxels.astype(np.float64), k=1)
+    idx = np.asarray(idx, np.int64)
     near_label = voxel_label[in_big][idx]
     dist = np.sqrt(np.square(small_voxels - big_voxels[idx]).sum(axis=1))  # float32, exact pair
     own = voxel_label[in_small]

@@ -13,7 +13,7 @@ are found by connected components on the image instead of a 3D neighbour search.
 3. Foreground pixels are joined to their 8 neighbours when their depths differ by less than
    ``cluster_eps_m`` (DBSCAN's distance: the 3D gap between neighbouring rays is about their
    depth step), and the objects are the connected components of that pixel
-   graph (scipy.sparse.csgraph, built on the foreground pixels only): an object in front of
+   graph (:mod:`afford_logs.geometry.components`, on the foreground pixels only): an object in front of
    another (or of a wall's leftovers) is cut from it by the depth step between them.
 4. Fragment merging (on 1 cm voxels of the object pixels near the fragments, repeated so
    that pieces chain as DBSCAN's neighbourhoods do), the size / extent filters and the
@@ -21,7 +21,7 @@ are found by connected components on the image instead of a 3D neighbour search.
    DBSCAN localizer's; the result is the same
    :class:`~afford_logs.geometry.localize.Localization`.
 
-Everything is numpy and scipy (C); no per-point Python.
+Everything is numpy (and pykdtree's C KD-tree); no per-point Python.
 """
 
 from __future__ import annotations
@@ -148,8 +148,8 @@ def _components(
     """(K,) the region of each foreground pixel ``pix`` (K,) of depth ``z`` (K,); -1 is none.
 
     Two 8-neighbours are joined when their depths differ by less than ``cluster_eps_m``; the
-    regions are the connected components of that pixel graph (scipy's, in C). Regions that
-    come within two pixels of each other at such a depth difference are joined too: DBSCAN's
+    regions are the connected components of that pixel graph (union-find rounds in numpy,
+    :mod:`afford_logs.geometry.components`). Regions that come within two pixels of each other at such a depth difference are joined too: DBSCAN's
     neighbourhood reaches past a missing pixel or a one-pixel step, so does this (looked for
     from the regions' border pixels only: those with an 8-neighbour of another region or of
     none). All the work is on the K foreground pixels, through an image of their nodes over
@@ -244,12 +244,9 @@ def _components_of(
 
     ``src`` and ``dst``: arrays of the two ends of the edges, one pair of arrays per offset.
     """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
+    from afford_logs.geometry.components import connected_labels
 
-    i, j = np.concatenate(src), np.concatenate(dst)
-    graph = coo_matrix((np.ones(i.size, np.int8), (i, j)), shape=(count, count))
-    return connected_components(graph, directed=False)[1].astype(np.int64)  # type: ignore[no-any-return]
+    return connected_labels(np.concatenate(src), np.concatenate(dst), count)
 
 
 def _merge(

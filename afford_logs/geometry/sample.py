@@ -78,10 +78,9 @@ def nearest_index(
 
     pykdtree's KD-tree in float32: 1.7x faster than open3d's for 20,000 points against 2,048
     (5.7 vs 9.7 ms on one thread) with the same rows, and 1 ms to import instead of open3d's
-    0.7 s, which every infer run and batch worker paid. Its OpenMP threads:
-    :func:`afford_logs.model.threads.limit_kdtree_threads`.
+    0.7 s, which every infer run and batch worker paid (:mod:`afford_logs.geometry.kdtree`).
     """
-    from pykdtree.kdtree import KDTree
+    from afford_logs.geometry.kdtree import kd_tree
 
     query = np.ascontiguousarray(points_all, np.float32).reshape(-1, 3)
     ref = np.ascontiguousarray(sampled_points, np.float32).reshape(-1, 3)
@@ -89,7 +88,7 @@ def nearest_index(
         raise ValueError("nearest_index needs at least one sampled point")
     if len(query) == 0:
         return np.zeros(0, np.int64)
-    _, idx = KDTree(ref, leafsize=16).query(query, k=1)
+    _, idx = kd_tree(ref).query(query, k=1)
     return np.asarray(idx, np.int64).reshape(-1)
 
 

@@ -77,23 +77,26 @@ class _DistanceMap:
 
     The grid spans the points and ``also`` (the point sets that will be asked about), with
     a margin; a query point's distance is that of its cell's centre to the nearest occupied
-    cell's centre (scipy's exact Euclidean distance transform).
+    cell's centre: exact Euclidean (``ndimage.distance_transform_edt`` of the grid's empty
+    cells gives the same), read from pykdtree's KD-tree over the occupied cells, which spares
+    infer scipy's image module.
     """
 
     def __init__(
         self, xy: NDArray[np.float64], also: list[NDArray[np.float64]], cell_m: float
     ) -> None:
-        from scipy import ndimage
+        from afford_logs.geometry.kdtree import kd_tree
 
         every = [xy] + [a for a in also if len(a)]
         self.low = np.min([column_min(a) for a in every], axis=0) - cell_m
         high = np.max([column_max(a) for a in every], axis=0) + cell_m
         self.cell_m = cell_m
         self.shape = np.floor((high - self.low) / cell_m).astype(np.int64) + 1
-        empty = np.ones(self.shape, bool)
         cell = self._cells(xy)
-        empty[cell[:, 0], cell[:, 1]] = False
-        self.map = ndimage.distance_transform_edt(empty, sampling=cell_m)
+        mark = np.zeros(int(self.shape.prod()), bool)
+        mark[cell[:, 0] * self.shape[1] + cell[:, 1]] = True
+        occupied = np.divmod(np.flatnonzero(mark), self.shape[1])  # each occupied cell once
+        self.tree = kd_tree(np.stack(occupied, axis=1).astype(np.float64))
 
     def _cells(self, xy: NDArray[np.float64]) -> NDArray[np.int64]:
         cell = np.floor((xy - self.low) / self.cell_m).astype(np.int64)
@@ -102,7 +105,11 @@ class _DistanceMap:
     def distance(self, xy: NDArray[np.float64]) -> NDArray[np.float64]:
         """(N,) the distance of each of ``xy`` (N, 2) to the nearest point."""
         cell = self._cells(xy)
-        return self.map[cell[:, 0], cell[:, 1]]  # type: ignore[no-any-return]
+        # points share cells (a few per cell here): each distinct cell is looked up once
+        key, inverse = np.unique(cell[:, 0] * self.shape[1] + cell[:, 1], return_inverse=True)
+        at = np.stack(np.divmod(key, self.shape[1]), axis=1).astype(np.float64)
+        dist, _ = self.tree.query(at, k=1)
+        return np.asarray(dist, np.float64)[inverse.reshape(-1)] * self.cell_m
 
 
 def _standing_objects(
@@ -119,7 +126,7 @@ def _standing_objects(
     grid (within 1.4 cm of the points' own; the reach is 10 cm) instead of a nearest-point
     search over every point on the table.
     """
-    from scipy.spatial import cKDTree
+    from afford_logs.geometry.kdtree import kd_tree
 
     plane = np.r_[normal, offset]
     flat = [plane_coords(points[o], plane) for o in objects]
@@ -134,7 +141,7 @@ def _standing_objects(
             # i floats (its lowest points well above the table) and j is under it
             if low_i < config.stack_lift_m or top_j > low_i + config.stack_gap_m / 4:
                 continue
-            gap = cKDTree(lows[i]).query(flat[j][0], k=1)[0].min()
+            gap = kd_tree(lows[i]).query(np.ascontiguousarray(flat[j][0]), k=1)[0].min()
             if gap <= config.stack_gap_m:
                 owner[j] = owner[i]
                 break

@@ -235,7 +235,7 @@ class StudentNet(nn.Module):
         ``cdist`` rounds (and rounds differently on other CPUs): the neighbour sets are the
         same except where two candidates lie within that rounding of each other.
         """
-        from pykdtree.kdtree import KDTree
+        from afford_logs.geometry.kdtree import kd_tree
 
         pts = xyz.detach().cpu().numpy().astype(np.float64)
         b = pts.shape[0]
@@ -246,7 +246,7 @@ class StudentNet(nn.Module):
         knn_rows: list[list[NDArray[np.int64]]] = [[] for _ in ks]
         up_rows: list[list[tuple[NDArray[np.float64], NDArray[np.int64]]]] = [[] for _ in ks]
         for cloud in pts:
-            trees = [KDTree(np.ascontiguousarray(cloud[:size])) for size in sizes]
+            trees = [kd_tree(cloud[:size]) for size in sizes]
             for i, k in enumerate(ks):
                 knn_rows[i].append(_rows(trees[i].query(cloud[: sizes[i + 1]], k)[1]))
                 lvl = len(ks) - i  # decoder step i: level lvl - 1's points from level lvl's

@@ -109,8 +109,11 @@ def test_frame_cropper_without_map_back_gives_the_same_samples_and_no_nearest() 
         assert (map_to_points(b, values) == map_to_points(a, values)).all()  # computed then
 
 
-def test_export_loads_no_open3d(tmp_path: Path, synth_bag: Callable[..., Path]) -> None:
-    """The image localizer and a cropper without map back need no open3d (0.7 s to import)."""
+def test_export_loads_neither_open3d_nor_scipy(
+    tmp_path: Path, synth_bag: Callable[..., Path]
+) -> None:
+    """The image localizer and a cropper without map back need no open3d (0.7 s to import)
+    and no scipy (0.4 s)."""
     import subprocess
     import sys
 
@@ -119,15 +122,17 @@ def test_export_loads_no_open3d(tmp_path: Path, synth_bag: Callable[..., Path]) 
         "import sys\n"
         "from afford_logs.export import export_recording\n"
         f"export_recording(src={str(bag)!r}, out_dir={str(tmp_path / 'out')!r}, progress=False)\n"
-        "print('open3d' in sys.modules)\n"
+        "print(sorted(m for m in sys.modules if m.split('.')[0] in ('open3d', 'scipy')))\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip().splitlines()[-1] == "False", out.stdout + out.stderr
+    assert out.stdout.strip().splitlines()[-1] == "[]", out.stdout + out.stderr
 
 
-def test_infer_loads_no_open3d(tmp_path: Path, synth_bag: Callable[..., Path]) -> None:
-    """infer's map back is pykdtree's: an infer run (and every batch worker) spares open3d's
-    0.7 s import."""
+def test_infer_loads_neither_open3d_nor_scipy(
+    tmp_path: Path, synth_bag: Callable[..., Path]
+) -> None:
+    """infer's KD-trees are pykdtree's and its components numpy's: an infer run (and every
+    batch worker) spares open3d's 0.7 s import and scipy's 0.4 s."""
     import subprocess
     import sys
 
@@ -137,7 +142,7 @@ def test_infer_loads_no_open3d(tmp_path: Path, synth_bag: Callable[..., Path]) -
         "from afford_logs.infer import infer_recording\n"
         f"infer_recording(src={str(bag)!r}, dst={str(tmp_path / 'o.mcap')!r}, labels='grasp',"
         " progress=False)\n"
-        "print('open3d' in sys.modules)\n"
+        "print(sorted(m for m in sys.modules if m.split('.')[0] in ('open3d', 'scipy')))\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip().splitlines()[-1] == "False", out.stdout + out.stderr
+    assert out.stdout.strip().splitlines()[-1] == "[]", out.stdout + out.stderr
