@@ -14,7 +14,8 @@ repeats (slow). ``--threads N`` sets torch's CPU threads (default: torch's choic
 frame's batch of 3 FPS-ordered clouds through the shipped checkpoint (its aggregation is
 named) and a student with the edge aggregation (the checkpoints before 2026-12), each in
 eager torch with torch's default threads and with 1 thread (what infer's pipeline gives the
-model), torch.compile and ONNX Runtime (an exported graph), 1 thread each. Every runtime's
+model), eager with the output layer folded into the cosine head (``AffordanceNet.log_probs``,
+what infer runs), torch.compile and ONNX Runtime (an exported graph), 1 thread each. Every runtime's
 probabilities are compared with eager torch's (max abs difference, must be <= 1e-4 to
 count); the fastest that matches is the one to keep. A runtime that fails to build says why.
 
@@ -82,6 +83,10 @@ class _Probs(torch.nn.Module):
     def forward(self, xyz: torch.Tensor, text: torch.Tensor) -> torch.Tensor:
         return self.net(xyz, text, fps_sorted=True)[0].exp()
 
+    def folded(self, xyz: torch.Tensor, text: torch.Tensor) -> torch.Tensor:
+        """What infer runs: the output layer folded into the cosine head (``log_probs``)."""
+        return self.net.log_probs(xyz, text, fps_sorted=True).exp()
+
 
 def _onnx_session(model: torch.nn.Module, x: torch.Tensor, text: torch.Tensor, path: str):
     import warnings
@@ -137,6 +142,7 @@ def _runtime_rows(
 
     add(f"eager, {default_threads} threads", lambda: lambda: model(x3, text), default_threads)
     add("eager, 1 thread", lambda: lambda: model(x3, text), 1)
+    add("eager, folded head, 1 thr", lambda: lambda: model.folded(x3, text), 1)
     add("torch.compile, 1 thread", compiled, 1)
     with tempfile.TemporaryDirectory() as tmp:
         add("onnxruntime, 1 thread", lambda: _onnx_session(model, x3, text, f"{tmp}/m.onnx"), 1)

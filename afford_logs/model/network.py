@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor, nn
 
 from afford_logs.atomic import atomic_output
@@ -29,7 +30,7 @@ from afford_logs.model.backbones import (
     build_backbone,
     config_from_dict,
 )
-from afford_logs.model.heads import build_head
+from afford_logs.model.heads import CosineHead, build_head
 
 FORMAT = "afford-logs"
 VERSION = 1
@@ -81,6 +82,34 @@ class AffordanceNet(nn.Module):
         """``structure``: the backbone's precomputed neighbourhoods of ``xyz`` (FPS order)."""
         feats = self.backbone(xyz, fps_sorted=fps_sorted, structure=structure)  # (B, N, D)
         return self.head(feats, text), feats  # (B, N, L), (B, N, D)
+
+    def log_probs(self, xyz: Tensor, text: Tensor, *, fps_sorted: bool = False) -> Tensor:
+        """(B, N, L) ``forward``'s log-probabilities alone, for inference (no gradients).
+
+        Where the head is the cosine one and the backbone ends in a linear output layer (the
+        student), that layer is folded into the head instead of run: with ``x = W f + b`` the
+        cosine needs ``x . t = f . (W^T t) + b . t`` and ``|x|^2 = f^T (W^T W) f + 2 f .
+        (W^T b) + |b|^2``, products over the decoder's C (128) channels in place of a (B, N,
+        D) output at the text width (384): about 3x fewer multiply-adds and no (B, N, D)
+        tensor, the same values to float rounding (1e-6 in the probabilities).
+        """
+        fold = getattr(self.backbone, "folded_out", None)
+        if (
+            fold is None
+            or not isinstance(self.head, CosineHead)
+            or not fps_sorted
+            or self.training
+            or torch.is_grad_enabled()
+        ):
+            return self.forward(xyz, text, fps_sorted=fps_sorted)[0]
+        f = self.backbone.point_features(xyz)  # (B, N, C)
+        weight, bias = fold()  # (D, C), (D,)
+        t = F.normalize(text, dim=-1)  # (L, D)
+        dots = f @ (weight.T @ t.T) + bias @ t.T  # (B, N, L): x . t
+        square = ((f @ (weight.T @ weight)) * f).sum(-1) + 2 * (f @ (weight.T @ bias))
+        square = square + bias @ bias  # (B, N): |x|^2
+        inv_norm = torch.rsqrt(square.clamp_min(1e-24)).unsqueeze(-1)  # as cosine()
+        return torch.log_softmax(self.head.logit_scale * dots * inv_norm, dim=-1)
 
 
 def torch_device(name: str) -> torch.device:

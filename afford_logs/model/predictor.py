@@ -109,7 +109,7 @@ class Predictor:
             sorted_pts = np.take_along_axis(chunk, order[..., None], axis=1)
             with torch.inference_mode():
                 xyz = torch.from_numpy(np.ascontiguousarray(sorted_pts)).to(self.device)
-                log_probs, _ = self.net(xyz, text, fps_sorted=True)  # (b, N, L)
+                log_probs = self.net.log_probs(xyz, text, fps_sorted=True)  # (b, N, L)
                 probs = log_probs.exp().float().cpu().numpy()
             np.put_along_axis(out[start : start + len(chunk)], order[..., None], probs, axis=1)
         return out

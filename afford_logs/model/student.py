@@ -225,6 +225,7 @@ class StudentNet(nn.Module):
             out[f"up{i}.idx"], out[f"up{i}.w"] = idx, w / w.sum(-1, keepdim=True)
         return out
 
+    @torch.compiler.disable  # numpy and C KD-trees: torch.compile runs it as it is
     def structure_kdtree(self, xyz: Tensor) -> dict[str, Tensor]:
         """:meth:`structure` from C++ KD-trees (pykdtree's), for inference on the CPU.
 
@@ -289,6 +290,17 @@ class StudentNet(nn.Module):
 
     def _forward_sorted(self, xyz: Tensor, st: dict[str, Tensor] | None) -> Tensor:
         b, n, _ = xyz.shape
+        flat = self.point_features(xyz, st).reshape(b * n, -1)
+        if self.training:
+            out = self.out_bn(self.out(flat))
+        else:
+            weight, bias = self.folded_out()
+            out = torch.addmm(bias, flat, weight.T)
+        return out.reshape(b, n, -1)  # (B, N, D)
+
+    def point_features(self, xyz: Tensor, st: dict[str, Tensor] | None = None) -> Tensor:
+        """(B, N, C) the decoder's features of FPS-ordered clouds ``xyz`` (B, N, 3), before
+        the output layer to the text width."""
         if st is None:
             inference = not (self.training or torch.is_grad_enabled()) and xyz.device.type == "cpu"
             st = self.structure_kdtree(xyz) if inference else self.structure(xyz)
@@ -310,15 +322,13 @@ class StudentNet(nn.Module):
             if self.cfg.use_global and i == 0:
                 parts.append(glob.expand(-1, interp.shape[1], -1))
             up = mlp(torch.cat(parts, dim=-1))
-        flat = up.reshape(b * n, -1)
-        if self.training:
-            out = self.out_bn(self.out(flat))
-        else:
-            scale, shift = _bn_affine(self.out_bn)
-            out = torch.addmm(
-                self.out.bias * scale + shift, flat, (self.out.weight * scale[:, None]).T
-            )
-        return out.reshape(b, n, -1)  # (B, N, D)
+        return up
+
+    def folded_out(self) -> tuple[Tensor, Tensor]:
+        """The eval-mode output layer (linear + BatchNorm) as one affine map: ``(W (D, C),
+        b (D,))`` with ``out = f @ W.T + b``."""
+        scale, shift = _bn_affine(self.out_bn)
+        return self.out.weight * scale[:, None], self.out.bias * scale + shift
 
 
 def _rows(idx: NDArray) -> NDArray[np.int64]:

@@ -1,0 +1,58 @@
+"""AffordanceNet.log_probs: the student's output layer folded into the cosine head."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from afford_logs.model.network import AffordanceNet, ModelConfig
+from tests.model.small_nets import clouds
+
+
+def _trained_like(head: str, aggregation: str) -> AffordanceNet:
+    """A small student whose BatchNorms hold statistics, as a trained one's do."""
+    cfg = ModelConfig.default(backbone="student", head=head, dim=64)
+    cfg.backbone_config["aggregation"] = aggregation
+    torch.manual_seed(0)
+    net = AffordanceNet(cfg)
+    for m in net.modules():
+        if isinstance(m, torch.nn.BatchNorm1d):
+            m.running_mean.uniform_(-0.5, 0.5)
+            m.running_var.uniform_(0.5, 2.0)
+            m.weight.data.uniform_(0.5, 1.5)
+            m.bias.data.uniform_(-0.2, 0.2)
+    return net.eval()
+
+
+@pytest.mark.parametrize("aggregation", ["max", "edge"])
+def test_folded_cosine_head_gives_forwards_probabilities(aggregation: str) -> None:
+    net = _trained_like("cosine", aggregation)
+    xyz = torch.from_numpy(clouds(3, 2048, seed=1, fps_sorted=True))
+    text = torch.randn(6, 64)
+    with torch.inference_mode():
+        ref = net(xyz, text, fps_sorted=True)[0].exp()
+        got = net.log_probs(xyz, text, fps_sorted=True).exp()
+    assert got.shape == ref.shape == (3, 2048, 6)
+    assert (got - ref).abs().max().item() < 1e-5
+    assert (got.argmax(-1) == ref.argmax(-1)).float().mean().item() > 0.999
+    # folded: the backbone's forward (which ends in the output layer) does not run
+    net.backbone.forward = lambda *a, **k: pytest.fail("ran the output layer")  # type: ignore[method-assign]
+    with torch.inference_mode():
+        assert torch.equal(net.log_probs(xyz, text, fps_sorted=True).exp(), got)
+
+
+def test_log_probs_is_forward_where_nothing_folds() -> None:
+    """TPC head, gradients on, or unsorted clouds: forward's own path."""
+    xyz = torch.from_numpy(clouds(2, 512, seed=2, fps_sorted=True))
+    text = torch.randn(3, 64)
+    tpc = _trained_like("tpc", "max")
+    with torch.inference_mode():
+        assert torch.equal(
+            tpc.log_probs(xyz, text, fps_sorted=True), tpc(xyz, text, fps_sorted=True)[0]
+        )
+    cos = _trained_like("cosine", "max")
+    with torch.no_grad():
+        unsorted = torch.from_numpy(clouds(2, 512, seed=3))
+        assert torch.equal(cos.log_probs(unsorted, text), cos(unsorted, text)[0])
+    out = cos.log_probs(xyz, text, fps_sorted=True)  # gradients on
+    assert out.requires_grad
