@@ -133,6 +133,10 @@ def _runtime_rows(
             torch.set_num_threads(default_threads)
 
     def compiled():
+        # the KD-trees are numpy and C: run as they are (dynamo's guards trip on them)
+        backbone = model.net.backbone
+        if hasattr(backbone, "structure_kdtree"):
+            backbone.structure_kdtree = torch.compiler.disable(backbone.structure_kdtree)
         fn = torch.compile(model, dynamic=False)
         t = time.perf_counter()
         with torch.inference_mode():

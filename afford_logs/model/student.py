@@ -225,7 +225,6 @@ class StudentNet(nn.Module):
             out[f"up{i}.idx"], out[f"up{i}.w"] = idx, w / w.sum(-1, keepdim=True)
         return out
 
-    @torch.compiler.disable  # numpy and C KD-trees: torch.compile runs it as it is
     def structure_kdtree(self, xyz: Tensor) -> dict[str, Tensor]:
         """:meth:`structure` from C++ KD-trees (pykdtree's), for inference on the CPU.
 
