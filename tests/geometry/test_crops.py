@@ -123,16 +123,21 @@ def test_export_loads_neither_open3d_nor_scipy(
         "from afford_logs.export import export_recording\n"
         f"export_recording(src={str(bag)!r}, out_dir={str(tmp_path / 'out')!r}, progress=False)\n"
         "print(sorted(m for m in sys.modules if m.split('.')[0] in ('open3d', 'scipy')))\n"
+        "print([m for m in ('torch._dynamo', 'transformers', 'rerun', 'ray') if m in sys.modules])\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip().splitlines()[-1] == "[]", out.stdout + out.stderr
+    heavy, imported = out.stdout.strip().splitlines()[-2:]
+    assert heavy == "[]", out.stdout + out.stderr
+    # nor torch.compile's dynamo (1.4 s), a text model for cached labels, rerun or ray
+    assert imported == "[]", out.stdout + out.stderr
 
 
 def test_infer_loads_neither_open3d_nor_scipy(
     tmp_path: Path, synth_bag: Callable[..., Path]
 ) -> None:
     """infer's KD-trees are pykdtree's and its components numpy's: an infer run (and every
-    batch worker) spares open3d's 0.7 s import and scipy's 0.4 s."""
+    batch worker) spares open3d's 0.7 s import and scipy's 0.4 s, and loads nothing heavy
+    that it does not run."""
     import subprocess
     import sys
 
@@ -143,6 +148,10 @@ def test_infer_loads_neither_open3d_nor_scipy(
         f"infer_recording(src={str(bag)!r}, dst={str(tmp_path / 'o.mcap')!r}, labels='grasp',"
         " progress=False)\n"
         "print(sorted(m for m in sys.modules if m.split('.')[0] in ('open3d', 'scipy')))\n"
+        "print([m for m in ('torch._dynamo', 'transformers', 'rerun', 'ray') if m in sys.modules])\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip().splitlines()[-1] == "[]", out.stdout + out.stderr
+    heavy, imported = out.stdout.strip().splitlines()[-2:]
+    assert heavy == "[]", out.stdout + out.stderr
+    # nor torch.compile's dynamo (1.4 s), a text model for cached labels, rerun or ray
+    assert imported == "[]", out.stdout + out.stderr
