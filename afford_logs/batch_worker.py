@@ -2,7 +2,7 @@
 
 Kept apart from :mod:`afford_logs.batch` (the driver) so that a worker process imports only
 what it runs. A worker holds ``threads`` CPUs and keeps torch, OpenMP and BLAS to that many
-threads (pykdtree to one: :mod:`afford_logs.geometry.kdtree`): N workers on N cores with N
+threads (pykdtree's queries to one: :mod:`afford_logs.geometry.kdtree`): N workers on N cores with N
 threads each would oversubscribe the machine and together run slower than one alone. The limits are set in the actor's own environment when
 it starts, before it imports numpy or torch, not through a Ray ``runtime_env``: an actor with a
 runtime environment gets a freshly spawned worker process instead of one of the idle ones Ray
@@ -122,7 +122,6 @@ class InferWorker:
         import numpy  # noqa: F401  (loads its BLAS, for threadpoolctl to see)
         from threadpoolctl import threadpool_info
 
-        from afford_logs.geometry.kdtree import kdtree_threads
         from afford_logs.model.threads import torch_threads
 
         return {
@@ -132,8 +131,6 @@ class InferWorker:
                 {p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"}
             ),
             "omp_num_threads": os.environ.get("OMP_NUM_THREADS"),
-            # pykdtree's own OpenMP runtime in this thread (one, once a tree was built here)
-            "kdtree_threads": kdtree_threads(),
         }
 
     def _load(self) -> Any:

@@ -284,7 +284,7 @@ def _described(
 def test_each_worker_holds_one_thread(
     ray_cluster: Any, tiny_model: Path, fleet: Path, tmp_path: Path
 ) -> None:
-    """N workers on N cores: torch, OpenMP, BLAS and pykdtree keep to the CPUs each one holds."""
+    """N workers on N cores: torch, OpenMP and BLAS keep to the CPUs each one holds."""
     from afford_logs.batch_worker import BatchItem
 
     seen, _ = _described(tiny_model, 2, 1)
@@ -292,11 +292,11 @@ def test_each_worker_holds_one_thread(
     assert [s["blas_threads"] for s in seen] == [[1], [1]]
     assert [s["omp_num_threads"] for s in seen] == ["1", "1"]
     assert len({s["worker"] for s in seen}) == 2
-    # pykdtree (its own OpenMP runtime) on one thread once a recording has run in the worker
+    # and still once a recording has run in the worker
     item = BatchItem(src=fleet / "a.bag", dst=tmp_path / "a-afford.mcap")
     (after,), (row,) = _described(tiny_model, 1, 1, run=item)
     assert row.status.value == "ok"
-    assert (after["torch_threads"], after["kdtree_threads"]) == (1, 1)
+    assert (after["torch_threads"], after["blas_threads"]) == (1, [1])
     # and a worker of 2 CPUs gets 2 of each
     (wide,), _ = _described(tiny_model, 1, 2)
     assert (wide["torch_threads"], wide["blas_threads"], wide["omp_num_threads"]) == (2, [2], "2")
