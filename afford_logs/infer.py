@@ -179,7 +179,8 @@ def _frame_prediction(
         objects=objects,
         points=cat([p.crop.points for p in preds], np.zeros((0, 3), np.float32)),
         object_ids=cat([np.full(len(p.crop.rows), p.crop.id) for p in preds], np.zeros(0, int)),
-        affordance_ids=scores.argmax(axis=1),
+        # each crop's argmax, already taken (the same rows of scores)
+        affordance_ids=cat([p.label_ids for p in preds], np.zeros(0, np.int64)),
         scores=scores,
         pixel_index=cat([pixel_index[p.crop.rows] for p in preds], np.zeros(0, np.int64)),
         timings_ms={k: timings[k] for k in STAGES if k in timings},

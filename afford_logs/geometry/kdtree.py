@@ -19,6 +19,9 @@ from batch's workers.
 
 from __future__ import annotations
 
+import contextlib
+import threading
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -39,27 +42,49 @@ def _openmp_libs() -> list[Any]:
     return _openmp
 
 
+_depth = threading.local()  # how many single_thread blocks this thread is inside
+
+
+@contextlib.contextmanager
+def single_thread() -> Iterator[None]:
+    """Run the block's queries with every OpenMP runtime loaded with pykdtree at one thread in
+    this thread, and put the settings back after (a block inside another is free: the model's
+    many small queries of one frame pin once)."""
+    depth = getattr(_depth, "n", 0)
+    if depth:
+        _depth.n = depth + 1
+        try:
+            yield
+        finally:
+            _depth.n = depth
+        return
+    libs = _openmp_libs()
+    before = [lib.num_threads for lib in libs]
+    for lib in libs:
+        lib.set_num_threads(1)  # omp_set_num_threads: this thread's setting
+    _depth.n = 1
+    try:
+        yield
+    finally:
+        _depth.n = 0
+        for lib, n in zip(libs, before, strict=True):
+            lib.set_num_threads(n)
+
+
 class KDTree:
     """A pykdtree ``KDTree`` whose ``query`` runs on one OpenMP thread (see the module)."""
 
     def __init__(self, points: NDArray[np.floating], *, leafsize: int = 16) -> None:
         from pykdtree.kdtree import KDTree as _Tree
 
-        self._libs = _openmp_libs()
         self._tree = _Tree(np.ascontiguousarray(points), leafsize=leafsize)
         self.n = int(self._tree.n)
 
     def query(self, x: NDArray[np.floating], k: int = 1) -> tuple[NDArray, NDArray]:
         """(distances, rows) of the ``k`` nearest points to each row of ``x`` (M, D), as
         pykdtree's ``query``: (M,) each for k = 1, (M, k) otherwise; rows uint32."""
-        before = [lib.num_threads for lib in self._libs]
-        for lib in self._libs:
-            lib.set_num_threads(1)  # omp_set_num_threads: this thread's setting
-        try:
+        with single_thread():
             return self._tree.query(np.ascontiguousarray(x), k=k)  # type: ignore[no-any-return]
-        finally:
-            for lib, n in zip(self._libs, before, strict=True):
-                lib.set_num_threads(n)
 
 
 def kd_tree(points: NDArray[np.floating], *, leafsize: int = 16) -> KDTree:

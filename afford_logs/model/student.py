@@ -235,7 +235,7 @@ class StudentNet(nn.Module):
         ``cdist`` rounds (and rounds differently on other CPUs): the neighbour sets are the
         same except where two candidates lie within that rounding of each other.
         """
-        from afford_logs.geometry.kdtree import kd_tree
+        from afford_logs.geometry.kdtree import kd_tree, single_thread
 
         pts = xyz.detach().cpu().numpy().astype(np.float64)
         b = pts.shape[0]
@@ -245,13 +245,14 @@ class StudentNet(nn.Module):
         ks = [min(k, sizes[i]) for i, (_, k, _) in enumerate(self.cfg.levels)]
         knn_rows: list[list[NDArray[np.int64]]] = [[] for _ in ks]
         up_rows: list[list[tuple[NDArray[np.float64], NDArray[np.int64]]]] = [[] for _ in ks]
-        for cloud in pts:
-            trees = [kd_tree(cloud[:size]) for size in sizes]
-            for i, k in enumerate(ks):
-                knn_rows[i].append(_rows(trees[i].query(cloud[: sizes[i + 1]], k)[1]))
-                lvl = len(ks) - i  # decoder step i: level lvl - 1's points from level lvl's
-                dd, jj = trees[lvl].query(cloud[: sizes[lvl - 1]], min(3, sizes[lvl]))
-                up_rows[i].append((dd, _rows(jj)))
+        with single_thread():  # one pinning of OpenMP for the frame's dozen queries
+            for cloud in pts:
+                trees = [kd_tree(cloud[:size]) for size in sizes]
+                for i, k in enumerate(ks):
+                    knn_rows[i].append(_rows(trees[i].query(cloud[: sizes[i + 1]], k)[1]))
+                    lvl = len(ks) - i  # decoder step i: level lvl - 1's points from level lvl's
+                    dd, jj = trees[lvl].query(cloud[: sizes[lvl - 1]], min(3, sizes[lvl]))
+                    up_rows[i].append((dd, _rows(jj)))
         out: dict[str, Tensor] = {}
         for i, rows in enumerate(knn_rows):
             out[f"knn{i}"] = torch.from_numpy(np.stack(rows).reshape(b, sizes[i + 1], ks[i]))
