@@ -109,27 +109,36 @@ def test_frame_cropper_without_map_back_gives_the_same_samples_and_no_nearest() 
         assert (map_to_points(b, values) == map_to_points(a, values)).all()  # computed then
 
 
-def test_export_loads_neither_open3d_nor_scipy(
-    tmp_path: Path, synth_bag: Callable[..., Path]
-) -> None:
-    """The image localizer and a cropper without map back need no open3d (0.7 s to import)
-    and no scipy (0.4 s)."""
+def _heavy_modules_after(run: str) -> tuple[str, str]:
+    """Run ``run`` (Python statements) in a fresh interpreter; return what it loaded of
+    open3d and scipy, and of torch.compile's dynamo, a text model, rerun and ray."""
     import subprocess
     import sys
 
-    bag = synth_bag("noo3d", frames=2, objects=2, seed=6, width=256, height=192)
     code = (
         "import sys\n"
-        "from afford_logs.export import export_recording\n"
-        f"export_recording(src={str(bag)!r}, out_dir={str(tmp_path / 'out')!r}, progress=False)\n"
+        f"{run}\n"
         "print(sorted(m for m in sys.modules if m.split('.')[0] in ('open3d', 'scipy')))\n"
         "print([m for m in ('torch._dynamo', 'transformers', 'rerun', 'ray') if m in sys.modules])\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     heavy, imported = out.stdout.strip().splitlines()[-2:]
-    assert heavy == "[]", out.stdout + out.stderr
+    return heavy, imported
+
+
+def test_export_loads_neither_open3d_nor_scipy(
+    tmp_path: Path, synth_bag: Callable[..., Path]
+) -> None:
+    """The image localizer and a cropper without map back need no open3d (0.7 s to import)
+    and no scipy (0.4 s)."""
+    bag = synth_bag("noo3d", frames=2, objects=2, seed=6, width=256, height=192)
+    heavy, imported = _heavy_modules_after(
+        "from afford_logs.export import export_recording\n"
+        f"export_recording(src={str(bag)!r}, out_dir={str(tmp_path / 'out')!r}, progress=False)"
+    )
+    assert heavy == "[]"
     # nor torch.compile's dynamo (1.4 s), a text model for cached labels, rerun or ray
-    assert imported == "[]", out.stdout + out.stderr
+    assert imported == "[]"
 
 
 def test_infer_loads_neither_open3d_nor_scipy(
@@ -138,20 +147,11 @@ def test_infer_loads_neither_open3d_nor_scipy(
     """infer's KD-trees are pykdtree's and its components numpy's: an infer run (and every
     batch worker) spares open3d's 0.7 s import and scipy's 0.4 s, and loads nothing heavy
     that it does not run."""
-    import subprocess
-    import sys
-
     bag = synth_bag("noo3d_infer", frames=2, objects=2, seed=6, width=256, height=192)
-    code = (
-        "import sys\n"
+    heavy, imported = _heavy_modules_after(
         "from afford_logs.infer import infer_recording\n"
         f"infer_recording(src={str(bag)!r}, dst={str(tmp_path / 'o.mcap')!r}, labels='grasp',"
-        " progress=False)\n"
-        "print(sorted(m for m in sys.modules if m.split('.')[0] in ('open3d', 'scipy')))\n"
-        "print([m for m in ('torch._dynamo', 'transformers', 'rerun', 'ray') if m in sys.modules])\n"
+        " progress=False)"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    heavy, imported = out.stdout.strip().splitlines()[-2:]
-    assert heavy == "[]", out.stdout + out.stderr
-    # nor torch.compile's dynamo (1.4 s), a text model for cached labels, rerun or ray
-    assert imported == "[]", out.stdout + out.stderr
+    assert heavy == "[]"
+    assert imported == "[]"
