@@ -104,7 +104,8 @@ def test_two_processes_train_the_weights_of_one(data: Path, tmp_path: Path) -> N
     # 3 batches of 4 stay clear of the end of the epoch, where DistributedSampler pads
     assert len(load_split(data, split="train", task="full").points) >= 12
     args = ["student", "--data", str(data), "--epochs", "3", "--max-steps", "3", "--batch", "4"]
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    # TMPDIR: torchrun's own folder (torchelastic_*) goes under the test's, not the system's
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "TMPDIR": str(tmp_path)}
     one, two = tmp_path / "one.pt", tmp_path / "two.pt"
     run = [sys.executable, "-m", "afford_logs.train", *args, "--out", str(one)]
     subprocess.run(run, check=True, env=env, capture_output=True)
