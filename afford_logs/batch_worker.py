@@ -2,12 +2,13 @@
 
 Kept apart from :mod:`afford_logs.batch` (the driver) so that a worker process imports only
 what it runs. A worker holds ``threads`` CPUs and keeps torch, OpenMP and BLAS to that many
-threads (pykdtree's queries to one: :mod:`afford_logs.geometry.kdtree`): N workers on N cores with N
-threads each would oversubscribe the machine and together run slower than one alone. The limits are set in the actor's own environment when
-it starts, before it imports numpy or torch, not through a Ray ``runtime_env``: an actor with a
-runtime environment gets a freshly spawned worker process instead of one of the idle ones Ray
-keeps ready, about a second more per worker (measured on 2 cores: 2.8-3.0 s against 1.8-2.2 s
-from creating the actor to torch loaded in it).
+threads (pykdtree's queries to one: :mod:`afford_logs.geometry.kdtree`): N workers on N cores
+with N threads each would oversubscribe the machine and together run slower than one alone.
+The limits are set in the actor's own environment when it starts, before it imports numpy or
+torch, not through a Ray ``runtime_env``: an actor with a runtime environment gets a freshly
+spawned worker process instead of one of the idle ones Ray keeps ready, about a second more
+per worker (measured on 2 cores: 2.8-3.0 s against 1.8-2.2 s from creating the actor to torch
+loaded in it).
 """
 
 from __future__ import annotations

@@ -13,6 +13,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+from afford_logs.geometry.localize import column_max, column_min
 from afford_logs.types import ObjectPrediction, UpSource
 
 
@@ -66,17 +67,15 @@ def summarize_object(
     counts = np.bincount(np.asarray(label_ids, np.int64), minlength=n_labels)[:n_labels]
     fraction = (counts / max(len(label_ids), 1)).astype(np.float32)
     max_score = (  # column by column, as the box below
-        np.array([scores[:, k].max() for k in range(n_labels)], np.float32)
-        if len(scores)
-        else np.zeros(n_labels, np.float32)
+        column_max(scores).astype(np.float32) if len(scores) else np.zeros(n_labels, np.float32)
     )
     best = int(dominant_ids(counts[None], labels)[0])
     return ObjectPrediction(
         id=int(object_id),
         centroid=points.mean(axis=0),
         # column by column: several times faster than an (N, 3) reduction along axis 0
-        box_min=np.array([points[:, k].min() for k in range(points.shape[1])], points.dtype),
-        box_max=np.array([points[:, k].max() for k in range(points.shape[1])], points.dtype),
+        box_min=column_min(points),
+        box_max=column_max(points),
         point_count=len(points),
         sample_count=int(sample_count),
         label_fraction=fraction,

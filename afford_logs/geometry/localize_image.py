@@ -12,9 +12,9 @@ are found by connected components on the image instead of a 3D neighbour search.
    foreground (each plane's noise measured on the same subgrid, the distances in float32).
 3. Foreground pixels are joined to their 8 neighbours when their depths differ by less than
    ``cluster_eps_m`` (DBSCAN's distance: the 3D gap between neighbouring rays is about their
-   depth step), and the objects are the connected components of that pixel
-   graph (:mod:`afford_logs.geometry.components`, on the foreground pixels only): an object in front of
-   another (or of a wall's leftovers) is cut from it by the depth step between them.
+   depth step), and the objects are the connected components of that pixel graph
+   (:mod:`afford_logs.geometry.components`, on the foreground pixels only): an object in
+   front of another (or of a wall's leftovers) is cut from it by the depth step between them.
 4. Fragment merging (on 1 cm voxels of the object pixels near the fragments, repeated so
    that pieces chain as DBSCAN's neighbourhoods do), the size / extent filters and the
    choice of support (its extent measured on the subgrid) are the
@@ -149,12 +149,13 @@ def _components(
 
     Two 8-neighbours are joined when their depths differ by less than ``cluster_eps_m``; the
     regions are the connected components of that pixel graph (union-find rounds in numpy,
-    :mod:`afford_logs.geometry.components`). Regions that come within two pixels of each other at such a depth difference are joined too: DBSCAN's
-    neighbourhood reaches past a missing pixel or a one-pixel step, so does this (looked for
-    from the regions' border pixels only: those with an 8-neighbour of another region or of
-    none). All the work is on the K foreground pixels, through an image of their nodes over
-    the box around them (padded by 2: -1 no node, -2 outside the box); regions are numbered
-    in raster order of their first pixel.
+    :mod:`afford_logs.geometry.components`). Regions that come within two pixels of each other
+    at such a depth difference are joined too: DBSCAN's neighbourhood reaches past a missing
+    pixel or a one-pixel step, so does this (looked for from the regions' border pixels only:
+    those with an 8-neighbour of another region or of none). All the work is on the K
+    foreground pixels, through an image of their nodes over the box around them (padded by 2:
+    -1 no node, -2 outside the box); regions are numbered in raster order of their first
+    pixel.
     """
     count = len(pix)
     if count == 0:

@@ -141,7 +141,7 @@ def _standing_objects(
             # i floats (its lowest points well above the table) and j is under it
             if low_i < config.stack_lift_m or top_j > low_i + config.stack_gap_m / 4:
                 continue
-            gap = kd_tree(lows[i]).query(np.ascontiguousarray(flat[j][0]), k=1)[0].min()
+            gap = kd_tree(lows[i]).query(flat[j][0], k=1)[0].min()
             if gap <= config.stack_gap_m:
                 owner[j] = owner[i]
                 break
