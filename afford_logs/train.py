@@ -55,6 +55,7 @@ from afford_logs.model.network import (
     AffordanceNet,
     ModelConfig,
     load_teacher,
+    read_checkpoint,
     read_train_state,
     save_checkpoint,
     save_train_state,
@@ -172,8 +173,12 @@ class Trainer:
         log: str | Path | None,
         progress: bool,
         resume: bool,
+        init: str | Path | None = None,
     ) -> None:
         self.cfg = check_config(cfg, teacher=teacher)
+        self.init = Path(init) if init else None
+        # read before the data and the text model are loaded, so a wrong path fails at once
+        self.init_checkpoint = read_checkpoint(self.init) if self.init and not resume else None
         self.sources = data_sources(data, self.cfg.task)
         self.out, self.teacher = Path(out), teacher
         self.clip_checkpoint = clip_checkpoint
@@ -321,6 +326,42 @@ class Trainer:
             "params": count_parameters(self.net),
             "processes": self.ctx.world,
         }
+
+    def init_weights(self) -> None:
+        """Start from the weights of the checkpoint :attr:`init` (fine-tuning): it must be of
+        this run's kind, network and text encoder; :class:`ConfigError` names what differs.
+        The optimiser, the schedule and (for KD) the distiller's projections start fresh."""
+        assert self.init is not None and self.init_checkpoint is not None
+        obj = self.init_checkpoint
+        kind = "teacher" if self.cfg.mode == "teacher" else "affordance"
+        if obj["kind"] != kind:
+            raise ConfigError(
+                f"--init {self.init}: a {obj['kind']} checkpoint, but `train {self.cfg.mode}` "
+                f"needs a {kind} one"
+            )
+        theirs = json.loads(json.dumps(obj["config"]))
+        ours = json.loads(json.dumps(self.model_config))
+        differ = sorted(k for k in ours.keys() | theirs.keys() if ours.get(k) != theirs.get(k))
+        if differ:
+            raise ConfigError(
+                f"--init {self.init}: its network differs from this run's in "
+                f"{', '.join(differ)} ({', '.join(f'{k}={theirs.get(k)!r}' for k in differ)}); "
+                "pass the options it was trained with (--backbone, --head, --text-encoder)"
+            )
+        if kind == "affordance" and obj.get("text_encoder") != self.cfg.text_encoder:
+            raise ConfigError(
+                f"--init {self.init}: trained with the {obj.get('text_encoder')} text encoder, "
+                f"this run uses {self.cfg.text_encoder}; pass --text-encoder "
+                f"{obj.get('text_encoder')}"
+            )
+        try:
+            self.net.load_state_dict(obj["model"])
+        except RuntimeError as err:
+            raise ConfigError(
+                f"--init {self.init}: its weights do not fit this run's network: "
+                + str(err).splitlines()[0]
+            ) from err
+        self.meta["init"] = {"checkpoint": self.init.name, "sha256": file_digest(self.init)}
 
     # ------------------------------------------------------------------------------ steps
 
@@ -529,6 +570,8 @@ class Trainer:
         try:
             self.load_data()
             self.build_model()
+            if self.init_checkpoint is not None:  # a resumed run has its own weights
+                self.init_weights()
             self.prepare_data()
             if self.resume:
                 self.load_state()
@@ -567,6 +610,7 @@ def train(
     log: str | Path | None = None,
     progress: bool = True,
     resume: bool = False,
+    init: str | Path | None = None,
 ) -> dict[str, Any]:
     """Train the model ``cfg`` describes on the dataset folder(s) ``data``; return a summary.
 
@@ -574,7 +618,8 @@ def train(
     together. The best checkpoint (by val mIoU) goes to ``out``; ``teacher`` is the teacher
     checkpoint for KD, ``clip_checkpoint`` the local CLIP file for ``cfg.text_encoder ==
     "clip"``, ``log`` a JSON-lines file with one row per epoch. ``resume`` continues from the
-    state of the last finished epoch. :class:`ConfigError` on options that clash.
+    state of the last finished epoch; ``init`` a checkpoint whose weights the run starts from
+    (fine-tuning). :class:`ConfigError` on options that clash.
     """
     trainer = Trainer(
         cfg,
@@ -585,6 +630,7 @@ def train(
         log=log,
         progress=progress,
         resume=resume,
+        init=init,
     )
     return trainer.fit()
 

@@ -125,6 +125,13 @@ def _weight_option(name: str, *, default: float, help: str) -> Decorator:
     is_flag=True,
     help="Continue from the state of the last finished epoch (OUT.last.pt beside --out).",
 )
+@click.option(
+    "--init",
+    metavar="CKPT|shipped",
+    default=None,
+    help="Start from the weights of this checkpoint (`shipped`: the model infer uses by "
+    "default) to fine-tune it on --data; same network and text encoder.",
+)
 @file_option("--log", help="JSON-lines log: one line of metrics and wall time per epoch.")
 @handle_errors
 def train(data: tuple[str, ...], tpc: bool | None, **options: Any) -> None:
@@ -139,6 +146,7 @@ def train(data: tuple[str, ...], tpc: bool | None, **options: Any) -> None:
       afford-logs train teacher --data parts/ --out teacher.pt
       afford-logs train student --data shapes/ --out student.pt --teacher teacher.pt --tpc
       afford-logs train student --data shapes/:full --data scans/:partial --out s.pt
+      afford-logs train student --data my_crops/:partial --init shipped --lr 3e-4 --out mine.pt
     \b
     A stopped run continues with the same command and --resume. On several processes or
     GPUs: torchrun --nproc-per-node N -m afford_logs.train student --data ... (the batch is
@@ -150,7 +158,12 @@ def train(data: tuple[str, ...], tpc: bool | None, **options: Any) -> None:
     if tpc is not None:
         options["head"] = "tpc" if tpc else "cosine"
     # these options are train()'s own keyword arguments; the others are TrainConfig's fields
-    run = {k: options.pop(k) for k in ("out", "teacher", "clip_checkpoint", "log", "resume")}
+    keys = ("out", "teacher", "clip_checkpoint", "log", "resume", "init")
+    run = {k: options.pop(k) for k in keys}
+    if run["init"] == "shipped":
+        from afford_logs.model.predictor import default_checkpoint_path
+
+        run["init"] = default_checkpoint_path()
     summary = run_train(TrainConfig(**options), data=list(data), **run)
     if summary["rank"] != 0:  # under torchrun, rank 0 speaks for the run
         return

@@ -142,3 +142,78 @@ def test_two_processes_train_the_weights_of_one(data: Path, tmp_path: Path) -> N
     # puts the runs as far apart as they moved
     # (measured: 0.006-0.015 of the distance moved; 0.43 with BatchNorm left unsynchronised)
     assert apart < 0.05 * moved, (apart, moved)
+
+
+def test_init_starts_from_a_checkpoint_and_refuses_one_that_does_not_fit(
+    data: Path, teacher_ckpt: Path, tmp_path: Path
+) -> None:
+    """--init: the run's first weights are the checkpoint's (fine-tuning the shipped model)."""
+    from afford_logs.model.predictor import default_checkpoint_path
+    from afford_logs.model.structure import file_digest
+
+    shipped = default_checkpoint_path()
+    trainer = Trainer(
+        TrainConfig(epochs=1),
+        data=data,
+        out=tmp_path / "t.pt",
+        teacher=None,
+        clip_checkpoint=None,
+        log=None,
+        progress=False,
+        resume=False,
+        init=shipped,
+    )
+    trainer.load_data()
+    trainer.build_model()
+    trainer.init_weights()
+    want = _weights(shipped)
+    got = trainer.net.state_dict()
+    assert want.keys() == got.keys()
+    for key in want:
+        assert torch.equal(want[key], got[key]), key
+
+    # a whole run: one step at a negligible rate stays at the shipped weights, a run from
+    # scratch does not; the checkpoint says where it started
+    cfg = TrainConfig(epochs=1, max_steps=1, lr=1e-12)
+    tuned = tmp_path / "tuned.pt"
+    train(cfg, data=data, out=tuned, init=shipped, progress=False)
+    scratch = tmp_path / "scratch.pt"
+    train(cfg, data=data, out=scratch, progress=False)
+    names = {n for n, _ in trainer.net.named_parameters()}
+    for path, near in ((tuned, True), (scratch, False)):
+        w = _weights(path)
+        gap = max(float((w[n] - want[n]).abs().max()) for n in names)
+        assert (gap < 1e-6) is near, (path.name, gap)
+    meta = read_checkpoint(tuned)["meta"]
+    assert meta["init"] == {"checkpoint": shipped.name, "sha256": file_digest(shipped)}
+
+    with pytest.raises(ConfigError, match="teacher checkpoint, but `train student`"):
+        train(cfg, data=data, out=tmp_path / "a.pt", init=teacher_ckpt, progress=False)
+    with pytest.raises(ConfigError, match=r"differs from this run's in head \(head='cosine'\)"):
+        train(
+            TrainConfig(epochs=1, max_steps=1, head="tpc"),
+            data=data,
+            out=tmp_path / "b.pt",
+            init=shipped,
+            progress=False,
+        )
+    assert not (tmp_path / "a.pt").exists() and not (tmp_path / "b.pt").exists()
+
+
+def test_train_cli_init_shipped_and_a_missing_init(data: Path, tmp_path: Path) -> None:
+    from click.testing import CliRunner
+
+    from afford_logs.cli.main import main
+    from afford_logs.model.predictor import default_checkpoint_path
+
+    base = ["train", "student", "--data", str(data), "--max-steps", "1", "--epochs", "1"]
+    out = tmp_path / "mine.pt"
+    res = CliRunner().invoke(main, [*base, "--out", str(out), "--init", "shipped"])
+    assert res.exit_code == 0, res.output
+    assert read_checkpoint(out)["meta"]["init"]["checkpoint"] == default_checkpoint_path().name
+    missing = tmp_path / "nope.pt"
+    res = CliRunner().invoke(main, [*base, "--out", str(tmp_path / "x.pt"), "--init", str(missing)])
+    assert res.exit_code != 0
+    assert res.exception is None or isinstance(res.exception, SystemExit)
+    assert f"checkpoint {missing} not found" in res.stderr
+    assert "Traceback" not in res.output
