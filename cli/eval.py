@@ -19,7 +19,9 @@ from afford_logs.data.datasets import AFFORDANCE_TASKS, SPLITS
 
 
 @click.command("eval")
-@click.argument("checkpoint", type=click.Path(dir_okay=False, path_type=str))
+@click.argument(
+    "checkpoint", metavar="CKPT|shipped", type=click.Path(dir_okay=False, path_type=str)
+)
 @data_option("Dataset folder with the OpenAD pkl splits.")
 @choice_option("--split", SPLITS, default="test")
 @click.option(
@@ -35,11 +37,17 @@ from afford_logs.data.datasets import AFFORDANCE_TASKS, SPLITS
 @json_option("Print the report as JSON.")
 @handle_errors
 def eval_cmd(as_json: bool, **options: Any) -> None:
-    """Evaluate CHECKPOINT on a split of --data: per-point argmax, counts over the split,
+    """Evaluate CKPT on a split of --data: per-point argmax, counts over the split,
     IoU per class, mIoU over all 19 classes (none included), Acc and mAcc, as OpenAD does.
-    A teacher checkpoint is evaluated on the part task.
+    A teacher checkpoint is evaluated on the part task; `shipped` is the model infer uses by
+    default.
     """
     from afford_logs.evaluate import evaluate_checkpoint, format_report
+
+    if options["checkpoint"] == "shipped":
+        from afford_logs.model.predictor import default_checkpoint_path
+
+        options["checkpoint"] = str(default_checkpoint_path())
 
     report = evaluate_checkpoint(**options)  # the options are its keyword arguments, by name
     click.echo(json.dumps(report, indent=2) if as_json else format_report(report))

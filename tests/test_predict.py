@@ -59,6 +59,10 @@ def test_cli_eval_json_and_table(trained: tuple[Path, Path]) -> None:
     assert report["label_set"] == "synonyms" and 0.0 <= report["mIoU"] <= 1.0
     res = CliRunner().invoke(main, ["eval", str(ck), "--data", str(data), "--labels", "held-out"])
     assert res.exit_code == 0 and "mIoU" in res.output and "held-out classes" in res.output
+    res = CliRunner().invoke(main, ["eval", "shipped", "--data", str(data), "--json"])
+    assert res.exit_code == 0, res.output
+    report = json.loads(res.output[res.output.index("{") :])
+    assert report["checkpoint"] == "student_minilm.pt"
 
 
 def _sphere_ply(path: Path, n: int, scale: float = 0.3) -> np.ndarray:
