@@ -57,6 +57,35 @@ class _RowMLP(nn.Module):
         return h.reshape(*shape, h.shape[-1])
 
 
+def _folded_decoder_step(
+    mlp: _RowMLP, up: Tensor, idx: Tensor, w: Tensor, skip: Tensor, glob: Tensor | None
+) -> Tensor:
+    """An eval-mode decoder step ``mlp([interpolate(up), skip, glob])`` without building the
+    concatenation: ``W [interp(u), s, g] = interp(W_u u) + W_s s + W_g g`` (the interpolation
+    weights sum to 1 per point and the map is linear), so the first layer runs on the coarse
+    level's rows instead of the fine level's (4x fewer), the global feature's part once per
+    cloud, and the interpolation gathers the layer's width instead of the coarse level's.
+    ``up`` (B, S, Cu), ``idx`` / ``w`` (B, N, 3), ``skip`` (B, N, Cs), ``glob`` (B, 1, Cg).
+    """
+    lin, bn = mlp.linears[0], mlp.norms[0]
+    assert isinstance(lin, nn.Linear) and isinstance(bn, nn.modules.batchnorm._BatchNorm)
+    scale, shift = _bn_affine(bn)
+    weight = lin.weight * scale[:, None]  # (H, Cu + Cs + Cg), BN folded in
+    cu, cs = up.shape[-1], skip.shape[-1]
+    b, n = skip.shape[:2]
+    coarse = torch.mm(up.reshape(-1, cu), weight[:, :cu].T).reshape(b, up.shape[1], -1)
+    h = torch.addmm(shift, skip.reshape(-1, cs), weight[:, cu : cu + cs].T).reshape(b, n, -1)
+    h += interpolate(coarse, idx, w)
+    if glob is not None:
+        h += glob @ weight[:, cu + cs :].T  # (B, 1, H): once per cloud
+    h = h.relu_()
+    for lin, bn in zip(mlp.linears[1:], mlp.norms[1:], strict=True):
+        scale, shift = _bn_affine(bn)
+        flat = torch.addmm(shift, h.reshape(-1, h.shape[-1]), (lin.weight * scale[:, None]).T)
+        h = flat.relu_().reshape(b, n, -1)
+    return h
+
+
 def _bn_affine(bn: nn.BatchNorm1d) -> tuple[Tensor, Tensor]:
     """Return (scale, shift) of an eval-mode BatchNorm: ``bn(x) = x * scale + shift``."""
     assert bn.running_var is not None and bn.running_mean is not None
@@ -317,10 +346,15 @@ class StudentNet(nn.Module):
             glob = up.amax(dim=1, keepdim=True)  # (B, 1, C)
         for i, mlp in enumerate(self.fps):
             lvl = len(self.cfg.levels) - i  # up lives on level_xyz[lvl]
-            interp = interpolate(up, st[f"up{i}.idx"], st[f"up{i}.w"])  # (B, N_{l-1}, C)
+            idx, w = st[f"up{i}.idx"], st[f"up{i}.w"]
+            g = glob if self.cfg.use_global and i == 0 else None
+            if not self.training:
+                up = _folded_decoder_step(mlp, up, idx, w, level_feats[lvl - 1], g)
+                continue
+            interp = interpolate(up, idx, w)  # (B, N_{l-1}, C)
             parts = [interp, level_feats[lvl - 1]]
-            if self.cfg.use_global and i == 0:
-                parts.append(glob.expand(-1, interp.shape[1], -1))
+            if g is not None:
+                parts.append(g.expand(-1, interp.shape[1], -1))
             up = mlp(torch.cat(parts, dim=-1))
         return up
 

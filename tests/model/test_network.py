@@ -56,3 +56,24 @@ def test_log_probs_is_forward_where_nothing_folds() -> None:
         assert torch.equal(cos.log_probs(unsorted, text), cos(unsorted, text)[0])
     out = cos.log_probs(xyz, text, fps_sorted=True)  # gradients on
     assert out.requires_grad
+
+
+@pytest.mark.parametrize("aggregation", ["max", "edge"])
+def test_eval_backbone_equals_its_unfolded_layers(aggregation: str) -> None:
+    """Eval mode folds BatchNorm into the layers and runs the decoder's first layer before the
+    interpolation, on the coarse rows (``_folded_decoder_step``); the train-mode layers with
+    every BatchNorm on its running statistics compute the same features."""
+    net = _trained_like("cosine", aggregation)
+    backbone = net.backbone
+    xyz = torch.from_numpy(clouds(3, 2048, seed=4, fps_sorted=True))
+    with torch.no_grad():
+        st = backbone.structure_kdtree(xyz)
+        got = backbone.point_features(xyz, st)
+        backbone.train()
+        for m in backbone.modules():
+            if isinstance(m, torch.nn.BatchNorm1d):
+                m.eval()  # running statistics, no update
+        ref = backbone.point_features(xyz, st)
+    assert got.shape == ref.shape == (3, 2048, 128)
+    assert (got - ref).abs().max().item() < 1e-4 * max(1.0, ref.abs().max().item())
+    assert not torch.equal(got, torch.zeros_like(got))
