@@ -58,7 +58,7 @@ class _RowMLP(nn.Module):
 
 
 def _folded_decoder_step(
-    mlp: _RowMLP, up: Tensor, idx: Tensor, w: Tensor, skip: Tensor, glob: Tensor | None
+    mlp: nn.Module, up: Tensor, idx: Tensor, w: Tensor, skip: Tensor, glob: Tensor | None
 ) -> Tensor:
     """An eval-mode decoder step ``mlp([interpolate(up), skip, glob])`` without building the
     concatenation: ``W [interp(u), s, g] = interp(W_u u) + W_s s + W_g g`` (the interpolation
@@ -67,6 +67,7 @@ def _folded_decoder_step(
     cloud, and the interpolation gathers the layer's width instead of the coarse level's.
     ``up`` (B, S, Cu), ``idx`` / ``w`` (B, N, 3), ``skip`` (B, N, Cs), ``glob`` (B, 1, Cg).
     """
+    assert isinstance(mlp, _RowMLP)
     lin, bn = mlp.linears[0], mlp.norms[0]
     assert isinstance(lin, nn.Linear) and isinstance(bn, nn.modules.batchnorm._BatchNorm)
     scale, shift = _bn_affine(bn)
@@ -79,14 +80,15 @@ def _folded_decoder_step(
     if glob is not None:
         h += glob @ weight[:, cu + cs :].T  # (B, 1, H): once per cloud
     h = h.relu_()
-    for lin, bn in zip(mlp.linears[1:], mlp.norms[1:], strict=True):
-        scale, shift = _bn_affine(bn)
-        flat = torch.addmm(shift, h.reshape(-1, h.shape[-1]), (lin.weight * scale[:, None]).T)
+    for layer, norm in zip(mlp.linears[1:], mlp.norms[1:], strict=True):
+        assert isinstance(layer, nn.Linear) and isinstance(norm, nn.modules.batchnorm._BatchNorm)
+        scale, shift = _bn_affine(norm)
+        flat = torch.addmm(shift, h.reshape(-1, h.shape[-1]), (layer.weight * scale[:, None]).T)
         h = flat.relu_().reshape(b, n, -1)
     return h
 
 
-def _bn_affine(bn: nn.BatchNorm1d) -> tuple[Tensor, Tensor]:
+def _bn_affine(bn: nn.modules.batchnorm._BatchNorm) -> tuple[Tensor, Tensor]:
     """Return (scale, shift) of an eval-mode BatchNorm: ``bn(x) = x * scale + shift``."""
     assert bn.running_var is not None and bn.running_mean is not None
     scale = torch.rsqrt(bn.running_var + bn.eps)
@@ -183,7 +185,7 @@ class MaxAggregation(EdgeAggregation):
         return h
 
 
-AGGREGATIONS: dict[str, type[nn.Module]] = {"edge": EdgeAggregation, "max": MaxAggregation}
+AGGREGATIONS: dict[str, type[EdgeAggregation]] = {"edge": EdgeAggregation, "max": MaxAggregation}
 
 
 @dataclass
