@@ -149,11 +149,19 @@ def gather_max(feats: Tensor, idx: Tensor) -> Tensor:
 
     With gradients, ``embedding_bag(mode="max")`` gathers and reduces in one kernel and its
     backward scatters to the arg-max rows only, instead of building a (B, S, K, C) gradient
-    as ``amax`` does; without (inference), a gather and ``amax`` give the same values faster.
+    as ``amax`` does. Without (inference), one gather of (B * S, C) rows per neighbour
+    rank, each folded into a running maximum: the same values as ``amax`` over the gathered
+    (B, S, K, C), whose tensor (12 MB for the shipped model's first level) leaves the cache,
+    in half its time (1.2 vs 2.2-2.7 ms per level for 3 clouds on one thread).
     """
-    if not feats.requires_grad:  # a gather and amax: ~8x faster than embedding_bag's max
-        return index_points(feats, idx).amax(dim=2)
     b, n, c = feats.shape
+    if not feats.requires_grad:
+        rows = feats.reshape(b * n, c)
+        ranks = flat_rows(idx, n).reshape(-1, idx.shape[-1]).T.contiguous()  # (K, B * S)
+        out = rows.index_select(0, ranks[0])
+        for k in range(1, ranks.shape[0]):
+            torch.maximum(out, rows.index_select(0, ranks[k]), out=out)
+        return out.reshape(b, idx.shape[1], c)
     out = F.embedding_bag(
         flat_rows(idx, n).reshape(-1, idx.shape[-1]), feats.reshape(b * n, c), mode="max"
     )

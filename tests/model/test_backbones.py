@@ -147,7 +147,7 @@ def test_tpc_literal_head_is_the_papers_formula() -> None:
 
 
 def test_gather_max_without_gradients_equals_embedding_bags_max() -> None:
-    """Inference's gather + amax gives exactly the values of training's embedding_bag max."""
+    """Inference's gathers and running maximum give exactly training's embedding_bag max."""
     from afford_logs.model.student import gather_max
 
     gen = torch.Generator().manual_seed(0)
