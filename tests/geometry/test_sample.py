@@ -87,3 +87,32 @@ def test_fps_prefix_is_in_greedy_selection_order(count: int) -> None:
         d_prefix = np.linalg.norm(pool[:, None] - chosen[None, :k], axis=2).min(axis=1)
         # point k is (one of) the farthest from the first k
         assert np.isclose(np.linalg.norm(chosen[k] - chosen[:k], axis=1).min(), d_prefix.max())
+
+
+@pytest.mark.parametrize("count", [300, 900, 1500, 2000])
+def test_small_object_sample_needs_only_a_prefix_of_the_fps_order(count: int) -> None:
+    """An object of at most 2048 points: only the FPS order's first max(min(512, N), 2048 % N)
+    rows are computed, the rest keep their input order. The model sees the same multiset of
+    points and the same 512 centres as with the whole order, so every point gets the same
+    prediction (the shipped model, mapped back to each point)."""
+    from afford_logs.geometry.sample import fps_order
+    from afford_logs.labels import AFFORDANCES
+    from afford_logs.model.predictor import load_predictor
+
+    rng = np.random.default_rng(count)
+    pts = rng.normal(0, [0.05, 0.03, 0.08], (count, 3)).astype(np.float32)
+    pts[rng.integers(0, count, count // 10)] = pts[rng.integers(0, count, count // 10)]  # copies
+    idx = farthest_point_sample(pts, 2048)
+    whole = np.resize(fps_order(pts, count), 2048)  # the whole order, as before
+    assert np.array_equal(idx[:512], whole[:512])
+    assert np.array_equal(np.sort(idx), np.sort(whole))
+    predictor = load_predictor(None)
+    labels = list(AFFORDANCES)
+    scores = []
+    for order in (idx, whole):
+        probs = predictor.predict(pts[order][None], labels, fps_sorted=True)[0]  # (2048, L)
+        first = np.full(count, -1)
+        first[order[::-1]] = np.arange(2047, -1, -1)  # each point's first row in the sample
+        scores.append(probs[first])
+    assert np.abs(scores[0] - scores[1]).max() < 1e-5
+    assert np.array_equal(scores[0].argmax(1), scores[1].argmax(1))
