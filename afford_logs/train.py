@@ -361,7 +361,12 @@ class Trainer:
                 f"--init {self.init}: its weights do not fit this run's network: "
                 + str(err).splitlines()[0]
             ) from err
-        self.meta["init"] = {"checkpoint": self.init.name, "sha256": file_digest(self.init)}
+        parent = obj.get("meta") or {}
+        self.meta["init"] = {  # the lineage: what the starting weights were and how trained
+            "checkpoint": self.init.name,
+            "sha256": file_digest(self.init),
+            **{k: parent[k] for k in ("train", "data", "steps", "init") if k in parent},
+        }
 
     # ------------------------------------------------------------------------------ steps
 

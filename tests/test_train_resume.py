@@ -185,7 +185,10 @@ def test_init_starts_from_a_checkpoint_and_refuses_one_that_does_not_fit(
         gap = max(float((w[n] - want[n]).abs().max()) for n in names)
         assert (gap < 1e-6) is near, (path.name, gap)
     meta = read_checkpoint(tuned)["meta"]
-    assert meta["init"] == {"checkpoint": shipped.name, "sha256": file_digest(shipped)}
+    parent = read_checkpoint(shipped)["meta"]
+    assert meta["init"]["checkpoint"] == shipped.name
+    assert meta["init"]["sha256"] == file_digest(shipped)
+    assert meta["init"]["train"] == parent["train"] and meta["init"]["steps"] == parent["steps"]
 
     with pytest.raises(ConfigError, match="teacher checkpoint, but `train student`"):
         train(cfg, data=data, out=tmp_path / "a.pt", init=teacher_ckpt, progress=False)
