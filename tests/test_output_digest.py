@@ -45,6 +45,8 @@ DEMO_LABELS = "grasp, contain, wrap_grasp, pourable, support, cut"
 # 2048 points (every point sampled, the sample repeated) takes the first of its copies in FPS
 # order, where open3d's KD-tree took any copy (the model scores copies a little apart); the
 # digests, every label and every object are unchanged, the score sums moved by up to 1.3e-5.
+# Both infer sums re-recorded for the shipped model fine-tuned from the distilled one (train
+# --init, 8 epochs at lr 1e-4): the labels and scores change; the digests and objects do not.
 # To re-record (only in a commit that changes the output on purpose and says so):
 # AFFORD_LOGS_RECORD_DIGESTS=1 pytest tests/test_output_digest.py -s, then paste the digests.
 DIGESTS = Path(__file__).parent / "digests"
