@@ -226,6 +226,15 @@ def model_option(help: str) -> Decorator:
     return file_option("--model", help=help)
 
 
+def checkpoint_path(value: str) -> str:
+    """A checkpoint argument: ``shipped`` is the model infer uses by default, else a path."""
+    if value != "shipped":
+        return value
+    from afford_logs.model.predictor import default_checkpoint_path
+
+    return str(default_checkpoint_path())
+
+
 def labels_option(
     help: str, *, default: str | None = None, openad_default: bool = False
 ) -> Decorator:

@@ -8,6 +8,7 @@ from typing import Any
 import click
 
 from afford_logs.cli.common import (
+    checkpoint_path,
     choice_option,
     clip_checkpoint_option,
     data_option,
@@ -44,10 +45,7 @@ def eval_cmd(as_json: bool, **options: Any) -> None:
     """
     from afford_logs.evaluate import evaluate_checkpoint, format_report
 
-    if options["checkpoint"] == "shipped":
-        from afford_logs.model.predictor import default_checkpoint_path
-
-        options["checkpoint"] = str(default_checkpoint_path())
+    options["checkpoint"] = checkpoint_path(options["checkpoint"])
 
     report = evaluate_checkpoint(**options)  # the options are its keyword arguments, by name
     click.echo(json.dumps(report, indent=2) if as_json else format_report(report))

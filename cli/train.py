@@ -8,6 +8,7 @@ import click
 
 from afford_logs.cli.common import (
     Decorator,
+    checkpoint_path,
     choice_option,
     count_option,
     device_option,
@@ -160,10 +161,8 @@ def train(data: tuple[str, ...], tpc: bool | None, **options: Any) -> None:
     # these options are train()'s own keyword arguments; the others are TrainConfig's fields
     keys = ("out", "teacher", "clip_checkpoint", "log", "resume", "init")
     run = {k: options.pop(k) for k in keys}
-    if run["init"] == "shipped":
-        from afford_logs.model.predictor import default_checkpoint_path
-
-        run["init"] = default_checkpoint_path()
+    if run["init"] is not None:
+        run["init"] = checkpoint_path(run["init"])
     summary = run_train(TrainConfig(**options), data=list(data), **run)
     if summary["rank"] != 0:  # under torchrun, rank 0 speaks for the run
         return
