@@ -131,7 +131,8 @@ def _weight_option(name: str, *, default: float, help: str) -> Decorator:
     metavar="CKPT|shipped",
     default=None,
     help="Start from the weights of this checkpoint (`shipped`: the model infer uses by "
-    "default) to fine-tune it on --data; same network and text encoder.",
+    "default) to fine-tune it on --data; same network and text encoder. With --resume the "
+    "run continues from its own state and --init is not read.",
 )
 @file_option("--log", help="JSON-lines log: one line of metrics and wall time per epoch.")
 @handle_errors
