@@ -42,10 +42,11 @@ class _RowMLP(nn.Module):
             in_ch = w
         self.out_channel = in_ch
 
-    def forward(self, x: Tensor) -> Tensor:
+    def forward(self, x: Tensor, *, first: int = 0) -> Tensor:
+        """``x`` (..., C) through the layers from ``first`` on (the ones before it already ran)."""
         shape = x.shape[:-1]
         h = x.reshape(-1, x.shape[-1])
-        for lin, bn in zip(self.linears, self.norms, strict=True):
+        for lin, bn in zip(self.linears[first:], self.norms[first:], strict=True):
             if self.training:
                 h = torch.relu(bn(lin(h)))
             else:  # BN folded into the linear layer: one matmul + bias per layer
@@ -79,13 +80,7 @@ def _folded_decoder_step(
     h += interpolate(coarse, idx, w)
     if glob is not None:
         h += glob @ weight[:, cu + cs :].T  # (B, 1, H): once per cloud
-    h = h.relu_()
-    for layer, norm in zip(mlp.linears[1:], mlp.norms[1:], strict=True):
-        assert isinstance(layer, nn.Linear) and isinstance(norm, nn.modules.batchnorm._BatchNorm)
-        scale, shift = _bn_affine(norm)
-        flat = torch.addmm(shift, h.reshape(-1, h.shape[-1]), (layer.weight * scale[:, None]).T)
-        h = flat.relu_().reshape(b, n, -1)
-    return h
+    return mlp(h.relu_(), first=1)  # the layers after the first, folded as in eval mode
 
 
 def _bn_affine(bn: nn.modules.batchnorm._BatchNorm) -> tuple[Tensor, Tensor]:

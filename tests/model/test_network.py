@@ -77,3 +77,27 @@ def test_eval_backbone_equals_its_unfolded_layers(aggregation: str) -> None:
     assert got.shape == ref.shape == (3, 2048, 128)
     assert (got - ref).abs().max().item() < 1e-4 * max(1.0, ref.abs().max().item())
     assert not torch.equal(got, torch.zeros_like(got))
+
+
+def test_eval_decoder_with_several_layers_per_step_equals_its_unfolded_layers() -> None:
+    """The layers after a decoder step's first one run folded too (``_RowMLP(first=1)``)."""
+    from afford_logs.model.student import StudentConfig, StudentNet
+
+    torch.manual_seed(0)
+    net = StudentNet(StudentConfig(out_dim=64, fp=((128, 96), (64, 48)), aggregation="max"))
+    for m in net.modules():
+        if isinstance(m, torch.nn.BatchNorm1d):
+            m.running_mean.uniform_(-0.5, 0.5)
+            m.running_var.uniform_(0.5, 2.0)
+    net.eval()
+    xyz = torch.from_numpy(clouds(2, 1024, seed=1, fps_sorted=True))
+    with torch.no_grad():
+        st = net.structure_kdtree(xyz)
+        got = net.point_features(xyz, st)
+        net.train()
+        for m in net.modules():
+            if isinstance(m, torch.nn.BatchNorm1d):
+                m.eval()
+        ref = net.point_features(xyz, st)
+    assert got.shape == ref.shape == (2, 1024, 48)
+    assert (got - ref).abs().max().item() < 1e-4 * max(1.0, ref.abs().max().item())
