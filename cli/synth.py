@@ -16,7 +16,7 @@ from afford_logs.cli.common import (
     seed_option,
 )
 from afford_logs.cli.synth_recording import recording
-from afford_logs.data.datasets import GENERATE_TASKS
+from afford_logs.data.datasets import GENERATE_TASKS, SIDES
 
 
 def format_scan_summary(summary: dict[str, Any]) -> str:
@@ -53,6 +53,16 @@ def format_label_table(summary: dict[str, Any]) -> str:
         f"in {summary['seconds']:.1f} s -> {summary['out_dir']}"
     ]
     lines.append("splits: " + ", ".join(f"{k} {v}" for k, v in summary["splits"].items()))
+    if summary.get("sides"):
+        lines.append(
+            f"partial views: {summary['views']} per shape, objects that face their user seen "
+            + (
+                "within 75 degrees of their front"
+                if summary["sides"] == "front"
+                else "from every side"
+            )
+            + f" (--sides {summary['sides']})"
+        )
     header = f"{'label':<{width}}  {'full %':>7}" + (f"  {'partial %':>9}" if part else "")
     lines += ["", header, "-" * len(header)]
     for name in names:
@@ -97,6 +107,15 @@ def synth() -> None:
     help="Partial views per shape (affordance), camera views per scene (scan).",
 )
 @count_option("--scenes", default=100, help="Rendered tabletop scenes (scan task).")
+@choice_option(
+    "--sides",
+    SIDES,
+    default="front",
+    help="Partial views of the objects that face their user (display, clock, laptop, fridge, "
+    "microwave, dishwasher, storage furniture): front = within 75 degrees of their front; "
+    "any = from every side, their backs (all none) included, as a robot moving around a room "
+    "sees them. Other objects are seen from every side either way (affordance task).",
+)
 @count_option(
     "--workers",
     default=1,
@@ -122,6 +141,7 @@ def dataset(out_dir: Path, task: str, force: bool, quiet: bool, **options: Any) 
     if existing and not force:
         raise OutputError(f"{out_dir / existing[0]}: exists; pass --force to replace the dataset")
     scenes = options.pop("scenes")
+    sides = options.pop("sides")
     if task == "scan":
         from afford_logs.data.scan import generate_scan_dataset
 
@@ -130,7 +150,7 @@ def dataset(out_dir: Path, task: str, force: bool, quiet: bool, **options: Any) 
         click.echo(format_scan_summary(summary))
         return
     # the other options are generate_dataset's keyword arguments, by name
-    summary = generate_dataset(out_dir, task=task, progress=not quiet, **options)
+    summary = generate_dataset(out_dir, task=task, sides=sides, progress=not quiet, **options)
     click.echo(format_label_table(summary))
 
 

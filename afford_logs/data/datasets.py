@@ -57,6 +57,13 @@ FILE_PATTERNS: dict[str, str] = {
 }
 PART_NAMES_FILE = "part_names.json"
 GENERATE_TASKS: tuple[str, ...] = ("affordance", "parts", "scan")
+SIDES: tuple[str, ...] = ("front", "any")
+"""Which sides partial views see of the objects that face their user (a monitor, a clock, a
+laptop, a fridge: :data:`~afford_logs.data.shapes.FRONT_VIEW_CATEGORIES`). ``front``: within
+75 degrees of their front, where their affordances are; ``any``: from every side, as a robot
+that moves around a room sees them (the back of a monitor is ``none``, and a model trained on
+front views alone calls half of it ``display``). Other objects are seen from every side
+either way, and full shapes do not change."""
 """What ``synth dataset --task`` makes: shapes (full + partial views), part segmentation for
 the teacher, or scan crops cut from rendered scenes (:mod:`afford_logs.data.scan`)."""
 
@@ -413,14 +420,21 @@ def summary_file(task: str) -> str:
 
 
 def make_record(
-    index: int, *, seed: int, task: str, points: int = 2048, views: int = 4
+    index: int,
+    *,
+    seed: int,
+    task: str,
+    points: int = 2048,
+    views: int = 4,
+    sides: str = "front",
 ) -> tuple[dict[str, Any], dict[str, Any] | None]:
     """Generate shape ``index`` of a dataset: its full-shape (or parts) and partial record.
 
     The shape's category is ``index mod C`` over the task's category pool and its generator
     is seeded with (seed, index), so the record does not depend on any other shape. Partial
-    views are what a D435 on a robot sees (:func:`afford_logs.data.views.sensor_partial`).
-    Returns (full record, partial record or None for the parts task).
+    views are what a D435 on a robot sees (:func:`afford_logs.data.views.sensor_partial`;
+    ``sides``: see :data:`SIDES`). Returns (full record, partial record or None for the parts
+    task).
     """
     from afford_logs.data.shapes import (
         CATEGORIES,
@@ -450,15 +464,19 @@ def make_record(
         return full, None
     view_data = {}
     for v in range(views):
-        pv = sensor_partial(shape, n=points, rng=rng)  # a D435 on a robot, with its noise
+        # a D435 on a robot, with its noise
+        pv = sensor_partial(shape, n=points, rng=rng, any_side=sides == "any")
         view_data[v] = {"coordinate": pv["coordinate"], "label": pv["label"].astype(np.uint8)}
     return full, base | {"partial": view_data}
 
 
 def _make_chunk(
-    indices: Sequence[int], seed: int, task: str, points: int, views: int
+    indices: Sequence[int], seed: int, task: str, points: int, views: int, sides: str
 ) -> list[tuple[dict[str, Any], dict[str, Any] | None]]:
-    return [make_record(i, seed=seed, task=task, points=points, views=views) for i in indices]
+    return [
+        make_record(i, seed=seed, task=task, points=points, views=views, sides=sides)
+        for i in indices
+    ]
 
 
 def generate_dataset(
@@ -471,6 +489,7 @@ def generate_dataset(
     views: int = 4,
     workers: int = 1,
     progress: bool = True,
+    sides: str = "front",
 ) -> dict[str, Any]:
     """Generate a synthetic dataset of procedural shapes into ``out_dir``.
 
@@ -490,6 +509,8 @@ def generate_dataset(
             "scan crops come from rendered scenes, not shapes: use "
             "afford_logs.data.scan.generate_scan_dataset (synth dataset --task scan --scenes N)"
         )
+    if sides not in SIDES:
+        raise ConfigError(f"unknown sides {sides!r}: use one of {', '.join(SIDES)}")
     if shapes < 1 or points < 16 or views < 1 or workers < 1:
         raise ConfigError(
             "need shapes >= 1, points >= 16, views >= 1 and workers >= 1 "
@@ -510,7 +531,9 @@ def generate_dataset(
     partial: dict[str, list[dict[str, Any]]] = {s: [] for s in SPLITS}
     counts_full = np.zeros(len(names), np.int64)
     counts_partial = np.zeros(len(names), np.int64)
-    make = functools.partial(_make_chunk, seed=seed, task=task, points=points, views=views)
+    make = functools.partial(
+        _make_chunk, seed=seed, task=task, points=points, views=views, sides=sides
+    )
     made = map_chunks(
         make,
         shapes,
@@ -545,6 +568,7 @@ def generate_dataset(
         "seed": seed,
         "points": points,
         "views": views if task == "affordance" else 0,
+        "sides": sides if task == "affordance" else None,
         "splits": {s: splits.count(s) for s in SPLITS},
         "categories": {c: cats.count(c) for c in pool if c in cats},
         "files": files,

@@ -421,19 +421,24 @@ From behind, half of the views of a monitor or a clock showed nothing but ``none
 
 
 def view_direction(
-    shape: ShapeMesh, rng: np.random.Generator, *, elevation_deg: tuple[float, float]
+    shape: ShapeMesh,
+    rng: np.random.Generator,
+    *,
+    elevation_deg: tuple[float, float],
+    any_side: bool = False,
 ) -> tuple[NDArray[np.float64], float, NDArray[np.float64]]:
     """Draw the side a camera sees ``shape`` from: (centre (3,), radius, direction (3,)).
 
     ``centre`` is the middle of the shape's box, ``radius`` its bounding radius, ``direction``
     the unit vector from the centre towards the camera. Any azimuth, except for
-    :data:`FRONT_VIEW_CATEGORIES`: within 75 degrees of their front (-y); the elevation is
-    drawn from ``elevation_deg``. Two draws of ``rng``, azimuth first: the callers draw their
+    :data:`FRONT_VIEW_CATEGORIES`: within 75 degrees of their front (-y) unless ``any_side``
+    (a robot that moves around a desk sees a monitor's back too); the elevation is drawn from
+    ``elevation_deg``. Two draws of ``rng``, azimuth first, either way: the callers draw their
     distance after them.
     """
     center = (shape.vertices.min(axis=0) + shape.vertices.max(axis=0)) / 2
     radius = float(np.linalg.norm(shape.extent)) / 2
-    if shape.category in FRONT_VIEW_CATEGORIES:
+    if shape.category in FRONT_VIEW_CATEGORIES and not any_side:
         azimuth = -np.pi / 2 + np.deg2rad(rng.uniform(-75.0, 75.0))
     else:
         azimuth = rng.uniform(0.0, 2 * np.pi)

@@ -10,7 +10,7 @@ deprojects the surviving pixels and samples 2048 of them by farthest point sampl
 
 Camera (:func:`robot_camera`): elevation 10-60 degrees above the object, any azimuth (objects
 that face their user, :data:`~afford_logs.data.shapes.FRONT_VIEW_CATEGORIES`, within 75
-degrees of their front), a roll of up to 3 degrees, and a distance drawn uniformly from
+degrees of their front unless ``any_side``), a roll of up to 3 degrees, and a distance drawn uniformly from
 :data:`DISTANCE_M` (0.4-1.5 m), moved out to at least :data:`FIT_RADII` bounding radii for
 objects too big to fit the image closer (a chair at about 1.2-1.7 m, a bed at 3.0-3.5 m).
 """
@@ -46,14 +46,22 @@ _TRIES = 6
 
 
 def robot_camera(
-    shape: ShapeMesh, rng: np.random.Generator, *, distance_scale: float = 1.0
+    shape: ShapeMesh,
+    rng: np.random.Generator,
+    *,
+    distance_scale: float = 1.0,
+    any_side: bool = False,
 ) -> NDArray[np.float64]:
     """Return ``T_world_camera`` (4, 4), an optical frame looking at the shape's centre.
 
     See the module docstring for the ranges; ``distance_scale`` < 1 pulls the camera in (a
-    retry after a view with too few points), never nearer than the fit distance.
+    retry after a view with too few points), never nearer than the fit distance. ``any_side``:
+    objects that face their user are seen from every side too (see
+    :func:`~afford_logs.data.shapes.view_direction`).
     """
-    center, radius, direction = view_direction(shape, rng, elevation_deg=ELEVATION_DEG)
+    center, radius, direction = view_direction(
+        shape, rng, elevation_deg=ELEVATION_DEG, any_side=any_side
+    )
     near = max(DISTANCE_M[0], FIT_RADII * radius)
     far = max(DISTANCE_M[1], near + 0.5)
     distance = max(near, rng.uniform(near, far) * distance_scale)
@@ -137,8 +145,13 @@ def render_view(
     return points.astype(np.float32), labels
 
 
-def sensor_partial(shape: ShapeMesh, *, n: int = 2048, rng: np.random.Generator) -> dict[str, Any]:
+def sensor_partial(
+    shape: ShapeMesh, *, n: int = 2048, rng: np.random.Generator, any_side: bool = False
+) -> dict[str, Any]:
     """Partial view of ``shape`` as a D435 on a robot sees it, sampled to ``n`` points.
+
+    ``any_side``: objects that face their user (a monitor, a clock) are seen from every side,
+    their backs included, instead of within 75 degrees of their front.
 
     Returns {"coordinate": (n, 3) float32 normalised (centroid, unit sphere), z up,
     "label": (n,) int64 class ids}; see the module docstring. A view with fewer than
@@ -149,7 +162,7 @@ def sensor_partial(shape: ShapeMesh, *, n: int = 2048, rng: np.random.Generator)
 
     points, labels = np.zeros((0, 3), np.float32), np.zeros(0, np.int64)
     for attempt in range(_TRIES):
-        T = robot_camera(shape, rng, distance_scale=0.75**attempt)
+        T = robot_camera(shape, rng, distance_scale=0.75**attempt, any_side=any_side)
         points, labels = render_view(shape, T, rng=rng, max_pixels=PIXELS_PER_POINT * n)
         if len(points) >= MIN_POINTS:
             break

@@ -116,6 +116,20 @@ def test_records_do_not_depend_on_count_or_workers(tmp_path: Path) -> None:
     )
 
 
+def test_sides_any_changes_only_the_views_of_front_facing_objects() -> None:
+    """``sides="any"``: the same shapes and full-shape samples; the partial views of a mug are
+    the same, those of a display differ (drawn from every side)."""
+    from afford_logs.data.shapes import CATEGORIES, FRONT_VIEW_CATEGORIES
+
+    for cat in ("mug", "display"):
+        index = CATEGORIES.index(cat)
+        front = make_record(index, seed=3, task="affordance", points=64, views=2)
+        every = make_record(index, seed=3, task="affordance", points=64, views=2, sides="any")
+        assert pickle.dumps(front[0]) == pickle.dumps(every[0])
+        same = pickle.dumps(front[1]) == pickle.dumps(every[1])
+        assert same == (cat not in FRONT_VIEW_CATEGORIES)
+
+
 def test_parts_task(tmp_path: Path) -> None:
     summary = generate_dataset(
         tmp_path,
@@ -308,6 +322,8 @@ def test_generate_rejects_bad_arguments(tmp_path: Path) -> None:
         generate_dataset(tmp_path, shapes=0, seed=0, progress=False)
     with pytest.raises(ConfigError, match="unknown task"):
         generate_dataset(tmp_path, shapes=3, seed=0, task="nope", progress=False)
+    with pytest.raises(ConfigError, match="unknown sides 'back'"):
+        generate_dataset(tmp_path, shapes=3, seed=0, sides="back", progress=False)
     (tmp_path / "file").write_text("x")
     with pytest.raises(OutputError):
         generate_dataset(tmp_path / "file", shapes=3, seed=0, progress=False)

@@ -72,3 +72,51 @@ def test_sensor_partial_is_normalised_labelled_and_repeatable() -> None:
     np.testing.assert_array_equal(a["coordinate"], b["coordinate"])
     # z up: the mug stands on its base, the sample is taller than it is deep from the camera
     assert a["coordinate"][:, 2].max() - a["coordinate"][:, 2].min() > 0.8
+
+
+def _azimuth_from_front_deg(shape, T: np.ndarray) -> float:
+    """Angle (degrees) between the camera's horizontal direction and the shape's front (-y)."""
+    center = (shape.vertices.min(axis=0) + shape.vertices.max(axis=0)) / 2
+    d = T[:3, 3] - center
+    return float(np.degrees(np.arctan2(abs(d[0]), -d[1])))  # 0: in front, 180: behind
+
+
+def test_front_facing_objects_are_seen_from_the_front_unless_any_side() -> None:
+    """A monitor's views stay within 75 degrees of its screen by default; with any_side they
+    go all round, the back included; a mug is seen from every side either way."""
+    display = make_shape("display", np.random.default_rng(0))
+    rng = np.random.default_rng(1)
+    front = [_azimuth_from_front_deg(display, robot_camera(display, rng)) for _ in range(300)]
+    assert max(front) <= 75.0 + 1e-6
+    rng = np.random.default_rng(1)
+    every = [
+        _azimuth_from_front_deg(display, robot_camera(display, rng, any_side=True))
+        for _ in range(300)
+    ]
+    assert max(every) > 170.0 and np.mean(np.array(every) > 90.0) > 0.35
+    mug = make_shape("mug", np.random.default_rng(0))
+    for any_side in (False, True):
+        rng = np.random.default_rng(2)
+        cams = [robot_camera(mug, rng, any_side=any_side) for _ in range(50)]
+        assert max(_azimuth_from_front_deg(mug, T) for T in cams) > 150.0
+    rng_a, rng_b = np.random.default_rng(3), np.random.default_rng(3)
+    np.testing.assert_array_equal(  # the same draws: only the front-facing categories change
+        robot_camera(mug, rng_a), robot_camera(mug, rng_b, any_side=True)
+    )
+
+
+def test_the_back_of_a_monitor_is_none() -> None:
+    """Views from behind (any_side) see the housing and stand, labelled none: what a model
+    trained on front views alone calls display."""
+    from afford_logs.labels import AFFORDANCES
+
+    none = AFFORDANCES.index("none")
+    display = make_shape("display", np.random.default_rng(4))
+    rng = np.random.default_rng(5)
+    shares = []
+    for _ in range(40):
+        T = robot_camera(display, rng, any_side=True)
+        if _azimuth_from_front_deg(display, T) > 120.0:
+            _, labels = render_view(display, T, rng=rng)
+            shares.append(np.mean(labels == none))
+    assert len(shares) >= 5 and min(shares) > 0.95
