@@ -148,7 +148,7 @@ def train(data: tuple[str, ...], tpc: bool | None, **options: Any) -> None:
       afford-logs train teacher --data parts/ --out teacher.pt
       afford-logs train student --data shapes/ --out student.pt --teacher teacher.pt --tpc
       afford-logs train student --data shapes/:full --data scans/:partial --out s.pt
-      afford-logs train student --data my_crops/:partial --init shipped --lr 3e-4 --out mine.pt
+      afford-logs train student --data my_crops/:partial --init shipped --lr 1e-4 --out mine.pt
     \b
     A stopped run continues with the same command and --resume. On several processes or
     GPUs: torchrun --nproc-per-node N -m afford_logs.train student --data ... (the batch is
