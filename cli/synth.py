@@ -110,11 +110,12 @@ def synth() -> None:
 @choice_option(
     "--sides",
     SIDES,
-    default="front",
+    default="any",
     help="Partial views of the objects that face their user (display, clock, laptop, fridge, "
-    "microwave, dishwasher, storage furniture): front = within 75 degrees of their front; "
-    "any = from every side, their backs (all none) included, as a robot moving around a room "
-    "sees them. Other objects are seen from every side either way (affordance task).",
+    "microwave, dishwasher, storage furniture): any = from every side, their backs (all none) "
+    "included, as a robot moving around a room sees them; front = within 75 degrees of their "
+    "front (the datasets made before this option). Other objects are seen from every side "
+    "either way (affordance task).",
 )
 @count_option(
     "--workers",

@@ -32,7 +32,7 @@ def test_synth_dataset_writes_splits_and_prints_table(tmp_path: Path) -> None:
     assert result.exit_code == 0, result.output
     assert "12 shapes (seed 2, task affordance)" in result.output
     assert "partial %" in result.output
-    assert "seen within 75 degrees of their front (--sides front)" in result.output
+    assert "seen from every side (--sides any)" in result.output  # the default
     rows = {
         line.split()[0]: line.split()[1:]
         for line in result.output.splitlines()
@@ -48,15 +48,15 @@ def test_synth_dataset_writes_splits_and_prints_table(tmp_path: Path) -> None:
     assert CliRunner().invoke(main, [*args, "--force"]).exit_code == 0
 
 
-def test_synth_dataset_sides_any(tmp_path: Path) -> None:
-    """--sides any is recorded in the summary and printed; an unknown value is a usage error."""
+def test_synth_dataset_sides_front(tmp_path: Path) -> None:
+    """--sides front is recorded in the summary and printed; an unknown value is a usage error."""
     import json
 
     args = ["synth", "dataset", str(tmp_path), "--shapes", "23", "--points", "128"]
-    result = CliRunner().invoke(main, [*args, "--views", "4", "--sides", "any"])
+    result = CliRunner().invoke(main, [*args, "--views", "4", "--sides", "front"])
     assert result.exit_code == 0, result.output
-    assert "from every side (--sides any)" in result.output
-    assert json.loads((tmp_path / "synth_affordance.json").read_text())["sides"] == "any"
+    assert "within 75 degrees of their front (--sides front)" in result.output
+    assert json.loads((tmp_path / "synth_affordance.json").read_text())["sides"] == "front"
     bad = CliRunner().invoke(main, [*args, "--sides", "back", "--force"])
     assert bad.exit_code == 2 and "'back' is not one of 'front', 'any'" in bad.output
 

@@ -59,11 +59,12 @@ PART_NAMES_FILE = "part_names.json"
 GENERATE_TASKS: tuple[str, ...] = ("affordance", "parts", "scan")
 SIDES: tuple[str, ...] = ("front", "any")
 """Which sides partial views see of the objects that face their user (a monitor, a clock, a
-laptop, a fridge: :data:`~afford_logs.data.shapes.FRONT_VIEW_CATEGORIES`). ``front``: within
-75 degrees of their front, where their affordances are; ``any``: from every side, as a robot
-that moves around a room sees them (the back of a monitor is ``none``, and a model trained on
-front views alone calls half of it ``display``). Other objects are seen from every side
-either way, and full shapes do not change."""
+laptop, a fridge: :data:`~afford_logs.data.shapes.FRONT_VIEW_CATEGORIES`). ``any`` (the
+default): from every side, as a robot that moves around a room sees them (the back of a
+monitor is ``none``, and a model trained on front views alone calls half of it ``display``);
+``front``: within 75 degrees of their front, where their affordances are (the datasets made
+before this option). Other objects are seen from every side either way, and full shapes do
+not change."""
 """What ``synth dataset --task`` makes: shapes (full + partial views), part segmentation for
 the teacher, or scan crops cut from rendered scenes (:mod:`afford_logs.data.scan`)."""
 
@@ -426,7 +427,7 @@ def make_record(
     task: str,
     points: int = 2048,
     views: int = 4,
-    sides: str = "front",
+    sides: str = "any",
 ) -> tuple[dict[str, Any], dict[str, Any] | None]:
     """Generate shape ``index`` of a dataset: its full-shape (or parts) and partial record.
 
@@ -489,7 +490,7 @@ def generate_dataset(
     views: int = 4,
     workers: int = 1,
     progress: bool = True,
-    sides: str = "front",
+    sides: str = "any",
 ) -> dict[str, Any]:
     """Generate a synthetic dataset of procedural shapes into ``out_dir``.
 

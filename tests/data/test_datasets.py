@@ -21,7 +21,12 @@ from afford_logs.data.datasets import (
     read_records,
     write_split,
 )
-from afford_logs.data.shapes import CATEGORIES, PART_NAMES, SOURCE_CATEGORIES
+from afford_logs.data.shapes import (
+    CATEGORIES,
+    FRONT_VIEW_CATEGORIES,
+    PART_NAMES,
+    SOURCE_CATEGORIES,
+)
 from afford_logs.errors import ConfigError, DatasetError, OutputError
 from afford_logs.labels import AFFORDANCES, NONE_ID
 
@@ -53,12 +58,14 @@ def test_no_category_is_all_none(dataset_500: tuple[Path, dict]) -> None:
         labelled = (arrays.labels != NONE_ID).mean(axis=1)  # per cloud
         if task == "full":
             assert (labelled > 0).all()
-        else:  # a view of a monitor's back shows no screen; most views see labels
-            assert (labelled > 0).mean() > 0.98
         cats = np.asarray(arrays.categories)
+        if task == "partial":  # a view of a monitor's back shows no screen (--sides any)
+            others = ~np.isin(cats, FRONT_VIEW_CATEGORIES)
+            assert (labelled[others] > 0).mean() > 0.98 and (labelled > 0).mean() > 0.9
         assert set(cats) == set(CATEGORIES)
-        for cat in CATEGORIES:
-            assert labelled[cats == cat].mean() > 0.2, (task, cat)
+        for cat in CATEGORIES:  # seen from behind, half of a dishwasher's views are all none
+            least = 0.1 if task == "partial" and cat in FRONT_VIEW_CATEGORIES else 0.2
+            assert labelled[cats == cat].mean() > least, (task, cat)
 
 
 def test_split_files_and_records(dataset_500: tuple[Path, dict]) -> None:
@@ -119,12 +126,10 @@ def test_records_do_not_depend_on_count_or_workers(tmp_path: Path) -> None:
 def test_sides_any_changes_only_the_views_of_front_facing_objects() -> None:
     """``sides="any"``: the same shapes and full-shape samples; the partial views of a mug are
     the same, those of a display differ (drawn from every side)."""
-    from afford_logs.data.shapes import CATEGORIES, FRONT_VIEW_CATEGORIES
-
     for cat in ("mug", "display"):
         index = CATEGORIES.index(cat)
-        front = make_record(index, seed=3, task="affordance", points=64, views=2)
-        every = make_record(index, seed=3, task="affordance", points=64, views=2, sides="any")
+        front = make_record(index, seed=3, task="affordance", points=64, views=2, sides="front")
+        every = make_record(index, seed=3, task="affordance", points=64, views=2)  # any
         assert pickle.dumps(front[0]) == pickle.dumps(every[0])
         same = pickle.dumps(front[1]) == pickle.dumps(every[1])
         assert same == (cat not in FRONT_VIEW_CATEGORIES)
