@@ -21,7 +21,7 @@ field says which depth pixel each predicted point came from. So both sides are s
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -145,9 +145,11 @@ def evaluate_recording(
     """Score an infer output of a synthetic recording; see the module docstring.
 
     Returns {"precision", "recall", "mIoU", "Acc", "mAcc", "frames", "tp", "fp", "fn",
-    "per_class_iou", "labels", "classes_queried", "label_classes"}; ``classes_queried`` is how
-    many of the 19 classes the output's labels name (19 for infer's default query; with
-    fewer, points of the others can only be wrong). Raises RecordingError when ``src`` is not an
+    "per_class_iou", "labels", "classes_queried", "label_classes", "confusion"};
+    ``classes_queried`` is how many of the 19 classes the output's labels name (19 for infer's
+    default query; with fewer, points of the others can only be wrong); ``confusion`` the
+    (19, 20) point counts, ground truth x prediction (the last column: a label of no class),
+    which :func:`pool_reports` sums over recordings. Raises RecordingError when ``src`` is not an
     infer output or carries no ground truth.
     """
     from afford_logs.io.bags import open_recording
@@ -269,4 +271,30 @@ def _metrics(
             lab: (AFFORDANCES[c] if c >= 0 else None)
             for lab, c in zip(labels, classes.tolist(), strict=True)
         },
+        "confusion": confusion.tolist(),
     }
+
+
+def pool_reports(reports: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Score several recordings as one set: confusions and object counts summed, then metrics.
+
+    :func:`evaluate_recording`'s mIoU is over the classes present in one recording's ground
+    truth or predictions, so a few dozen stray points of a class the recording lacks add a
+    class of IoU 0 and move it by several points; pooled, a class counts once over the whole
+    set (OpenAD's mIoU over a test split). Returns the keys of :func:`evaluate_recording`
+    (``labels`` and ``label_classes`` those of the first report).
+    """
+    if not reports:
+        raise ValueError("no reports to pool")
+    confusion = np.sum([np.asarray(r["confusion"], np.int64) for r in reports], axis=0)
+    first = reports[0]
+    classes = np.array([label_to_class(lab) for lab in first["labels"]], np.int64)
+    return _metrics(
+        confusion,
+        tp=sum(r["tp"] for r in reports),
+        fp=sum(r["fp"] for r in reports),
+        fn=sum(r["fn"] for r in reports),
+        frames=sum(r["frames"] for r in reports),
+        labels=tuple(first["labels"]),
+        classes=classes,
+    )

@@ -134,3 +134,28 @@ def test_evaluate_checkpoint_label_sets(trained: tuple[Path, Path]) -> None:
         checkpoint=ck, data=data, split="val", task="partial", progress=False
     )
     assert partial["task"] == "partial" and partial["points"] > 0
+
+
+def test_pooled_recordings_count_a_stray_class_once() -> None:
+    """pool_reports sums the confusions: a class one recording predicts on a stray point and
+    another holds counts once over the set instead of as an IoU of 0 in the first."""
+    from afford_logs.evaluate_recording import _metrics, pool_reports
+
+    shape = (len(AFFORDANCES), len(AFFORDANCES) + 1)
+    labels = tuple(AFFORDANCES)
+    classes = np.arange(len(AFFORDANCES), dtype=np.int64)
+    a, b = np.zeros(shape, np.int64), np.zeros(shape, np.int64)
+    a[0, 0], a[0, 5] = 99, 1  # 100 points of class 0, one of them called class 5
+    b[5, 5] = 10  # 10 points of class 5, all right
+    ra = _metrics(a, tp=1, fp=0, fn=0, frames=2, labels=labels, classes=classes)
+    rb = _metrics(b, tp=1, fp=1, fn=1, frames=3, labels=labels, classes=classes)
+    assert ra["mIoU"] == pytest.approx((0.99 + 0.0) / 2) and rb["mIoU"] == pytest.approx(1.0)
+    pooled = pool_reports([ra, rb])
+    assert pooled["mIoU"] == pytest.approx((99 / 100 + 10 / 11) / 2)
+    assert pooled["per_class_iou"] == pytest.approx({AFFORDANCES[0]: 0.99, AFFORDANCES[5]: 10 / 11})
+    assert pooled["Acc"] == pytest.approx(109 / 110)
+    assert (pooled["tp"], pooled["fp"], pooled["fn"], pooled["frames"]) == (2, 1, 1, 5)
+    assert pooled["precision"] == pytest.approx(2 / 3)
+    assert pool_reports([ra])["mIoU"] == pytest.approx(ra["mIoU"])
+    with pytest.raises(ValueError, match="no reports"):
+        pool_reports([])

@@ -8,7 +8,9 @@ for every model ``afford-logs infer`` with its default labels (the 18 OpenAD aff
 ``none``) and the evaluation ``afford-logs eval-recording`` runs (over the 19 classes). Prints one row per model: object
 precision and recall over all frames of all seeds, the point metrics of the matched objects
 (eval-recording's mIoU over the classes present in the ground truth or the predictions,
-Acc, mAcc) as the mean over the seeds, and
+Acc, mAcc) as the mean over the seeds, the same pooled over all seeds (the confusions summed:
+a class counts once over the set, not as an IoU of 0 in every recording where a few stray
+points name it; ``pool_reports``), and
 the mIoU of each seed; writes the same as JSON (``--json-out``). ``default`` as a model is the shipped checkpoint. Scene seeds
 of the scan-domain training data (``synth dataset --task scan``) are below 7000.
 """
@@ -23,7 +25,7 @@ import sys
 import time
 from pathlib import Path
 
-from afford_logs.evaluate_recording import evaluate_recording
+from afford_logs.evaluate_recording import evaluate_recording, pool_reports
 
 AFFORD = [sys.executable, "-m", "afford_logs.cli.main"]
 
@@ -74,25 +76,29 @@ def main() -> None:
                   f"Acc {100 * report['Acc']:.1f} P {report['precision']:.2f} "
                   f"R {report['recall']:.2f}", flush=True)  # fmt: skip
     print()
-    print("| model | object P | object R | mIoU | Acc | mAcc | mIoU per seed |")
-    print("|---|---|---|---|---|---|---|")
+    print(
+        "| model | object P | object R | mIoU | Acc | mAcc | pooled mIoU | pooled mAcc | mIoU per seed |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
     summary = {}
     for name, reports in results.items():
         tp = sum(r["tp"] for r in reports)
         fp = sum(r["fp"] for r in reports)
         fn = sum(r["fn"] for r in reports)
         means = {k: sum(r[k] for r in reports) / len(reports) for k in ("mIoU", "Acc", "mAcc")}
+        pooled = pool_reports(reports)
         row = {
             "precision": tp / (tp + fp) if tp + fp else 0.0,
             "recall": tp / (tp + fn) if tp + fn else 0.0,
             **means,
+            "pooled": {k: pooled[k] for k in ("mIoU", "Acc", "mAcc", "per_class_iou")},
             "per_seed_mIoU": {r["seed"]: r["mIoU"] for r in reports},
         }
         summary[name] = row
         per_seed = " / ".join(f"{100 * r['mIoU']:.1f}" for r in reports)
         print(f"| {name} | {row['precision']:.3f} | {row['recall']:.3f} | "
               f"{100 * row['mIoU']:.2f} | {100 * row['Acc']:.2f} | {100 * row['mAcc']:.2f} | "
-              f"{per_seed} |")  # fmt: skip
+              f"{100 * pooled['mIoU']:.2f} | {100 * pooled['mAcc']:.2f} | {per_seed} |")  # fmt: skip
     if args.json_out:
         args.json_out.write_text(json.dumps(summary, indent=1) + "\n")
 
