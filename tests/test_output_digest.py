@@ -47,12 +47,16 @@ DEMO_LABELS = "grasp, contain, wrap_grasp, pourable, support, cut"
 # digests, every label and every object are unchanged, the score sums moved by up to 1.3e-5.
 # Both infer sums re-recorded for the shipped model fine-tuned from the distilled one (train
 # --init, 8 epochs at lr 1e-4): the labels and scores change; the digests and objects do not.
+# Both infer sums and INFER_DIGEST re-recorded for the shipped model fine-tuned on partial views
+# from every side (synth dataset --sides any): labels and scores change, and with them an
+# object's per-frame label summary in /afford/frame of the image localizer's output (the
+# per-recording dominant labels stay); objects unchanged.
 # To re-record (only in a commit that changes the output on purpose and says so):
 # AFFORD_LOGS_RECORD_DIGESTS=1 pytest tests/test_output_digest.py -s, then paste the digests.
 DIGESTS = Path(__file__).parent / "digests"
 CONVERT_DIGEST = "a9bd2450d5142443d7f4c1a4b95ecf0a53a56892457979a87a78ace45602ff6b"
 CONVERT_SUMS = DIGESTS / "convert_sums.json"
-INFER_DIGEST = "04016f2932794d76773c4c47fabbeb0e6e6be365efaf5620672593cfa963da1c"
+INFER_DIGEST = "d788f8b2c49dedb5dbf1dc92c71075ae16c36cd8d3795ee9a44d2c2188c2c3c4"
 INFER_SUMS = DIGESTS / "infer_sums.json"
 # --localizer dbscan: the localizer of every digest before the image one became the default
 # (issue 13); its output must stay what it was. Its voxel grid and DBSCAN take coordinates
