@@ -414,9 +414,9 @@ FRONT_VIEW_CATEGORIES: tuple[str, ...] = (
     "dishwasher",
     "storage_furniture",
 )
-"""Objects that face their user or stand against a wall: partial views see their front half.
-
-From behind, half of the views of a monitor or a clock showed nothing but ``none``.
+"""Objects that face their user or stand against a wall: ``synth dataset --sides front`` sees
+only their front half (from behind, half of the views of a monitor or a clock show nothing but
+``none``); ``--sides any``, the default, sees them from every side like the rest.
 """
 
 
