@@ -61,7 +61,9 @@ def main() -> None:
     none = labels.index("none")
     print(f"load average {os.getloadavg()[0]:.1f}; {args.shapes} shapes per category")
     data = {side: _side_views(side, args.shapes) for side in ("front", "back")}
-    print(f"{'model':<12} {'category':<18} {'front Acc':>9} {'none ok':>8} {'back Acc':>9} {'none ok':>8}")
+    print(
+        f"{'model':<12} {'category':<18} {'front Acc':>9} {'none ok':>8} {'back Acc':>9} {'none ok':>8}"
+    )
     for name, path in zip(names, args.models, strict=True):
         predictor = load_predictor(None if path == "default" else path)
         means = []

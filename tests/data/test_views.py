@@ -120,3 +120,22 @@ def test_the_back_of_a_monitor_is_none() -> None:
             _, labels = render_view(display, T, rng=rng)
             shares.append(np.mean(labels == none))
     assert len(shares) >= 5 and min(shares) > 0.95
+
+
+def test_back_views_script_draws_the_side_it_names() -> None:
+    """docs/results/back_views.py: its front views of a monitor see the screen, its back views
+    see none of it, and the module's view direction is put back afterwards."""
+    import runpy
+    from pathlib import Path
+
+    import afford_logs.data.views as views
+    from afford_logs.labels import AFFORDANCES
+
+    script = Path(__file__).resolve().parents[2] / "docs" / "results" / "back_views.py"
+    side_views = runpy.run_path(str(script))["_side_views"]
+    before = views.view_direction
+    display = AFFORDANCES.index("display")
+    front, back = side_views("front", 2)["display"], side_views("back", 2)["display"]
+    assert views.view_direction is before
+    assert all(np.mean(v["label"] == display) > 0.2 for v in front)
+    assert all(np.mean(v["label"] == display) < 0.02 for v in back)
