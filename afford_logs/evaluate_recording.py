@@ -279,9 +279,9 @@ def pool_reports(reports: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """Score several recordings as one set: confusions and object counts summed, then metrics.
 
     :func:`evaluate_recording`'s mIoU is over the classes present in one recording's ground
-    truth or predictions, so a few dozen stray points of a class the recording lacks add a
-    class of IoU 0 and move it by several points; pooled, a class counts once over the whole
-    set (OpenAD's mIoU over a test split). Returns the keys of :func:`evaluate_recording`
+    truth or predictions, so even one stray point of a class the recording lacks adds a class
+    of IoU 0 and moves it by several points; pooled, a class counts once over the whole set
+    (OpenAD's mIoU over a test split). Returns the keys of :func:`evaluate_recording`
     (``labels`` and ``label_classes`` those of the first report).
     """
     if not reports:

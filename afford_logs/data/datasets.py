@@ -57,6 +57,8 @@ FILE_PATTERNS: dict[str, str] = {
 }
 PART_NAMES_FILE = "part_names.json"
 GENERATE_TASKS: tuple[str, ...] = ("affordance", "parts", "scan")
+"""What ``synth dataset --task`` makes: shapes (full + partial views), part segmentation for
+the teacher, or scan crops cut from rendered scenes (:mod:`afford_logs.data.scan`)."""
 SIDES: tuple[str, ...] = ("front", "any")
 """Which sides partial views see of the objects that face their user (a monitor, a clock, a
 laptop, a fridge: :data:`~afford_logs.data.shapes.FRONT_VIEW_CATEGORIES`). ``any`` (the
@@ -65,8 +67,6 @@ monitor is ``none``, and a model trained on front views alone calls half of it `
 ``front``: within 75 degrees of their front, where their affordances are (the datasets made
 before this option). Other objects are seen from every side either way, and full shapes do
 not change."""
-"""What ``synth dataset --task`` makes: shapes (full + partial views), part segmentation for
-the teacher, or scan crops cut from rendered scenes (:mod:`afford_logs.data.scan`)."""
 
 
 # ---------------------------------------------------------------- reading

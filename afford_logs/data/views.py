@@ -10,8 +10,8 @@ deprojects the surviving pixels and samples 2048 of them by farthest point sampl
 
 Camera (:func:`robot_camera`): elevation 10-60 degrees above the object, any azimuth (objects
 that face their user, :data:`~afford_logs.data.shapes.FRONT_VIEW_CATEGORIES`, within 75
-degrees of their front unless ``any_side``), a roll of up to 3 degrees, and a distance drawn uniformly from
-:data:`DISTANCE_M` (0.4-1.5 m), moved out to at least :data:`FIT_RADII` bounding radii for
+degrees of their front unless ``any_side``), a roll of up to 3 degrees, and a distance drawn
+uniformly from :data:`DISTANCE_M` (0.4-1.5 m), moved out to at least :data:`FIT_RADII` bounding radii for
 objects too big to fit the image closer (a chair at about 1.2-1.7 m, a bed at 3.0-3.5 m).
 """
 
