@@ -58,14 +58,10 @@ def test_log_probs_is_forward_where_nothing_folds() -> None:
     assert out.requires_grad
 
 
-@pytest.mark.parametrize("aggregation", ["max", "edge"])
-def test_eval_backbone_equals_its_unfolded_layers(aggregation: str) -> None:
-    """Eval mode folds BatchNorm into the layers and runs the decoder's first layer before the
-    interpolation, on the coarse rows (``_folded_decoder_step``); the train-mode layers with
-    every BatchNorm on its running statistics compute the same features."""
-    net = _trained_like("cosine", aggregation)
-    backbone = net.backbone
-    xyz = torch.from_numpy(clouds(3, 2048, seed=4, fps_sorted=True))
+def _eval_and_unfolded(
+    backbone: torch.nn.Module, xyz: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """(eval-mode features, train-mode layers' features with BatchNorm on its running stats)."""
     with torch.no_grad():
         st = backbone.structure_kdtree(xyz)
         got = backbone.point_features(xyz, st)
@@ -74,6 +70,19 @@ def test_eval_backbone_equals_its_unfolded_layers(aggregation: str) -> None:
             if isinstance(m, torch.nn.BatchNorm1d):
                 m.eval()  # running statistics, no update
         ref = backbone.point_features(xyz, st)
+    return got, ref
+
+
+@pytest.mark.parametrize("aggregation", ["max", "edge"])
+def test_eval_backbone_equals_its_unfolded_layers(aggregation: str) -> None:
+    """Eval mode folds BatchNorm into the layers and runs the decoder's first layer before the
+    interpolation, on the coarse rows (``_folded_decoder_step``); the train-mode layers with
+    every BatchNorm on its running statistics compute the same features."""
+    net = _trained_like("cosine", aggregation)
+    backbone = net.backbone
+    got, ref = _eval_and_unfolded(
+        backbone, torch.from_numpy(clouds(3, 2048, seed=4, fps_sorted=True))
+    )
     assert got.shape == ref.shape == (3, 2048, 128)
     assert (got - ref).abs().max().item() < 1e-4 * max(1.0, ref.abs().max().item())
     assert not torch.equal(got, torch.zeros_like(got))
@@ -90,14 +99,6 @@ def test_eval_decoder_with_several_layers_per_step_equals_its_unfolded_layers() 
             m.running_mean.uniform_(-0.5, 0.5)
             m.running_var.uniform_(0.5, 2.0)
     net.eval()
-    xyz = torch.from_numpy(clouds(2, 1024, seed=1, fps_sorted=True))
-    with torch.no_grad():
-        st = net.structure_kdtree(xyz)
-        got = net.point_features(xyz, st)
-        net.train()
-        for m in net.modules():
-            if isinstance(m, torch.nn.BatchNorm1d):
-                m.eval()
-        ref = net.point_features(xyz, st)
+    got, ref = _eval_and_unfolded(net, torch.from_numpy(clouds(2, 1024, seed=1, fps_sorted=True)))
     assert got.shape == ref.shape == (2, 1024, 48)
     assert (got - ref).abs().max().item() < 1e-4 * max(1.0, ref.abs().max().item())
