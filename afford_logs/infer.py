@@ -9,8 +9,8 @@ from (header stamp = the depth image's, log time = the depth message's).
 
 Two readers of the same recording run side by side: one streams the depth frames, one every
 message, so memory stays flat however long the recording is. The frames go through a
-pipeline (:mod:`afford_logs.pipeline`): reading and decoding, the geometry (deproject,
-localize, sample) and the model run on threads of their own, a few frames apart, while the
+pipeline (:mod:`afford_logs.pipeline`): reading and decoding, deproject + localize (with the
+tracker), sample and the model run on threads of their own, a few frames apart, while the
 calling thread copies the messages and writes; ``pipelined=False`` does every step in turn on
 the calling thread. Both write the same output.
 """
@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from afford_logs.errors import OutputError, RecordingError
-from afford_logs.geometry.crops import FrameCropper
+from afford_logs.geometry.crops import FrameCropper, Located
 from afford_logs.geometry.localize import LocalizeConfig
 from afford_logs.labels import DEFAULT_QUERY, parse_labels
 from afford_logs.summary import summarize_object
@@ -107,22 +107,27 @@ class _Cropped:
 
 @dataclass
 class _FrameSteps:
-    """The two per-frame steps of infer, as pipeline stages: geometry, then the model.
+    """The three per-frame steps of infer, as pipeline stages: localize, sample, the model.
 
-    ``crop`` keeps the tracker's state from frame to frame, so frames must reach it in order
-    (one pipeline stage is one thread: they do).
+    ``locate`` keeps the tracker's state from frame to frame, so frames must reach it in order
+    (one pipeline stage is one thread: they do); ``sample`` and ``predict`` keep none.
     """
 
     cropper: FrameCropper
     predictor: Predictor
     labels: tuple[str, ...]
 
-    def crop(self, frame: DepthFrame) -> _Cropped:
+    def locate(self, frame: DepthFrame) -> tuple[DepthFrame, Located, dict[str, float]]:
         timings: dict[str, float] = {}
-        _, pixel_index, crops = self.cropper.crops(frame, timings)
-        # read now: on pipeline threads the cropper is on the next frame when predict runs
-        up = (self.cropper.last_up, self.cropper.last_up_source)
-        return _Cropped(frame, pixel_index, crops, timings, up)
+        return frame, self.cropper.locate(frame, timings), timings
+
+    def sample(self, located: tuple[DepthFrame, Located, dict[str, float]]) -> _Cropped:
+        frame, found, timings = located
+        crops = self.cropper.sample(found, timings)
+        return _Cropped(frame, found.pixel_index, crops, timings, (found.up, found.up_source))
+
+    def crop(self, frame: DepthFrame) -> _Cropped:
+        return self.sample(self.locate(frame))
 
     def predict(self, cropped: _Cropped) -> tuple[DepthFrame, FramePrediction]:
         preds = self.predictor.predict_crops(cropped.crops, self.labels, timings=cropped.timings)
@@ -139,7 +144,8 @@ class _FrameSteps:
             return contextlib.nullcontext(self.predict(self.crop(f)) for f in frames)
         from afford_logs.pipeline import staged
 
-        return contextlib.closing(staged(frames, [self.crop, self.predict], depth=2))
+        stages = [self.locate, self.sample, self.predict]
+        return contextlib.closing(staged(frames, stages, depth=2))
 
 
 def _frame_prediction(

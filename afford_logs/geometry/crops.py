@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import MutableMapping
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -98,6 +98,23 @@ def sample_labels(
     return labels
 
 
+@dataclass(frozen=True)
+class Located:
+    """One frame's objects, localized and tracked, not yet sampled (:meth:`FrameCropper.locate`).
+
+    ``points`` (N, 3) the frame's valid points, ``pixel_index`` (N,) their depth pixels (empty
+    for a cloud not from a depth image), ``objects`` the rows of each object, largest first,
+    ``ids`` their tracker ids, ``up`` / ``up_source`` the frame's "up" (camera frame).
+    """
+
+    points: NDArray[np.float32]
+    pixel_index: NDArray[np.int64]
+    objects: tuple[NDArray[np.int64], ...]
+    ids: tuple[int, ...]
+    up: NDArray[np.float64]
+    up_source: UpSource
+
+
 class FrameCropper:
     """Crop the objects of successive depth frames; object ids are tracked across calls.
 
@@ -133,8 +150,16 @@ class FrameCropper:
         each into the depth image, ``crops`` one per object, largest first, ``rows`` into
         ``points``, each in the frame's object frame (the support plane's normal, else the
         frame's accelerometer, else the camera's -y). ``timings`` gets the milliseconds of the
-        deproject, localize and sample stages.
+        deproject, localize and sample stages. The same as :meth:`sample` of :meth:`locate`.
         """
+        located = self.locate(frame, timings)
+        return located.points, located.pixel_index, self.sample(located, timings)
+
+    def locate(
+        self, frame: DepthFrame, timings: MutableMapping[str, float] | None = None
+    ) -> Located:
+        """Deproject and localize one frame, give its objects tracker ids (the first half of
+        :meth:`crops`; frames must come in order). ``timings``: deproject and localize ms."""
         from afford_logs.geometry.deproject import deproject
 
         t0 = time.perf_counter()
@@ -142,8 +167,10 @@ class FrameCropper:
         if timings is not None:
             timings["deproject"] = (time.perf_counter() - t0) * 1e3
         grid = PixelGrid(index=pixel_index, shape=frame.depth_m.shape[:2])
-        crops = self.crop_points(points, grid=grid, accel_mps2=frame.accel_mps2, timings=timings)
-        return points, pixel_index, crops
+        located = self.locate_points(
+            points, grid=grid, accel_mps2=frame.accel_mps2, timings=timings
+        )
+        return replace(located, pixel_index=pixel_index)
 
     def crop_points(
         self,
@@ -160,7 +187,19 @@ class FrameCropper:
         ``accel_mps2`` (3,): the frame's accelerometer reading in the same frame, if any.
         ``timings`` gets the milliseconds of the localize and sample stages.
         """
-        from afford_logs.geometry.frame import frame_up, object_rotation
+        located = self.locate_points(points, grid=grid, accel_mps2=accel_mps2, timings=timings)
+        return self.sample(located, timings)
+
+    def locate_points(
+        self,
+        points: NDArray[np.float32],
+        *,
+        grid: PixelGrid | None = None,
+        accel_mps2: ArrayLike | None = None,
+        timings: MutableMapping[str, float] | None = None,
+    ) -> Located:
+        """The first half of :meth:`crop_points`: localize, track, pick the frame's "up"."""
+        from afford_logs.geometry.frame import frame_up
         from afford_logs.geometry.localize import Localization, Localizer, localize
 
         config = self.config
@@ -173,22 +212,38 @@ class FrameCropper:
         ids = self.tracker.assign(centroids.reshape(-1, 3))
         up, source = frame_up(found, accel_mps2=accel_mps2)
         self.last_up, self.last_up_source = up, source
-        rotation = object_rotation(up=up)
+        if timings is not None:
+            timings["localize"] = (time.perf_counter() - t1) * 1e3
+        return Located(
+            points=points,
+            pixel_index=np.zeros(0, np.int64),
+            objects=tuple(found.objects),
+            ids=tuple(int(i) for i in ids),
+            up=up,
+            up_source=source,
+        )
+
+    def sample(
+        self, located: Located, timings: MutableMapping[str, float] | None = None
+    ) -> list[ObjectCrop]:
+        """The second half of :meth:`crops`: sample and normalise each located object. Keeps no
+        state, so it may run on another thread than :meth:`locate`. ``timings``: sample ms."""
+        from afford_logs.geometry.frame import object_rotation
+
         t2 = time.perf_counter()
+        rotation = object_rotation(up=located.up)
         crops = [
             crop_object(
-                points,
+                located.points,
                 rows=rows,
                 object_id=oid,
                 num_points=self.num_points,
                 rotation=rotation,
-                up_source=source,
+                up_source=located.up_source,
                 map_back=self.map_back,
             )
-            for rows, oid in zip(found.objects, ids, strict=True)
+            for rows, oid in zip(located.objects, located.ids, strict=True)
         ]
-        t3 = time.perf_counter()
         if timings is not None:
-            timings["localize"] = (t2 - t1) * 1e3
-            timings["sample"] = (t3 - t2) * 1e3
+            timings["sample"] = (time.perf_counter() - t2) * 1e3
         return crops

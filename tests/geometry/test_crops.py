@@ -155,3 +155,26 @@ def test_infer_loads_neither_open3d_nor_scipy(
     )
     assert heavy == "[]"
     assert imported == "[]"
+
+
+def test_locate_then_sample_is_crops_and_sample_keeps_no_state() -> None:
+    """infer runs the two halves on two pipeline threads: sampling a frame located earlier,
+    after the tracker has moved on, gives that frame's crops all the same."""
+    from afford_logs.data.scenes import SceneConfig, render_frames
+
+    frames = list(render_frames(SceneConfig(frames=2, objects=2, seed=4, width=320, height=240)))
+    whole = FrameCropper()
+    want = [whole.crops(f)[2] for f in frames]
+    halves = FrameCropper()
+    timings: dict[str, float] = {}
+    located = [halves.locate(f, timings if i == 0 else None) for i, f in enumerate(frames)]
+    assert set(timings) == {"deproject", "localize"}
+    assert located[0].pixel_index.shape == (len(located[0].points),)
+    got = [halves.sample(loc, timings) for loc in reversed(located)][::-1]
+    assert "sample" in timings
+    for a_frame, b_frame in zip(want, got, strict=True):
+        assert [c.id for c in a_frame] == [c.id for c in b_frame] == [1, 2]
+        for a, b in zip(a_frame, b_frame, strict=True):
+            assert (a.rows == b.rows).all() and (a.sample == b.sample).all()
+            assert (a.normalised == b.normalised).all() and (a.nearest == b.nearest).all()
+            assert (a.R_cam_object == b.R_cam_object).all() and a.up_source == b.up_source
