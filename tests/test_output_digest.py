@@ -51,12 +51,15 @@ DEMO_LABELS = "grasp, contain, wrap_grasp, pourable, support, cut"
 # from every side (synth dataset --sides any): labels and scores change, and with them an
 # object's per-frame label summary in /afford/frame of the image localizer's output (the
 # per-recording dominant labels stay); objects unchanged.
+# Both infer sums and INFER_DIGEST re-recorded for issue 13: objects of at most 2048 points take
+# their FPS order from QuickFPS (exact FPS from another first point) instead of the plain loop;
+# their samples' order, and with it labels and scores, change; the objects do not.
 # To re-record (only in a commit that changes the output on purpose and says so):
 # AFFORD_LOGS_RECORD_DIGESTS=1 pytest tests/test_output_digest.py -s, then paste the digests.
 DIGESTS = Path(__file__).parent / "digests"
 CONVERT_DIGEST = "a9bd2450d5142443d7f4c1a4b95ecf0a53a56892457979a87a78ace45602ff6b"
 CONVERT_SUMS = DIGESTS / "convert_sums.json"
-INFER_DIGEST = "d788f8b2c49dedb5dbf1dc92c71075ae16c36cd8d3795ee9a44d2c2188c2c3c4"
+INFER_DIGEST = "a6ecbcb8820245bce4711e6784acbbed252bee06036fed7cf2babf6098a17fd4"
 INFER_SUMS = DIGESTS / "infer_sums.json"
 # --localizer dbscan: the localizer of every digest before the image one became the default
 # (issue 13); its output must stay what it was. Its voxel grid and DBSCAN take coordinates

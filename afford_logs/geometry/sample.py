@@ -1,7 +1,8 @@
 """Sample an object's points for the model, and carry the model's answers back to every point.
 
-Farthest point sampling is fpsample's C++ QuickFPS (bucket KD-line), started at row 0 so a
-run is deterministic. The sample comes in "FPS order": its first ``FPS_PREFIX`` rows are a
+Farthest point sampling is fpsample's C++ QuickFPS (bucket KD-line), exact FPS from a start
+it picks from ``start_idx=0`` (a row of its tree order, the same for the same cloud), so a run
+is deterministic. The sample comes in "FPS order": its first ``FPS_PREFIX`` rows are a
 greedy FPS selection order, so every prefix of them is itself an FPS sample and the networks
 take their level centres as prefixes (:mod:`afford_logs.model.sampling` orders training clouds
 with the same :func:`fps_order`). Mapping back gives each point of the cluster the values of
@@ -19,11 +20,22 @@ NUM_POINTS = 2048
 FPS_PREFIX = 512
 """Centres of the first level of every backbone; later levels are prefixes of it."""
 
+_QUICK_MIN_POINTS = 64  # QuickFPS's tree needs 2**h points; fewer take the plain loop (cheap)
 
-def fps_order(points: NDArray[np.float32], n: int = FPS_PREFIX) -> NDArray[np.int64]:
+
+def fps_order(
+    points: NDArray[np.float32], n: int = FPS_PREFIX, *, quick: bool = False
+) -> NDArray[np.int64]:
     """Return a permutation (N,) whose first ``min(n, N)`` rows are an FPS selection order.
 
     ``points`` (N, 3). The rest keep their input order. Starts at point 0 (deterministic).
+    ``quick``: by QuickFPS (bucket KD-line, height 3) instead of the plain O(n N) loop: 4-5x
+    faster for an object of a few hundred to 2,000 points (0.5 against 2.7 ms for 512 of
+    900). It is the same greedy rule but starts elsewhere: fpsample's KD-line variants take
+    ``start_idx`` as a row of their internal tree order, so its first pick is some other row
+    (always the same one for the same cloud), and the order is exact FPS from there. Training
+    orders its clouds with the plain loop (a dataset's cached structure was made with it);
+    infer's small objects take the quick one, as its large ones take QuickFPS already.
     """
     import fpsample
 
@@ -31,10 +43,12 @@ def fps_order(points: NDArray[np.float32], n: int = FPS_PREFIX) -> NDArray[np.in
     n = min(n, num)
     if n <= 1:
         return np.arange(num, dtype=np.int64)
-    first = np.asarray(
-        fpsample.fps_sampling(np.ascontiguousarray(points, dtype=np.float32), n, start_idx=0),
-        dtype=np.int64,
-    )
+    pts = np.ascontiguousarray(points, dtype=np.float32)
+    if quick and num >= _QUICK_MIN_POINTS:
+        picked = fpsample.bucket_fps_kdline_sampling(pts, n, h=3, start_idx=0)
+    else:
+        picked = fpsample.fps_sampling(pts, n, start_idx=0)
+    first = np.asarray(picked, dtype=np.int64)
     # A cloud with fewer than n distinct points (a padded partial view, a small object) makes
     # FPS pick some rows twice; keep each row once, in selection order, so this stays a
     # permutation. The prefix is then filled by the remaining rows, duplicates of picked ones.
@@ -68,7 +82,7 @@ def farthest_point_sample(points: NDArray[np.float32], n: int = NUM_POINTS) -> N
         # shorter run is a prefix of a longer one), and the model's value at a point does not
         # depend on where it sits after them, so the rest keep their input order: 12.7 ms
         # less for 2,000 points (the whole O(count^2) order), nothing for a few hundred.
-        return np.resize(fps_order(pts, max(min(FPS_PREFIX, count), n % count)), n)
+        return np.resize(fps_order(pts, max(min(FPS_PREFIX, count), n % count), quick=True), n)
     height = 5 if count < 20_000 else 7
     # QuickFPS returns its picks in selection order, which is a greedy FPS order of the picks
     # themselves (pick k is the farthest from picks 0..k-1 of the whole set, so of the picks

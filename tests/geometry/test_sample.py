@@ -103,7 +103,7 @@ def test_small_object_sample_needs_only_a_prefix_of_the_fps_order(count: int) ->
     pts = rng.normal(0, [0.05, 0.03, 0.08], (count, 3)).astype(np.float32)
     pts[rng.integers(0, count, count // 10)] = pts[rng.integers(0, count, count // 10)]  # copies
     idx = farthest_point_sample(pts, 2048)
-    whole = np.resize(fps_order(pts, count), 2048)  # the whole order, as before
+    whole = np.resize(fps_order(pts, count, quick=True), 2048)  # the whole order
     assert np.array_equal(idx[:512], whole[:512])
     assert np.array_equal(np.sort(idx), np.sort(whole))
     predictor = load_predictor(None)
@@ -116,3 +116,24 @@ def test_small_object_sample_needs_only_a_prefix_of_the_fps_order(count: int) ->
         scores.append(probs[first])
     assert np.abs(scores[0] - scores[1]).max() < 1e-5
     assert np.array_equal(scores[0].argmax(1), scores[1].argmax(1))
+
+
+@pytest.mark.parametrize("count", [80, 900, 2000])
+def test_quick_fps_order_is_exact_fps_from_its_first_pick(count: int) -> None:
+    """fps_order(quick=True) (infer's small objects): a permutation whose first rows are the
+    exact greedy FPS order from wherever it starts, as the plain loop's are from row 0."""
+    from afford_logs.geometry.sample import fps_order
+
+    pts = np.random.default_rng(count).normal(0, [0.05, 0.03, 0.08], (count, 3)).astype(np.float32)
+    n = min(512, count)
+    for quick in (False, True):
+        order = fps_order(pts, n, quick=quick)
+        assert np.array_equal(np.sort(order), np.arange(count))
+        picks = [int(order[0])]
+        nearest = np.full(count, np.inf)
+        for _ in range(n - 1):  # the textbook loop, float64
+            d = ((pts.astype(np.float64) - pts[picks[-1]]) ** 2).sum(1)
+            nearest = np.minimum(nearest, d)
+            picks.append(int(nearest.argmax()))
+        assert np.array_equal(order[:n], picks), quick
+    assert fps_order(pts, n)[0] == 0
