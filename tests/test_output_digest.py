@@ -54,6 +54,8 @@ DEMO_LABELS = "grasp, contain, wrap_grasp, pourable, support, cut"
 # Both infer sums and INFER_DIGEST re-recorded for issue 13: objects of at most 2048 points take
 # their FPS order from QuickFPS (exact FPS from another first point) instead of the plain loop;
 # their samples' order, and with it labels and scores, change; the objects do not.
+# Both infer sums re-recorded for issue 13: QuickFPS's tree height follows the object's size
+# (6, not 7, from 20,000 to 50,000 points): the largest object's sample changes; digests do not.
 # To re-record (only in a commit that changes the output on purpose and says so):
 # AFFORD_LOGS_RECORD_DIGESTS=1 pytest tests/test_output_digest.py -s, then paste the digests.
 DIGESTS = Path(__file__).parent / "digests"

@@ -83,13 +83,24 @@ def farthest_point_sample(points: NDArray[np.float32], n: int = NUM_POINTS) -> N
         # depend on where it sits after them, so the rest keep their input order: 12.7 ms
         # less for 2,000 points (the whole O(count^2) order), nothing for a few hundred.
         return np.resize(fps_order(pts, max(min(FPS_PREFIX, count), n % count), quick=True), n)
-    height = 5 if count < 20_000 else 7
+    height = _quickfps_height(count)
     # QuickFPS returns its picks in selection order, which is a greedy FPS order of the picks
     # themselves (pick k is the farthest from picks 0..k-1 of the whole set, so of the picks
     # too): ordering the 2048 again (about 1.5 ms per object) gave back the same permutation.
     return np.asarray(fpsample.bucket_fps_kdline_sampling(pts, n, h=height, start_idx=0), np.int64)[
         :n
     ]
+
+
+def _quickfps_height(count: int) -> int:
+    """QuickFPS's KD-tree height for 2048 picks of ``count`` points: the fastest measured on
+    depth-camera objects (one thread: 1.9 ms for 3,000 points at 4, 4.6 ms for 12,000 at 5,
+    7.4 ms for 25,000 at 6, where 7 took 8.7, 15 ms for 74,000 at 7)."""
+    if count < 5_000:
+        return 4
+    if count < 20_000:
+        return 5
+    return 6 if count < 50_000 else 7
 
 
 def nearest_index(
