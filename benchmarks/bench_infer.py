@@ -2,9 +2,13 @@
 
 Renders the recording (realsense-ros ROS 1 bag, ground truth included), runs
 ``infer_recording`` on it and prints, from this one run: frames per second end to end (wall
-clock and CPU), the median milliseconds of each stage per frame and its share of the frame
-time, objects per frame, and the object precision / recall and point mIoU / Acc / mAcc of
-``eval-recording`` on the output. The model is the shipped default checkpoint (``--model`` for another).
+clock and CPU), the rate after the first 10 frames (start-up and the pipeline filling left
+out) beside the parallel ceiling of the moment (what 2 processes of a pure-Python loop get
+done over 1, as bench_batch.py measures it: on a shared 2-core machine it moves from run to
+run), the median milliseconds of each stage per frame and its share of the frame time,
+objects per frame, and the object precision / recall and point mIoU / Acc / mAcc of
+``eval-recording`` on the output. The model is the shipped default checkpoint (``--model``
+for another).
 Then, on ``--localize-frames`` frames of the same recording (evenly spaced), the median
 milliseconds of afford-logs' localizer (the default, ``image``) and of an open3d reference
 (voxel 1 cm + ``segment_plane`` + ``cluster_dbscan`` with open3d's customary values, as in
@@ -25,10 +29,20 @@ import tempfile
 import time
 from pathlib import Path
 
+STEADY_SKIP = 10  # frames left out of the steady rate: the start-up and the pipeline filling
+
 
 def _cpu_s() -> float:
     r = resource.getrusage(resource.RUSAGE_SELF)
     return r.ru_utime + r.ru_stime
+
+
+def _parallel_ceiling() -> float:
+    """How much more a pure-Python loop gets done in 2 processes than in 1, now (bench_batch's
+    measure): the most any pipeline on this machine can gain from its second core."""
+    from bench_batch import _parallel_ceiling as ceiling  # benchmarks/ is the script's folder
+
+    return ceiling()
 
 
 def _model(path: str | None) -> tuple[Path | None, str]:
@@ -95,6 +109,8 @@ def main() -> int:
         render_s = time.perf_counter() - t0
         model, model_name = _model(args.model)
 
+        ceiling = _parallel_ceiling()
+        done_at: list[float] = []
         cpu0, wall0 = _cpu_s(), time.perf_counter()
         summary = infer_recording(
             src=src,
@@ -103,6 +119,7 @@ def main() -> int:
             model=model,
             device=args.device,
             progress=False,
+            on_frame=lambda _: done_at.append(time.perf_counter()),
         )
         wall = time.perf_counter() - wall0
         cpu = _cpu_s() - cpu0
@@ -116,6 +133,11 @@ def main() -> int:
     print(f"infer end to end: {summary.frames / wall:.2f} frames/s wall ({wall:.1f} s), "
           f"{summary.frames / cpu:.2f} frames/s per CPU second ({cpu:.1f} s CPU), "
           "model load and text encoding included")  # fmt: skip
+    skip = min(STEADY_SKIP, len(done_at) - 2)
+    steady = (len(done_at) - 1 - skip) / (done_at[-1] - done_at[skip])
+    print(f"after the first {skip} frames: {steady:.2f} frames/s; first frame out "
+          f"{done_at[0] - wall0:.2f} s after the call (model load, first frame through every "
+          f"stage); parallel ceiling of the moment: 2 processes do {ceiling:.2f}x the work of 1")  # fmt: skip
     print(f"objects per frame: min {min(counts)} median {sorted(counts)[len(counts) // 2]} "
           f"max {max(counts)}; object precision {ev['precision']:.3f} recall {ev['recall']:.3f}")  # fmt: skip
     print(f"points of matched objects: mIoU {100 * ev['mIoU']:.2f} Acc {100 * ev['Acc']:.2f} "
