@@ -4,8 +4,9 @@ Kept apart from :mod:`afford_logs.batch` (the driver) so that a worker process i
 what it runs. A worker holds ``threads`` CPUs and keeps torch, OpenMP and BLAS to that many
 threads (pykdtree's queries to one: :mod:`afford_logs.geometry.kdtree`): N workers on N cores
 with N threads each would oversubscribe the machine and together run slower than one alone.
-The limits are set in the actor's own environment when it starts, before it imports numpy or
-torch, not through a Ray ``runtime_env``: an actor with a runtime environment gets a freshly
+The limits are set in the actor's own environment when it starts, before it imports torch (and
+by threadpoolctl for the libraries the worker process has loaded already), not through a Ray
+``runtime_env``: an actor with a runtime environment gets a freshly
 spawned worker process instead of one of the idle ones Ray keeps ready, about a second more
 per worker (measured on 2 cores: 2.8-3.0 s against 1.8-2.2 s from creating the actor to torch
 loaded in it).
@@ -106,8 +107,14 @@ class InferWorker:
         threads: int,
         counter: Any | None = None,
     ) -> None:
-        # Read by OpenMP, BLAS and torch when they load, which in this process is after this.
+        # Read by OpenMP, BLAS and torch when they load, which in this process is after this
+        # for torch; numpy (and its BLAS) Ray's worker process may have loaded already, with
+        # the driver's environment (OMP_NUM_THREADS=1 there gave a 2-CPU worker 1 BLAS
+        # thread): those libraries are set now, by threadpoolctl, and stay so.
         os.environ.update(worker_env(threads))
+        from threadpoolctl import threadpool_limits
+
+        self._limits = threadpool_limits(limits=max(1, threads))
         self.labels = tuple(labels)
         self.model = model
         self.device = device

@@ -302,6 +302,24 @@ def test_each_worker_holds_one_thread(
     assert (wide["torch_threads"], wide["blas_threads"], wide["omp_num_threads"]) == (2, [2], "2")
 
 
+def test_a_worker_sets_the_blas_its_process_loaded_before_it() -> None:
+    """A Ray worker process has numpy (and its BLAS) loaded before the actor starts, with the
+    driver's environment: OMP_NUM_THREADS=1 there left a worker of 2 CPUs 1 BLAS thread."""
+    code = (
+        "import numpy\n"
+        "from afford_logs.batch_worker import InferWorker\n"
+        "w = InferWorker(labels=('grasp',), model=None, device='cpu', stride=1, max_frames=None,"
+        " threads=2)\n"
+        "print(w.describe()['blas_threads'])\n"
+    )
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120
+    )
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().splitlines()[-1] == "[2]"
+
+
 def test_joins_a_running_cluster_and_leaves_it_running(
     ray_cluster: Any, fleet: Path, tiny_model: Path, tmp_path: Path
 ) -> None:
