@@ -455,10 +455,11 @@ def _dispatch(
     force: bool,
     progress: bool,
 ) -> None:
-    """Hand each recording to the next free worker until all have a row; show progress."""
+    """Hand each recording to the next free worker until all have a row, the largest first;
+    show progress."""
     from tqdm import tqdm
 
-    todo = list(range(len(items)))[::-1]
+    todo = largest_first(items)[::-1]  # popped from the end
     bar = tqdm(total=len(items), unit="rec", desc="batch", disable=not progress)
     failed = 0
     shown = (-1, -1)
@@ -484,6 +485,27 @@ def _dispatch(
                 shown = now
     finally:
         bar.close()
+
+
+def largest_first(items: Sequence[BatchItem]) -> list[int]:
+    """Indices of ``items`` by the size of their source on disk, largest first (a rosbag2 folder:
+    its files together; ties, and sources that cannot be read, in input order).
+
+    Workers take the next recording when free: started last, a long recording would keep one
+    worker busy while the others stand idle at the end of the batch (longest first is the
+    classic rule for that); its size stands in for its length.
+    """
+
+    def size(path: Path) -> int:
+        try:
+            if path.is_dir():
+                return sum(f.stat().st_size for f in path.rglob("*") if f.is_file())
+            return path.stat().st_size
+        except OSError:
+            return 0
+
+    sizes = [size(item.src) for item in items]
+    return sorted(range(len(items)), key=lambda i: -sizes[i])
 
 
 def _one_line(err: BaseException) -> str:

@@ -59,11 +59,14 @@ class ManifestRow:
     rrd: str | None = None
     note: str | None = None  # why a recording was skipped, or ran again under --resume
     worker: str | None = None  # host:pid of the worker that ran it
+    started: float | None = None  # when the worker began it (Unix time, s)
 
     def as_dict(self) -> dict[str, Any]:
         out = asdict(self)
         out["status"] = self.status.value
         out["seconds"] = round(self.seconds, 3)
+        if self.started is not None:
+            out["started"] = round(self.started, 3)
         return out
 
 
@@ -163,6 +166,7 @@ class InferWorker:
             rrd=str(item.rrd) if item.rrd else None,
             status=Status.FAILED,
             worker=self.name,
+            started=time.time(),
         )
         overwrite = force
         if resume and item.dst.exists():

@@ -66,11 +66,11 @@ def _steady(rows: list) -> tuple[float, float]:
     import statistics
 
     by_worker: dict[str, list] = {}
-    for row in rows:
+    for row in sorted(rows, key=lambda r: r.started):  # each worker's rows in its order
         by_worker.setdefault(row.worker, []).append(row)
     rate, extra = 0.0, []
     for runs in by_worker.values():
-        rest = runs[1:]  # rows are in input order, which is each worker's order here
+        rest = runs[1:]
         if not rest:
             continue
         rate += sum(r.frames for r in rest) / sum(r.seconds for r in rest)

@@ -95,8 +95,9 @@ def batch(
     quiet: bool,
 ) -> None:
     """Run `infer` on every recording in SOURCES on a Ray cluster: each worker loads the model
-    once and takes the next recording when it is free. A recording that fails is recorded in
-    OUT_DIR/manifest.jsonl and the others go on; the exit status is 1 when any failed.
+    once and takes the next recording when it is free, the largest first. A recording that fails
+    is recorded in OUT_DIR/manifest.jsonl and the others go on; the exit status is 1 when any
+    failed.
 
     SOURCES are recordings or folders, searched recursively for .bag, .db3 and .mcap files; a
     rosbag2 folder (with metadata.yaml) is one recording. Each becomes

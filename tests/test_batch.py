@@ -82,6 +82,25 @@ def test_find_recordings_takes_each_layout_once(fleet: Path, tmp_path: Path) -> 
         find_recordings(sources=[tmp_path / "missing.bag"])
 
 
+def test_largest_recordings_go_first(fleet: Path, tmp_path: Path) -> None:
+    """Workers take the largest recording left (a rosbag2 folder: its files together), so
+    that a long one does not start last; ties and unreadable sources keep their order."""
+    from afford_logs.batch import largest_first
+    from afford_logs.batch_worker import BatchItem
+
+    srcs = [fleet / "broken.bag", fleet / "a.bag", fleet / "robot2" / "b", fleet / "c.db3"]
+    srcs += [tmp_path / "gone.bag", tmp_path / "also-gone.bag"]
+    items = [BatchItem(src=s, dst=tmp_path / f"{k}.mcap") for k, s in enumerate(srcs)]
+    size = {
+        k: sum(f.stat().st_size for f in s.rglob("*")) if s.is_dir() else s.stat().st_size
+        for k, s in enumerate(srcs[:4])
+    }
+    order = largest_first(items)
+    assert sorted(order) == list(range(6)) and order[-2:] == [4, 5]
+    assert [size[k] for k in order[:4]] == sorted(size.values(), reverse=True)
+    assert order[3] == 0  # the 2 KB broken file
+
+
 def test_output_names_and_name_clash(tmp_path: Path) -> None:
     (tmp_path / "x").mkdir()
     (tmp_path / "x" / "metadata.yaml").write_text("")
@@ -190,6 +209,7 @@ def test_batch_outputs_manifest_and_resume(
 
     out = tmp_path / "out"
     args = ["batch", str(fleet), "-o", str(out), "--labels", LABELS, "--model", str(tiny_model)]
+    began = time.time()
     res = CliRunner().invoke(main, [*args, "--workers", "2", "--quiet"])
     assert res.exit_code == 1, res.output
     assert "3 ok, 0 skipped, 1 failed" in res.output
@@ -214,6 +234,7 @@ def test_batch_outputs_manifest_and_resume(
         )
         _assert_same_output(Path(row["output"]), want)
     assert len({r["worker"] for r in rows.values()} | {broken["worker"]}) == 2  # both worked
+    assert all(began <= r["started"] <= time.time() for r in [*rows.values(), broken])
     assert sorted(p.name for p in out.iterdir()) == [
         "a-afford.mcap", "b-afford.mcap", "c-afford.mcap", MANIFEST_NAME,
     ]  # fmt: skip
