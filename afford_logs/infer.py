@@ -339,6 +339,7 @@ def infer_recording(
     on_frame: Callable[[FramePrediction], None] | None = None,
     predictor: Any | None = None,
     pipelined: bool = True,
+    compression: str = "lz4",
 ) -> InferSummary:
     """Run localization and the affordance model over a recording and write the output MCAP.
 
@@ -352,14 +353,20 @@ def infer_recording(
     loaded by ``load_predictor`` (then ``model`` and ``device`` are not used), so that
     ``batch`` workers load the model once for many recordings. ``pipelined``: reading, the
     geometry and the model overlap on threads (the default; same output as False, which runs
-    them in turn, for debugging). Raises LabelError,
+    them in turn, for debugging). ``compression``: of the output MCAP's chunks (lz4, zstd,
+    none; the messages are the same). Raises LabelError,
     CheckpointError, RecordingError / LayoutError, OutputError (output exists without
     ``force``, or is the input).
     """
     from afford_logs.atomic import atomic_output
     from afford_logs.io import afford_msgs as msgs
     from afford_logs.io.bags import open_recording
-    from afford_logs.io.mcap_out import METADATA_NAME, POINTCLOUD2_MSGDEF, McapRos2Writer
+    from afford_logs.io.mcap_out import (
+        METADATA_NAME,
+        POINTCLOUD2_MSGDEF,
+        McapRos2Writer,
+        compression_of,
+    )
     from afford_logs.model.predictor import load_predictor
 
     src, dst = Path(src), Path(dst)
@@ -367,6 +374,7 @@ def infer_recording(
         labels = DEFAULT_QUERY
     query = tuple(parse_labels(labels if isinstance(labels, str) else list(labels)))
     _check_arguments(dst=dst, rrd=rrd, stride=stride, max_frames=max_frames)
+    chunks = compression_of(compression)  # a ConfigError before anything loads
     _check_live(connect=connect, spawn=spawn)  # before the model loads: fail fast
     started = time.perf_counter()
     if predictor is None:
@@ -380,7 +388,7 @@ def infer_recording(
         atomic_output(dst, force=force, inputs=[src]) as tmp,
         _open_rrd(rrd, query, force=force, src=src, connect=connect, spawn=spawn) as logger,
     ):
-        with tmp.open("wb") as stream, McapRos2Writer(stream) as writer:
+        with tmp.open("wb") as stream, McapRos2Writer(stream, compression=chunks) as writer:
             writer.write_metadata(METADATA_NAME, rec_frames.afford_metadata())
             writer.add_schema_text(msgs.FRAME_MSGTYPE, msgs.frame_msgdef())
             writer.add_schema_text(msgs.POINTS_MSGTYPE, POINTCLOUD2_MSGDEF)

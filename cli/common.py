@@ -287,6 +287,20 @@ def localizer_option(func: F) -> F:
     )(func)
 
 
+def compression_option(func: F) -> F:
+    """``--compression lz4|zstd|none`` of the MCAP chunks written (convert, infer)."""
+    from afford_logs.io.mcap_chunks import Compression
+
+    return click.option(
+        "--compression",
+        type=click.Choice([c.value for c in Compression]),
+        default=Compression.LZ4.value,
+        show_default=True,
+        help="Compression of the output MCAP's chunks: lz4 (fast), zstd (smaller, slower) or "
+        "none (fastest to write, largest).",
+    )(func)
+
+
 def connect_option(func: F) -> F:
     """``--connect [ADDR]``: stream into a running Rerun viewer (infer, view)."""
     return click.option(

@@ -9,6 +9,7 @@ import click
 from afford_logs.cli.common import (
     RUN_JSON_HELP,
     Decorator,
+    compression_option,
     depth_topic_option,
     echo_summary,
     finite_float,
@@ -72,13 +73,7 @@ def _seconds_option(name: str, help: str) -> Decorator:
     callback=_intrinsics,
     help="fx,fy,cx,cy for recordings without camera_info.",
 )
-@click.option(
-    "--compression",
-    type=click.Choice([c.value for c in Compression]),
-    default=Compression.LZ4.value,
-    show_default=True,
-    help="Compression of the MCAP chunks.",
-)
+@compression_option
 @quiet_option
 @json_option(RUN_JSON_HELP)
 @handle_errors

@@ -8,6 +8,7 @@ import click
 
 from afford_logs.cli.common import (
     RUN_JSON_HELP,
+    compression_option,
     connect_option,
     device_option,
     echo_summary,
@@ -70,6 +71,7 @@ def format_summary(s: InferSummary) -> str:
     is_flag=True,
     help="Open a native Rerun viewer and stream into it as it goes (needs a display).",
 )
+@compression_option
 @force_option("Overwrite OUTPUT (and --rrd) if they exist.")
 @quiet_option
 @json_option(RUN_JSON_HELP)

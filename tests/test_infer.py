@@ -21,6 +21,7 @@ from frame_predictions import make_prediction
 from afford_logs.errors import (
     AffordLogsError,
     CheckpointError,
+    ConfigError,
     LabelError,
     OutputError,
     RecordingError,
@@ -433,6 +434,39 @@ def test_output_rules(scene_bag: Path, tiny_model: Path, tmp_path: Path) -> None
     assert existing.read_bytes() == b"keep me"
     with pytest.raises(OutputError):
         infer_recording(src=scene_bag, dst=tmp_path / "out.bag", labels=LABELS, progress=False)
+
+
+def test_output_compression_changes_the_chunks_not_the_messages(
+    scene_bag: Path, tiny_model: Path, tmp_path: Path
+) -> None:
+    """--compression zstd / none: the chunks say so, every message is the same as lz4's (but
+    the stage timings in /afford/frame)."""
+    from mcap.reader import make_reader
+
+    from afford_logs.cli.main import main
+
+    messages, chunk_kinds = {}, {}
+    for compression in ("lz4", "zstd", "none"):
+        out = tmp_path / f"{compression}.mcap"
+        args = ["infer", str(scene_bag), "-o", str(out), "--labels", LABELS, "--model",
+                str(tiny_model), "--max-frames", "2", "--compression", compression, "--quiet"]  # fmt: skip
+        res = CliRunner().invoke(main, args)
+        assert res.exit_code == 0, res.output
+        with out.open("rb") as f:
+            reader = make_reader(f)
+            chunk_kinds[compression] = {c.compression for c in reader.get_summary().chunk_indexes}
+            messages[compression] = [  # /afford/frame holds this run's stage timings
+                (ch.topic, m.log_time, b"" if ch.topic == afford_msgs.FRAME_TOPIC else m.data)
+                for _, ch, m in reader.iter_messages()
+            ]
+    assert chunk_kinds == {"lz4": {"lz4"}, "zstd": {"zstd"}, "none": {""}}
+    assert messages["zstd"] == messages["lz4"] == messages["none"]
+    assert sum(t == afford_msgs.POINTS_TOPIC for t, _, _ in messages["lz4"]) == 2
+    res = CliRunner().invoke(main, [*args[:-3], "--compression", "gzip"])
+    assert res.exit_code == 2 and "gzip" in res.output
+    with pytest.raises(ConfigError, match="gzip"):
+        infer_recording(src=scene_bag, dst=tmp_path / "x.mcap", compression="gzip")
+    assert not (tmp_path / "x.mcap").exists()
 
 
 # ---------------------------------------------------------------- CLI
