@@ -9,10 +9,13 @@ from (header stamp = the depth image's, log time = the depth message's).
 
 Two readers of the same recording run side by side: one streams the depth frames, one every
 message, so memory stays flat however long the recording is. The frames go through a
-pipeline (:mod:`afford_logs.pipeline`): reading and decoding, deproject + localize (with the
-tracker), sample and the model run on threads of their own, a few frames apart, while the
-calling thread copies the messages and writes; ``pipelined=False`` does every step in turn on
-the calling thread. Both write the same output.
+pipeline (:mod:`afford_logs.pipeline`): reading and decoding on a thread, the geometry
+(deproject, localize, sample) in a worker process (:mod:`afford_logs.geometry.workers`; its C
+libraries hold the GIL, so on threads it took turns with the model more than it overlapped),
+the tracker and the model on threads of their own, a few frames apart, while the calling
+thread copies the messages and writes (on a one-core machine, or with
+``geometry_processes=0``, localize and sample run on threads instead). ``pipelined=False``
+does every step in turn on the calling thread. All write the same output.
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from afford_logs.errors import OutputError, RecordingError
+from afford_logs.errors import ConfigError, OutputError, RecordingError
 from afford_logs.geometry.crops import FrameCropper, Located
 from afford_logs.geometry.localize import LocalizeConfig
 from afford_logs.labels import DEFAULT_QUERY, parse_labels
@@ -37,6 +40,7 @@ from afford_logs.summary import summarize_object
 from afford_logs.types import STAGES, DepthFrame, FramePrediction, ObjectCrop, Prediction, UpSource
 
 if TYPE_CHECKING:
+    from afford_logs.geometry.workers import FrameGeometry
     from afford_logs.model.predictor import Predictor
 
 
@@ -136,16 +140,51 @@ class _FrameSteps:
         )
         return cropped.frame, pred
 
+    def tracked(self, frame: DepthFrame, geometry: FrameGeometry) -> _Cropped:
+        """A frame cut in a geometry worker, its objects given tracker ids here, in order."""
+        ids = self.cropper.tracker.assign(geometry.centroids)
+        self.cropper.last_up, self.cropper.last_up_source = geometry.up, geometry.up_source
+        crops = [replace(c, id=int(i)) for c, i in zip(geometry.crops, ids, strict=True)]
+        up = (geometry.up, geometry.up_source)
+        return _Cropped(frame, geometry.pixel_index, crops, geometry.timings, up)
+
     def run(
-        self, frames: Iterator[DepthFrame], *, pipelined: bool
+        self, frames: Iterator[DepthFrame], *, pipelined: bool, processes: int = 0
     ) -> contextlib.AbstractContextManager[Iterator[tuple[DepthFrame, FramePrediction]]]:
-        """``(frame, prediction)`` of every frame, in order: on pipeline threads, or in turn."""
+        """``(frame, prediction)`` of every frame, in order: pipelined, or in turn.
+
+        Pipelined with ``processes`` > 0: the geometry in that many worker processes
+        (:mod:`afford_logs.geometry.workers`), the model on a thread of this one; with 0,
+        localize, sample and the model on threads of this process.
+        """
         if not pipelined:
             return contextlib.nullcontext(self.predict(self.crop(f)) for f in frames)
         from afford_logs.pipeline import staged
 
-        stages = [self.locate, self.sample, self.predict]
-        return contextlib.closing(staged(frames, stages, depth=2))
+        if processes <= 0:
+            stages = [self.locate, self.sample, self.predict]
+            return contextlib.closing(staged(frames, stages, depth=2))
+        from afford_logs.geometry.workers import geometry_pool
+
+        cut = geometry_pool(processes).cut(
+            frames,
+            config=self.cropper.config,
+            num_points=self.cropper.num_points,
+            map_back=self.cropper.map_back,
+        )
+        tracked = _closing_map(self.tracked, cut)
+        return contextlib.closing(staged(tracked, [self.predict], depth=2))
+
+
+def _closing_map(
+    fn: Callable[[DepthFrame, FrameGeometry], _Cropped],
+    pairs: Iterator[tuple[DepthFrame, FrameGeometry]],
+) -> Iterator[_Cropped]:
+    """``fn(*pair)`` of each pair, closing ``pairs`` when this generator is closed (the
+    pipeline's reader does so when it stops early: the worker's frames in flight are dropped)."""
+    with contextlib.closing(pairs):  # type: ignore[type-var]
+        for frame, geometry in pairs:
+            yield fn(frame, geometry)
 
 
 def _frame_prediction(
@@ -340,6 +379,7 @@ def infer_recording(
     predictor: Any | None = None,
     pipelined: bool = True,
     compression: str = "lz4",
+    geometry_processes: int | None = None,
 ) -> InferSummary:
     """Run localization and the affordance model over a recording and write the output MCAP.
 
@@ -353,8 +393,10 @@ def infer_recording(
     loaded by ``load_predictor`` (then ``model`` and ``device`` are not used), so that
     ``batch`` workers load the model once for many recordings. ``pipelined``: reading, the
     geometry and the model overlap on threads (the default; same output as False, which runs
-    them in turn, for debugging). ``compression``: of the output MCAP's chunks (lz4, zstd,
-    none; the messages are the same). Raises LabelError,
+    them in turn, for debugging). ``geometry_processes``: worker processes the pipeline cuts
+    the frames in (None: one where the machine has a second core; 0: on threads of this
+    process; the output is the same). ``compression``: of the output MCAP's chunks (lz4,
+    zstd, none; the messages are the same). Raises LabelError,
     CheckpointError, RecordingError / LayoutError, OutputError (output exists without
     ``force``, or is the input).
     """
@@ -377,6 +419,11 @@ def infer_recording(
     chunks = compression_of(compression)  # a ConfigError before anything loads
     _check_live(connect=connect, spawn=spawn)  # before the model loads: fail fast
     started = time.perf_counter()
+    processes = _geometry_processes(pipelined, geometry_processes)
+    if processes:
+        from afford_logs.geometry.workers import geometry_pool
+
+        geometry_pool(processes)  # the workers start now, while the model loads
     if predictor is None:
         predictor = load_predictor(model, device=device)
     cropper = FrameCropper(localize=localize, num_points=predictor.num_points)
@@ -397,7 +444,7 @@ def infer_recording(
                 frames = islice(rec_frames.depth_frames(stride=stride), max_frames)
                 with (
                     _model_threads(pipelined),
-                    steps.run(frames, pipelined=pipelined) as predicted,
+                    steps.run(frames, pipelined=pipelined, processes=processes) as predicted,
                 ):
                     run.replay(rec_msgs.messages(), predicted)
         if not run.objects_per_frame:
@@ -415,6 +462,18 @@ def infer_recording(
         viewer=logger.url if logger is not None else None,
         wall_s=time.perf_counter() - started,
     )
+
+
+def _geometry_processes(pipelined: bool, asked: int | None) -> int:
+    if not pipelined:
+        return 0
+    if asked is None:
+        from afford_logs.geometry.workers import default_processes
+
+        return default_processes()
+    if asked < 0:
+        raise ConfigError(f"geometry_processes must be >= 0, got {asked}")
+    return asked
 
 
 @contextlib.contextmanager

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -31,20 +32,51 @@ def test_pipelined_and_in_turn_write_the_same_output(
     tiny_model: Path,
     tmp_path: Path,
 ) -> None:
-    a, b = tmp_path / "pipelined.mcap", tmp_path / "in_turn.mcap"
-    sa = _run(small_bag, a, tiny_model, pipelined=True)
+    """In turn, pipelined on threads, pipelined with the geometry in 1 and 2 worker processes
+    (frames handed back in order, tracked here): the same objects, ids and labels."""
+    b = tmp_path / "in_turn.mcap"
     sb = _run(small_bag, b, tiny_model, pipelined=False)
-    assert sa.frames == sb.frames == 4
-    assert sa.objects_per_frame == sb.objects_per_frame and sum(sa.objects_per_frame) >= 8
-    digest_a, scores_a = output_digest(a)
     digest_b, scores_b = output_digest(b)
-    # every message, points, object ids, labels per point; scores to float rounding
-    assert digest_a == digest_b
-    for fa, fb in zip(scores_a, scores_b, strict=True):
-        assert fa.keys() == fb.keys()
-        for k in fa:
-            np.testing.assert_allclose(fa[k], fb[k], rtol=1e-5, atol=1e-4)
-    assert pipeline_threads() == []
+    for processes in (0, 1, 2):
+        a = tmp_path / f"pipelined{processes}.mcap"
+        sa = _run(small_bag, a, tiny_model, pipelined=True, geometry_processes=processes)
+        assert sa.frames == sb.frames == 4
+        assert sa.objects_per_frame == sb.objects_per_frame and sum(sa.objects_per_frame) >= 8
+        assert sa.dominant.keys() == sb.dominant.keys()  # the tracker's ids
+        digest_a, scores_a = output_digest(a)
+        # every message, points, object ids, labels per point; scores to float rounding
+        assert digest_a == digest_b, processes
+        for fa, fb in zip(scores_a, scores_b, strict=True):
+            assert fa.keys() == fb.keys()
+            for k in fa:
+                np.testing.assert_allclose(fa[k], fb[k], rtol=1e-5, atol=1e-4)
+        assert pipeline_threads() == []
+
+
+def test_geometry_workers_hand_back_what_the_cropper_cuts(small_bag: Path) -> None:
+    """A worker process cuts a frame as FrameCropper does here: the same rows (by pixel),
+    samples, normalised points, map back; colour and ground truth do not travel."""
+    from afford_logs.geometry.crops import FrameCropper
+    from afford_logs.geometry.localize import LocalizeConfig
+    from afford_logs.geometry.workers import geometry_pool
+    from afford_logs.io.bags import open_recording
+
+    with open_recording(small_bag) as rec:
+        frames = list(rec.depth_frames())
+    assert frames[0].ground_truth is not None
+    cropper = FrameCropper()
+    cut = list(geometry_pool(1).cut(iter(frames), config=LocalizeConfig(), num_points=2048))
+    assert [f.index for f, _ in cut] == [f.index for f in frames]
+    for (frame, geometry), want_frame in zip(cut, frames, strict=True):
+        assert frame is want_frame  # the caller's frame, whole
+        _, pixel_index, want = cropper.crops(want_frame)
+        assert [c.id for c in geometry.crops] == [0] * len(want)  # tracked by the caller
+        assert np.allclose(geometry.centroids, [c.points.mean(axis=0) for c in want])
+        for got, crop in zip(geometry.crops, want, strict=True):
+            assert (geometry.pixel_index[got.rows] == pixel_index[crop.rows]).all()
+            assert (got.points == crop.points).all() and (got.sample == crop.sample).all()
+            assert (got.normalised == crop.normalised).all() and (got.nearest == crop.nearest).all()
+        assert set(geometry.timings) == {"deproject", "localize", "sample"}
 
 
 def test_stride_and_max_frames_through_the_pipeline(
@@ -100,3 +132,39 @@ def test_cli_localizer_option_picks_the_clustering(
     assert counts["image"] == counts["dbscan"] == [3, 3, 3, 3]
     bad = CliRunner().invoke(main, ["infer", str(small_bag), "-o", "x.mcap", "--localizer", "x"])
     assert bad.exit_code != 0 and "--localizer" in bad.output
+
+
+def test_a_dead_geometry_worker_is_a_clear_error_and_the_next_run_starts_afresh(
+    synth_bag: Callable[..., Path], tiny_model: Path, tmp_path: Path
+) -> None:
+    """A worker killed mid-run (as the kernel's OOM killer would): the run stops with an error
+    that says so, no output; one found dead before a run is replaced, the run goes through."""
+    import os
+    import signal
+
+    from afford_logs.errors import AffordLogsError
+    from afford_logs.geometry.workers import geometry_pool
+
+    killed: list[int] = []
+
+    def kill_workers(_: object = None) -> None:
+        if killed:  # once per run
+            return
+        pool = geometry_pool(1)
+        pool._warm[0].result(timeout=60)
+        killed.extend(pool._pool._processes)
+        for pid in killed:
+            os.kill(pid, signal.SIGKILL)
+
+    longer = synth_bag("pipe-long", frames=24, objects=2, seed=3, width=160, height=120)
+    dst = tmp_path / "out.mcap"
+    with pytest.raises(AffordLogsError, match="geometry worker process died"):
+        _run(longer, dst, tiny_model, geometry_processes=1, on_frame=kill_workers)
+    assert list(tmp_path.iterdir()) == [] and pipeline_threads() == []
+    killed.clear()
+    kill_workers()
+    deadline = time.monotonic() + 30
+    while not geometry_pool.__globals__["_pools"][1].broken:  # noticed by its manager thread
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
+    assert _run(longer, dst, tiny_model, geometry_processes=1).frames == 24

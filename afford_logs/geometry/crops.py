@@ -104,12 +104,14 @@ class Located:
 
     ``points`` (N, 3) the frame's valid points, ``pixel_index`` (N,) their depth pixels (empty
     for a cloud not from a depth image), ``objects`` the rows of each object, largest first,
-    ``ids`` their tracker ids, ``up`` / ``up_source`` the frame's "up" (camera frame).
+    ``centroids`` (K, 3) theirs, ``ids`` their tracker ids (0 until tracked), ``up`` /
+    ``up_source`` the frame's "up" (camera frame).
     """
 
     points: NDArray[np.float32]
     pixel_index: NDArray[np.int64]
     objects: tuple[NDArray[np.int64], ...]
+    centroids: NDArray[np.float32]
     ids: tuple[int, ...]
     up: NDArray[np.float64]
     up_source: UpSource
@@ -156,10 +158,16 @@ class FrameCropper:
         return located.points, located.pixel_index, self.sample(located, timings)
 
     def locate(
-        self, frame: DepthFrame, timings: MutableMapping[str, float] | None = None
+        self,
+        frame: DepthFrame,
+        timings: MutableMapping[str, float] | None = None,
+        *,
+        track: bool = True,
     ) -> Located:
         """Deproject and localize one frame, give its objects tracker ids (the first half of
-        :meth:`crops`; frames must come in order). ``timings``: deproject and localize ms."""
+        :meth:`crops`; frames must come in order). ``timings``: deproject and localize ms.
+        ``track`` False: ids 0 and the tracker untouched (the frame is tracked later, by
+        :meth:`track`, wherever the frames come together in order)."""
         from afford_logs.geometry.deproject import deproject
 
         t0 = time.perf_counter()
@@ -168,7 +176,7 @@ class FrameCropper:
             timings["deproject"] = (time.perf_counter() - t0) * 1e3
         grid = PixelGrid(index=pixel_index, shape=frame.depth_m.shape[:2])
         located = self.locate_points(
-            points, grid=grid, accel_mps2=frame.accel_mps2, timings=timings
+            points, grid=grid, accel_mps2=frame.accel_mps2, timings=timings, track=track
         )
         return replace(located, pixel_index=pixel_index)
 
@@ -197,8 +205,10 @@ class FrameCropper:
         grid: PixelGrid | None = None,
         accel_mps2: ArrayLike | None = None,
         timings: MutableMapping[str, float] | None = None,
+        track: bool = True,
     ) -> Located:
-        """The first half of :meth:`crop_points`: localize, track, pick the frame's "up"."""
+        """The first half of :meth:`crop_points`: localize, track (see :meth:`locate`), pick
+        the frame's "up"."""
         from afford_logs.geometry.frame import frame_up
         from afford_logs.geometry.localize import Localization, Localizer, localize
 
@@ -209,19 +219,28 @@ class FrameCropper:
         t1 = time.perf_counter()
         found = localize(points, config=config, grid=grid) if len(points) else Localization(())
         centroids = np.array([points[g].mean(axis=0) for g in found.objects], np.float32)
-        ids = self.tracker.assign(centroids.reshape(-1, 3))
         up, source = frame_up(found, accel_mps2=accel_mps2)
-        self.last_up, self.last_up_source = up, source
-        if timings is not None:
-            timings["localize"] = (time.perf_counter() - t1) * 1e3
-        return Located(
+        located = Located(
             points=points,
             pixel_index=np.zeros(0, np.int64),
             objects=tuple(found.objects),
-            ids=tuple(int(i) for i in ids),
+            centroids=centroids.reshape(-1, 3),
+            ids=(0,) * len(found.objects),
             up=up,
             up_source=source,
         )
+        if track:
+            located = self.track(located)
+        if timings is not None:
+            timings["localize"] = (time.perf_counter() - t1) * 1e3
+        return located
+
+    def track(self, located: Located) -> Located:
+        """``located`` with its objects' tracker ids (frames must come here in order); records
+        the frame's "up" as ``last_up``."""
+        ids = self.tracker.assign(located.centroids)
+        self.last_up, self.last_up_source = located.up, located.up_source
+        return replace(located, ids=tuple(int(i) for i in ids))
 
     def sample(
         self, located: Located, timings: MutableMapping[str, float] | None = None

@@ -1,0 +1,219 @@
+"""A frame's geometry (deproject, localize, sample) in a worker process, for infer's pipeline.
+
+The geometry's C libraries hold the GIL while they run (fpsample's farthest point sampling and
+pykdtree's queries: 15-25 ms of every frame with three objects, measured as no overlap with a
+pure-Python thread), and so does numpy between its calls. On threads of one process the
+geometry and the model's forward pass therefore take turns more than they overlap (1.6 of 2
+cores busy); in a process of its own the geometry runs beside the model, the reading and the
+writing, GIL and all.
+
+:func:`geometry_pool` keeps the worker processes for the life of the interpreter (one per
+localizer setting asked for at once: infer's), so that runs after the first (tests, batch
+workers, a notebook) do not start them again; they start ("spawn": nothing of this process's
+threads or torch comes along) as soon as the pool is made, and import only numpy and the
+geometry, while the caller loads torch and the model. Frames are cut in the worker
+without tracking (:meth:`FrameCropper.locate` ``track=False``); :class:`GeometryWorkers` hands
+them back in input order, and the caller tracks them (the tracker's state is its own). The
+output is the same as the in-process steps': the same code on the same inputs.
+"""
+
+from __future__ import annotations
+
+import atexit
+import threading
+from collections import deque
+from collections.abc import Iterator
+from concurrent.futures import Future, ProcessPoolExecutor
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from afford_logs.errors import AffordLogsError
+from afford_logs.geometry.crops import FrameCropper
+from afford_logs.geometry.localize import LocalizeConfig
+from afford_logs.types import DepthFrame, ObjectCrop, UpSource
+
+
+@dataclass(frozen=True, eq=False)
+class FrameGeometry:
+    """One frame cut in a worker, not yet tracked: what infer's model stage needs of it.
+
+    ``crops`` (id 0) have ``rows`` into ``pixel_index``: the depth pixels of the objects'
+    points, object after object (not the whole frame's: only those travel back).
+    ``centroids`` (K, 3) are the objects' (for the tracker), ``up`` / ``up_source`` the
+    frame's "up", ``timings`` the deproject, localize and sample milliseconds.
+    """
+
+    crops: list[ObjectCrop]
+    pixel_index: NDArray[np.int64]
+    centroids: NDArray[np.float32]
+    up: NDArray[np.float64]
+    up_source: UpSource
+    timings: dict[str, float]
+
+
+def cut_frame(cropper: FrameCropper, frame: DepthFrame) -> FrameGeometry:
+    """Locate (untracked) and sample ``frame`` with ``cropper``: a worker's job."""
+    timings: dict[str, float] = {}
+    located = cropper.locate(frame, timings, track=False)
+    crops = cropper.sample(located, timings)
+    pixels, compact, start = [], [], 0
+    for crop in crops:
+        pixels.append(located.pixel_index[crop.rows])
+        compact.append(replace(crop, rows=np.arange(start, start + len(crop.rows))))
+        start += len(crop.rows)
+    return FrameGeometry(
+        crops=compact,
+        pixel_index=np.concatenate(pixels) if pixels else np.zeros(0, np.int64),
+        centroids=located.centroids,
+        up=located.up,
+        up_source=located.up_source,
+        timings=timings,
+    )
+
+
+# ---------------------------------------------------------------- in the worker process
+
+_croppers: dict[tuple[LocalizeConfig, int, bool], FrameCropper] = {}
+
+
+def _start_worker() -> None:
+    """Worker start-up: Ctrl-C is the parent's to handle (it shuts the pool down), one BLAS
+    thread for the localizer's small products (as ``one_blas_thread`` in infer)."""
+    import signal
+
+    from threadpoolctl import threadpool_limits
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    threadpool_limits(limits=1, user_api="blas")
+
+
+def _ready() -> bool:
+    """Import what the frames will need, before the first one comes."""
+    from afford_logs.geometry import localize_image, support  # noqa: F401
+    from afford_logs.geometry.kdtree import _openmp_libs
+
+    _openmp_libs()
+    return True
+
+
+def _cut(key: tuple[LocalizeConfig, int, bool], frame: DepthFrame) -> FrameGeometry:
+    cropper = _croppers.get(key)
+    if cropper is None:
+        config, num_points, map_back = key
+        cropper = _croppers[key] = FrameCropper(
+            localize=config, num_points=num_points, map_back=map_back
+        )
+    return cut_frame(cropper, frame)
+
+
+# ---------------------------------------------------------------- in the caller
+
+
+class GeometryWorkers:
+    """Worker processes that cut frames (:func:`geometry_pool` makes and keeps them)."""
+
+    def __init__(self, processes: int) -> None:
+        import multiprocessing
+
+        self.processes = processes
+        self._pool = ProcessPoolExecutor(
+            processes,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_start_worker,
+        )
+        self._warm = [self._pool.submit(_ready) for _ in range(processes)]  # start them now
+
+    def cut(
+        self,
+        frames: Iterator[DepthFrame],
+        *,
+        config: LocalizeConfig,
+        num_points: int,
+        map_back: bool = True,
+    ) -> Iterator[tuple[DepthFrame, FrameGeometry]]:
+        """``(frame, geometry)`` of every frame, in input order, at most two per worker in
+        flight. The frames go without their colour image and ground truth (the geometry does
+        not read them); the caller's frame comes back as it was."""
+        key = (config, num_points, map_back)
+        pending: deque[tuple[DepthFrame, Future[FrameGeometry]]] = deque()
+        try:
+            for frame in frames:
+                slim = replace(frame, color=None, ground_truth=None)
+                pending.append((frame, self._submit(key, slim)))
+                if len(pending) >= 2 * self.processes:
+                    done, fut = pending.popleft()
+                    yield done, _result(fut)
+            while pending:
+                done, fut = pending.popleft()
+                yield done, _result(fut)
+        finally:
+            for _, fut in pending:
+                fut.cancel()
+
+    def _submit(self, key: tuple[LocalizeConfig, int, bool], frame: DepthFrame) -> Future[Any]:
+        from concurrent.futures.process import BrokenProcessPool
+
+        try:
+            return self._pool.submit(_cut, key, frame)
+        except BrokenProcessPool as err:
+            raise _died(err) from None
+
+    @property
+    def broken(self) -> bool:
+        """A worker died (killed, out of memory): this pool takes no more frames."""
+        return bool(getattr(self._pool, "_broken", False))
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _result(fut: Future[FrameGeometry]) -> FrameGeometry:
+    from concurrent.futures.process import BrokenProcessPool
+
+    try:
+        return fut.result()
+    except BrokenProcessPool as err:
+        raise _died(err) from None
+
+
+def _died(err: BaseException) -> AffordLogsError:
+    return AffordLogsError(
+        f"infer's geometry worker process died ({err}); run again (a new one starts), or "
+        "with fewer processes beside it if the machine ran out of memory"
+    )
+
+
+_pools: dict[int, GeometryWorkers] = {}
+_lock = threading.Lock()
+
+
+def geometry_pool(processes: int) -> GeometryWorkers:
+    """The interpreter's pool of ``processes`` geometry workers, started on first use (and
+    again when one of its workers has died)."""
+    with _lock:
+        pool = _pools.get(processes)
+        if pool is not None and pool.broken:
+            pool._pool.shutdown(wait=False, cancel_futures=True)
+            pool = None
+        if pool is None:
+            pool = _pools[processes] = GeometryWorkers(processes)
+        return pool
+
+
+@atexit.register
+def _close_pools() -> None:
+    with _lock:
+        for pool in _pools.values():
+            pool.close()
+        _pools.clear()
+
+
+def default_processes() -> int:
+    """Geometry workers infer's pipeline uses: one where there is a second core, else none
+    (the geometry then runs on threads of the calling process)."""
+    import os
+
+    return 1 if (os.cpu_count() or 1) >= 2 else 0
