@@ -10,9 +10,10 @@ from (header stamp = the depth image's, log time = the depth message's).
 Two readers of the same recording run side by side: one streams the depth frames, one every
 message, so memory stays flat however long the recording is. The frames go through a
 pipeline (:mod:`afford_logs.pipeline`): reading and decoding on a thread, the geometry
-(deproject, localize, sample) in a worker process (:mod:`afford_logs.geometry.workers`; its C
-libraries hold the GIL, so on threads it took turns with the model more than it overlapped),
-the tracker and the model on threads of their own, a few frames apart, while the calling
+(deproject, localize, sample, the model's neighbourhoods) in worker processes
+(:mod:`afford_logs.geometry.workers`; its C libraries hold the GIL, so on threads it took
+turns with the model more than it overlapped), the tracker and the model on threads of their
+own, a few frames apart, while the calling
 thread copies the messages and writes (on a one-core machine, or with
 ``geometry_processes=0``, localize and sample run on threads instead). ``pipelined=False``
 does every step in turn on the calling thread. All write the same output.
@@ -171,6 +172,7 @@ class _FrameSteps:
             config=self.cropper.config,
             num_points=self.cropper.num_points,
             map_back=self.cropper.map_back,
+            levels=self.predictor.neighbourhood_levels(),
         )
         tracked = _closing_map(self.tracked, cut)
         return contextlib.closing(staged(tracked, [self.predict], depth=2))
@@ -394,7 +396,7 @@ def infer_recording(
     ``batch`` workers load the model once for many recordings. ``pipelined``: reading, the
     geometry and the model overlap on threads (the default; same output as False, which runs
     them in turn, for debugging). ``geometry_processes``: worker processes the pipeline cuts
-    the frames in (None: one where the machine has a second core; 0: on threads of this
+    the frames in (None: two where the machine has a second core; 0: on threads of this
     process; the output is the same). ``compression``: of the output MCAP's chunks (lz4,
     zstd, none; the messages are the same). Raises LabelError,
     CheckpointError, RecordingError / LayoutError, OutputError (output exists without

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 from enum import StrEnum
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -103,6 +104,9 @@ class ObjectCrop:
     (1, 2, ...), 0 for a cloud that has none. ``nearest`` (K,) int64: the row of ``sample``
     nearest to each point, what carries the model's answers back; found with the sampling
     (geometry work, off the model's path), None when the crop was cut without it.
+    ``structure``: the model's neighbourhoods of ``normalised``
+    (:func:`afford_logs.geometry.neighbours.cloud_structure`) where they were computed with
+    the crop (infer's geometry worker), else None (the model computes them).
     """
 
     id: int
@@ -115,6 +119,7 @@ class ObjectCrop:
     R_cam_object: NDArray[np.float64]
     up_source: UpSource
     nearest: NDArray[np.int64] | None = None
+    structure: dict[str, NDArray[Any]] | None = None
 
     @property
     def sample_count(self) -> int:

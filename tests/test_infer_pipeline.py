@@ -168,3 +168,39 @@ def test_a_dead_geometry_worker_is_a_clear_error_and_the_next_run_starts_afresh(
         assert time.monotonic() < deadline
         time.sleep(0.05)
     assert _run(longer, dst, tiny_model, geometry_processes=1).frames == 24
+
+
+def test_the_model_s_neighbourhoods_cut_with_the_crops_are_its_own(
+    small_bag: Path, tiny_model: Path
+) -> None:
+    """The worker computes the student's neighbourhoods of each crop; they are what the
+    network computes itself, and the forward pass given them answers the same."""
+    import torch
+
+    from afford_logs.geometry.localize import LocalizeConfig
+    from afford_logs.geometry.workers import geometry_pool
+    from afford_logs.io.bags import open_recording
+    from afford_logs.model.predictor import load_predictor
+
+    predictor = load_predictor(tiny_model)
+    levels = predictor.neighbourhood_levels()
+    assert levels == ((512, 16), (128, 32))
+    with open_recording(small_bag) as rec:
+        frames = list(rec.depth_frames())[:2]
+    cut = geometry_pool(1).cut(
+        iter(frames), config=LocalizeConfig(), num_points=2048, levels=levels
+    )
+    crops = [c for _, geometry in cut for c in geometry.crops]
+    assert len(crops) >= 4 and all(c.structure is not None for c in crops)
+    own = predictor.net.backbone.structure_kdtree(
+        torch.from_numpy(np.stack([c.normalised for c in crops]))
+    )
+    for k, tensor in own.items():
+        assert np.array_equal(np.stack([c.structure[k] for c in crops]), tensor.numpy()), k
+    batch = np.stack([c.normalised for c in crops])
+    given = predictor.predict(
+        batch, LABELS.split(", "), fps_sorted=True, structures=[c.structure for c in crops]
+    )
+    assert np.array_equal(given, predictor.predict(batch, LABELS.split(", "), fps_sorted=True))
+    with pytest.raises(ValueError, match="fps_sorted"):
+        predictor.predict(batch, ["grasp"], structures=[c.structure for c in crops])

@@ -1,26 +1,29 @@
-"""A frame's geometry (deproject, localize, sample) in a worker process, for infer's pipeline.
+"""A frame's geometry (deproject, localize, sample) in worker processes, for infer's pipeline.
 
 The geometry's C libraries hold the GIL while they run (fpsample's farthest point sampling and
 pykdtree's queries: 15-25 ms of every frame with three objects, measured as no overlap with a
 pure-Python thread), and so does numpy between its calls. On threads of one process the
-geometry and the model's forward pass therefore take turns more than they overlap (1.6 of 2
-cores busy); in a process of its own the geometry runs beside the model, the reading and the
-writing, GIL and all.
+geometry and the model's forward pass therefore took turns more than they overlapped (1.6 of 2
+cores busy, the model's 30 ms stretched to 60-90). In processes of their own the geometry runs
+beside the model, the reading and the writing, GIL and all; the model's neighbourhoods of each
+crop (:mod:`afford_logs.geometry.neighbours`, pykdtree again) are computed there too, with the
+crop, so the model's thread runs torch alone.
 
-:func:`geometry_pool` keeps the worker processes for the life of the interpreter (one per
-localizer setting asked for at once: infer's), so that runs after the first (tests, batch
-workers, a notebook) do not start them again; they start ("spawn": nothing of this process's
-threads or torch comes along) as soon as the pool is made, and import only numpy and the
-geometry, while the caller loads torch and the model. Frames are cut in the worker
-without tracking (:meth:`FrameCropper.locate` ``track=False``); :class:`GeometryWorkers` hands
-them back in input order, and the caller tracks them (the tracker's state is its own). The
-output is the same as the in-process steps': the same code on the same inputs.
+:func:`geometry_pool` keeps the worker processes for the life of the interpreter, so that runs
+after the first (tests, batch workers, a notebook) do not start them again; they start
+("spawn": nothing of this process's threads or torch comes along) as soon as the pool is made,
+and import only numpy and the geometry, while the caller loads torch and the model. Frames are
+cut in the workers without tracking (:meth:`FrameCropper.locate` ``track=False``);
+:class:`GeometryWorkers` hands them back in input order and the caller tracks them (the
+tracker's state is its own). The output is the same as the in-process steps': the same code
+on the same inputs.
 """
 
 from __future__ import annotations
 
 import atexit
 import threading
+import time
 from collections import deque
 from collections.abc import Iterator
 from concurrent.futures import Future, ProcessPoolExecutor
@@ -33,6 +36,7 @@ from numpy.typing import NDArray
 from afford_logs.errors import AffordLogsError
 from afford_logs.geometry.crops import FrameCropper
 from afford_logs.geometry.localize import LocalizeConfig
+from afford_logs.geometry.neighbours import Levels, cloud_structure
 from afford_logs.types import DepthFrame, ObjectCrop, UpSource
 
 
@@ -54,11 +58,19 @@ class FrameGeometry:
     timings: dict[str, float]
 
 
-def cut_frame(cropper: FrameCropper, frame: DepthFrame) -> FrameGeometry:
-    """Locate (untracked) and sample ``frame`` with ``cropper``: a worker's job."""
+def cut_frame(
+    cropper: FrameCropper, frame: DepthFrame, *, levels: Levels | None = None
+) -> FrameGeometry:
+    """Locate (untracked) and sample ``frame`` with ``cropper``: a worker's job. ``levels``:
+    also the model's neighbourhoods of each crop (``ObjectCrop.structure``), timed as
+    ``sample``."""
     timings: dict[str, float] = {}
     located = cropper.locate(frame, timings, track=False)
     crops = cropper.sample(located, timings)
+    if levels is not None:
+        t0 = time.perf_counter()
+        crops = [replace(c, structure=cloud_structure(c.normalised, levels)) for c in crops]
+        timings["sample"] += (time.perf_counter() - t0) * 1e3
     pixels, compact, start = [], [], 0
     for crop in crops:
         pixels.append(located.pixel_index[crop.rows])
@@ -76,6 +88,7 @@ def cut_frame(cropper: FrameCropper, frame: DepthFrame) -> FrameGeometry:
 
 # ---------------------------------------------------------------- in the worker process
 
+_Key = tuple[LocalizeConfig, int, bool, Levels | None]
 _croppers: dict[tuple[LocalizeConfig, int, bool], FrameCropper] = {}
 
 
@@ -99,14 +112,14 @@ def _ready() -> bool:
     return True
 
 
-def _cut(key: tuple[LocalizeConfig, int, bool], frame: DepthFrame) -> FrameGeometry:
-    cropper = _croppers.get(key)
+def _cut(key: _Key, frame: DepthFrame) -> FrameGeometry:
+    config, num_points, map_back, levels = key
+    cropper = _croppers.get((config, num_points, map_back))
     if cropper is None:
-        config, num_points, map_back = key
-        cropper = _croppers[key] = FrameCropper(
+        cropper = _croppers[(config, num_points, map_back)] = FrameCropper(
             localize=config, num_points=num_points, map_back=map_back
         )
-    return cut_frame(cropper, frame)
+    return cut_frame(cropper, frame, levels=levels)
 
 
 # ---------------------------------------------------------------- in the caller
@@ -133,11 +146,13 @@ class GeometryWorkers:
         config: LocalizeConfig,
         num_points: int,
         map_back: bool = True,
+        levels: Levels | None = None,
     ) -> Iterator[tuple[DepthFrame, FrameGeometry]]:
         """``(frame, geometry)`` of every frame, in input order, at most two per worker in
         flight. The frames go without their colour image and ground truth (the geometry does
-        not read them); the caller's frame comes back as it was."""
-        key = (config, num_points, map_back)
+        not read them); the caller's frame comes back as it was. ``levels``: the model's
+        (``Predictor.neighbourhood_levels``), for its neighbourhoods to come with the crops."""
+        key: _Key = (config, num_points, map_back, levels)
         pending: deque[tuple[DepthFrame, Future[FrameGeometry]]] = deque()
         try:
             for frame in frames:
@@ -153,7 +168,7 @@ class GeometryWorkers:
             for _, fut in pending:
                 fut.cancel()
 
-    def _submit(self, key: tuple[LocalizeConfig, int, bool], frame: DepthFrame) -> Future[Any]:
+    def _submit(self, key: _Key, frame: DepthFrame) -> Future[Any]:
         from concurrent.futures.process import BrokenProcessPool
 
         try:
@@ -212,8 +227,10 @@ def _close_pools() -> None:
 
 
 def default_processes() -> int:
-    """Geometry workers infer's pipeline uses: one where there is a second core, else none
-    (the geometry then runs on threads of the calling process)."""
+    """Geometry workers infer's pipeline uses: two where there is a second core (on 2 cores
+    two gave 15.1-15.7 frames/s against 13.9-14.7 with one: a frame's geometry, 55 ms, is
+    longer than the rest of its work), else none (the geometry then runs on threads of the
+    calling process)."""
     import os
 
-    return 1 if (os.cpu_count() or 1) >= 2 else 0
+    return 2 if (os.cpu_count() or 1) >= 2 else 0

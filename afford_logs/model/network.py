@@ -83,7 +83,14 @@ class AffordanceNet(nn.Module):
         feats = self.backbone(xyz, fps_sorted=fps_sorted, structure=structure)  # (B, N, D)
         return self.head(feats, text), feats  # (B, N, L), (B, N, D)
 
-    def log_probs(self, xyz: Tensor, text: Tensor, *, fps_sorted: bool = False) -> Tensor:
+    def log_probs(
+        self,
+        xyz: Tensor,
+        text: Tensor,
+        *,
+        fps_sorted: bool = False,
+        structure: dict[str, Tensor] | None = None,
+    ) -> Tensor:
         """(B, N, L) ``forward``'s log-probabilities alone, for inference (no gradients).
 
         Where the head is the cosine one and the backbone ends in a linear output layer (the
@@ -91,7 +98,8 @@ class AffordanceNet(nn.Module):
         cosine needs ``x . t = f . (W^T t) + b . t`` and ``|x|^2 = f^T (W^T W) f + 2 f .
         (W^T b) + |b|^2``, products over the decoder's C (128) channels in place of a (B, N,
         D) output at the text width (384): about 3x fewer multiply-adds and no (B, N, D)
-        tensor, the same values to float rounding (1e-6 in the probabilities).
+        tensor, the same values to float rounding (1e-6 in the probabilities). ``structure``:
+        the backbone's neighbourhoods of ``xyz``, computed beforehand (as ``forward``'s).
         """
         fold = getattr(self.backbone, "folded_out", None)
         if (
@@ -101,8 +109,8 @@ class AffordanceNet(nn.Module):
             or self.training
             or torch.is_grad_enabled()
         ):
-            return self.forward(xyz, text, fps_sorted=fps_sorted)[0]
-        f = self.backbone.point_features(xyz)  # (B, N, C)
+            return self.forward(xyz, text, fps_sorted=fps_sorted, structure=structure)[0]
+        f = self.backbone.point_features(xyz, structure)  # (B, N, C)
         weight, bias = fold()  # (D, C), (D,)
         t = F.normalize(text, dim=-1)  # (L, D)
         dots = f @ (weight.T @ t.T) + bias @ t.T  # (B, N, L): x . t

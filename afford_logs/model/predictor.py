@@ -78,18 +78,32 @@ class Predictor:
                 self._cache[label] = vec
         return torch.stack([self._cache[lab] for lab in labels]).to(self.device)  # (L, D)
 
+    def neighbourhood_levels(self) -> tuple[tuple[int, int], ...] | None:
+        """What :func:`afford_logs.geometry.neighbours.cloud_structure` needs to compute this
+        network's neighbourhoods of a cloud away from it (infer's geometry worker), or None
+        where it computes its own otherwise (other backbones; CUDA, on the device)."""
+        levels = getattr(self.net.backbone, "neighbourhood_levels", None)
+        if levels is None or torch.device(self.device).type != "cpu":
+            return None
+        return levels()  # type: ignore[no-any-return]
+
     def predict(
         self,
         points: NDArray[np.float32],
         labels: Sequence[str],
         *,
         fps_sorted: bool = False,
+        structures: Sequence[dict[str, NDArray[Any]]] | None = None,
     ) -> NDArray[np.float32]:
         """Return (B, N, L) probabilities (softmax over ``labels``) for ``points`` (B, N, 3).
 
         ``points`` are normalised like the training data. ``fps_sorted=True`` skips the FPS
         ordering when each cloud already comes in ``fpsample.fps_sampling`` order.
+        ``structures``: each cloud's neighbourhoods, computed beforehand (see
+        :meth:`neighbourhood_levels`; FPS-sorted clouds only); the same output.
         """
+        if structures is not None and not fps_sorted:
+            raise ValueError("precomputed structures need FPS-sorted clouds (fps_sorted=True)")
         labels = [str(lab) for lab in labels]
         if not labels:
             raise LabelError("no labels given: pass at least one label, e.g. 'grasp, none'")
@@ -107,9 +121,15 @@ class Predictor:
             else:
                 order = fps_order_batch(chunk, FPS_PREFIX)  # (b, N)
             sorted_pts = np.take_along_axis(chunk, order[..., None], axis=1)
+            st = None
+            if structures is not None:
+                from afford_logs.geometry.neighbours import stack_structures
+
+                arrays = stack_structures(structures[start : start + MAX_BATCH])
+                st = {k: torch.from_numpy(a).to(self.device) for k, a in arrays.items()}
             with torch.inference_mode():
                 xyz = torch.from_numpy(np.ascontiguousarray(sorted_pts)).to(self.device)
-                log_probs = self.net.log_probs(xyz, text, fps_sorted=True)  # (b, N, L)
+                log_probs = self.net.log_probs(xyz, text, fps_sorted=True, structure=st)
                 probs = log_probs.exp().float().cpu().numpy()
             np.put_along_axis(out[start : start + len(chunk)], order[..., None], probs, axis=1)
         return out
@@ -130,7 +150,9 @@ class Predictor:
         t0 = time.perf_counter()
         if crops:
             batch = np.stack([c.normalised for c in crops])  # (B, S, 3), FPS order
-            probs = self.predict(batch, query, fps_sorted=True)  # (B, S, L)
+            given = [c.structure for c in crops]
+            structures = None if any(g is None for g in given) else given
+            probs = self.predict(batch, query, fps_sorted=True, structures=structures)
         t1 = time.perf_counter()
         out = []
         for crop, p in zip(crops, probs if crops else (), strict=True):

@@ -23,7 +23,6 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 import torch.nn.functional as F
-from numpy.typing import NDArray
 from torch import Tensor, nn
 
 from afford_logs.model.pointnet2 import flat_rows, index_points, interpolate, knn
@@ -259,6 +258,11 @@ class StudentNet(nn.Module):
             out[f"up{i}.idx"], out[f"up{i}.w"] = idx, w / w.sum(-1, keepdim=True)
         return out
 
+    def neighbourhood_levels(self) -> tuple[tuple[int, int], ...]:
+        """(centres, neighbours) per level: what :func:`afford_logs.geometry.neighbours.
+        cloud_structure` needs to compute this network's structure away from it."""
+        return tuple((npoint, k) for npoint, k, _ in self.cfg.levels)
+
     def structure_kdtree(self, xyz: Tensor) -> dict[str, Tensor]:
         """:meth:`structure` from C++ KD-trees (pykdtree's), for inference on the CPU.
 
@@ -269,34 +273,12 @@ class StudentNet(nn.Module):
         ``cdist`` rounds (and rounds differently on other CPUs): the neighbour sets are the
         same except where two candidates lie within that rounding of each other.
         """
-        from afford_logs.geometry.kdtree import kd_tree, single_thread
+        from afford_logs.geometry.neighbours import cloud_structure, stack_structures
 
         pts = xyz.detach().cpu().numpy().astype(np.float64)
-        b = pts.shape[0]
-        sizes = [pts.shape[1]]
-        for npoint, _, _ in self.cfg.levels:
-            sizes.append(min(npoint, sizes[-1]))
-        ks = [min(k, sizes[i]) for i, (_, k, _) in enumerate(self.cfg.levels)]
-        knn_rows: list[list[NDArray[np.int64]]] = [[] for _ in ks]
-        up_rows: list[list[tuple[NDArray[np.float64], NDArray[np.int64]]]] = [[] for _ in ks]
-        with single_thread():  # one pinning of OpenMP for the frame's dozen queries
-            for cloud in pts:
-                trees = [kd_tree(cloud[:size]) for size in sizes]
-                for i, k in enumerate(ks):
-                    knn_rows[i].append(_rows(trees[i].query(cloud[: sizes[i + 1]], k)[1]))
-                    lvl = len(ks) - i  # decoder step i: level lvl - 1's points from level lvl's
-                    dd, jj = trees[lvl].query(cloud[: sizes[lvl - 1]], min(3, sizes[lvl]))
-                    up_rows[i].append((dd, _rows(jj)))
-        out: dict[str, Tensor] = {}
-        for i, rows in enumerate(knn_rows):
-            out[f"knn{i}"] = torch.from_numpy(np.stack(rows).reshape(b, sizes[i + 1], ks[i]))
-        for i, pairs in enumerate(up_rows):
-            lvl = len(ks) - i
-            shape = (b, sizes[lvl - 1], min(3, sizes[lvl]))
-            dd = np.stack([d for d, _ in pairs]).astype(np.float32).reshape(shape)
-            w = 1.0 / (dd * dd + 1e-8)  # as structure(): inverse squared distance, float32
-            out[f"up{i}.idx"] = torch.from_numpy(np.stack([j for _, j in pairs]).reshape(shape))
-            out[f"up{i}.w"] = torch.from_numpy(w / w.sum(-1, keepdims=True))
+        levels = self.neighbourhood_levels()
+        arrays = stack_structures([cloud_structure(cloud, levels) for cloud in pts])
+        out = {name: torch.from_numpy(a) for name, a in arrays.items()}
         return {name: t.to(xyz.device) for name, t in out.items()}
 
     def forward(
@@ -368,11 +350,6 @@ class StudentNet(nn.Module):
         b (D,))`` with ``out = f @ W.T + b``."""
         scale, shift = _bn_affine(self.out_bn)
         return self.out.weight * scale[:, None], self.out.bias * scale + shift
-
-
-def _rows(idx: NDArray) -> NDArray[np.int64]:
-    """pykdtree's uint32 neighbour rows as the int64 that torch indexes with."""
-    return np.asarray(idx, np.int64)
 
 
 def check_structure(
