@@ -33,8 +33,13 @@ STEADY_SKIP = 10  # frames left out of the steady rate: the start-up and the pip
 
 
 def _cpu_s() -> float:
-    r = resource.getrusage(resource.RUSAGE_SELF)
-    return r.ru_utime + r.ru_stime
+    """CPU seconds of this process and of its children that have ended (infer's geometry
+    workers count once :func:`close_pools` has stopped them)."""
+    total = 0.0
+    for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN):
+        r = resource.getrusage(who)
+        total += r.ru_utime + r.ru_stime
+    return total
 
 
 def _parallel_ceiling() -> float:
@@ -96,6 +101,7 @@ def main() -> int:
 
     from afford_logs.data.scenes import synth_recording
     from afford_logs.evaluate_recording import evaluate_recording
+    from afford_logs.geometry.workers import close_pools
     from afford_logs.infer import infer_recording
 
     with tempfile.TemporaryDirectory() as tmpdir:
@@ -122,6 +128,7 @@ def main() -> int:
             on_frame=lambda _: done_at.append(time.perf_counter()),
         )
         wall = time.perf_counter() - wall0
+        close_pools()  # the geometry workers' CPU time counts once they have ended
         cpu = _cpu_s() - cpu0
         ev = evaluate_recording(src=tmp / "scene-afford.mcap")
         ours_ms, ref_ms = _localize_vs_open3d(src, args.frames, args.localize_frames)
@@ -132,7 +139,8 @@ def main() -> int:
           f"(rendered in {render_s:.1f} s); model: {model_name}; device {args.device}")  # fmt: skip
     print(f"infer end to end: {summary.frames / wall:.2f} frames/s wall ({wall:.1f} s), "
           f"{summary.frames / cpu:.2f} frames/s per CPU second ({cpu:.1f} s CPU), "
-          "model load and text encoding included")  # fmt: skip
+          "model load and text encoding included; CPU of every process, geometry workers "
+          "included")  # fmt: skip
     skip = min(STEADY_SKIP, len(done_at) - 2)
     steady = (len(done_at) - 1 - skip) / (done_at[-1] - done_at[skip])
     print(f"after the first {skip} frames: {steady:.2f} frames/s; first frame out "
@@ -142,7 +150,8 @@ def main() -> int:
           f"max {max(counts)}; object precision {ev['precision']:.3f} recall {ev['recall']:.3f}")  # fmt: skip
     print(f"points of matched objects: mIoU {100 * ev['mIoU']:.2f} Acc {100 * ev['Acc']:.2f} "
           f"mAcc {100 * ev['mAcc']:.2f} (eval-recording; meaningful with a trained model only)")  # fmt: skip
-    print(f"{'stage':<12}{'median ms':>10}{'share':>8}")
+    print(f"{'stage':<12}{'median ms':>10}{'share':>8}  (deproject, localize, sample: in the "
+          "geometry workers, two frames at a time; model and write: this process)")  # fmt: skip
     for stage, ms in summary.median_ms.items():
         print(f"{stage:<12}{ms:>10.1f}{100 * ms / total_ms:>7.1f}%")
     print(f"{'sum':<12}{total_ms:>10.1f}")

@@ -219,7 +219,9 @@ def geometry_pool(processes: int) -> GeometryWorkers:
 
 
 @atexit.register
-def _close_pools() -> None:
+def close_pools() -> None:
+    """Stop every geometry worker (waiting for their frames in flight); the next pipelined
+    infer starts new ones. Runs at exit."""
     with _lock:
         for pool in _pools.values():
             pool.close()
