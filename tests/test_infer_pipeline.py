@@ -204,3 +204,26 @@ def test_the_model_s_neighbourhoods_cut_with_the_crops_are_its_own(
     assert np.array_equal(given, predictor.predict(batch, LABELS.split(", "), fps_sorted=True))
     with pytest.raises(ValueError, match="fps_sorted"):
         predictor.predict(batch, ["grasp"], structures=[c.structure for c in crops])
+
+
+def test_a_script_without_a_main_guard_runs_once(small_bag: Path, tmp_path: Path) -> None:
+    """The geometry workers are spawned processes: they must not run the caller's script again
+    (a script calling infer at its top level, no ``if __name__ == "__main__":``)."""
+    import subprocess
+    import sys
+
+    script = tmp_path / "replay.py"
+    script.write_text(
+        "import sys\n"
+        "from afford_logs.infer import infer_recording\n"
+        "print('script body runs', flush=True)\n"
+        "s = infer_recording(src=sys.argv[1], dst=sys.argv[2], labels='grasp', progress=False,"
+        " geometry_processes=1)\n"
+        "print('frames', s.frames, flush=True)\n"
+    )
+    out = subprocess.run(
+        [sys.executable, str(script), str(small_bag), str(tmp_path / "out.mcap")],
+        capture_output=True, text=True, timeout=300, cwd=tmp_path,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.splitlines() == ["script body runs", "frames 4"]

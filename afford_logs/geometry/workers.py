@@ -22,6 +22,7 @@ on the same inputs.
 from __future__ import annotations
 
 import atexit
+import contextlib
 import threading
 import time
 from collections import deque
@@ -137,7 +138,8 @@ class GeometryWorkers:
             mp_context=multiprocessing.get_context("spawn"),
             initializer=_start_worker,
         )
-        self._warm = [self._pool.submit(_ready) for _ in range(processes)]  # start them now
+        with _main_script_hidden():  # each submit starts a process, while there is no idle one
+            self._warm = [self._pool.submit(_ready) for _ in range(processes)]
 
     def cut(
         self,
@@ -183,6 +185,28 @@ class GeometryWorkers:
 
     def close(self) -> None:
         self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+@contextlib.contextmanager
+def _main_script_hidden() -> Iterator[None]:
+    """Start processes without the caller's ``__main__`` script: a spawned process runs the
+    parent's main script again (as ``__mp_main__``) unless it is hidden, and a user's script
+    that calls ``infer_recording`` at its top level, without ``if __name__ == "__main__":``,
+    would then run a second time in every worker (and fail there). The workers need nothing
+    of it: their code is afford-logs'. A main run as a module (``python -m``) is imported by
+    name and is left alone."""
+    import sys
+
+    main = sys.modules.get("__main__")
+    path = getattr(main, "__file__", None)
+    if main is None or path is None or getattr(main, "__spec__", None) is not None:
+        yield
+        return
+    del main.__file__
+    try:
+        yield
+    finally:
+        main.__file__ = path
 
 
 def _result(fut: Future[FrameGeometry]) -> FrameGeometry:
