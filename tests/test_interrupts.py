@@ -7,6 +7,7 @@ output exists (before issue 16, SIGTERM left ``.NAME.ID.partial`` files behind).
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -36,8 +37,20 @@ def long_inputs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     return {"bag": bag, "mcap": mcap}
 
 
+def _children(pid: int) -> list[int]:
+    """Processes ``pid`` started (Linux /proc; empty elsewhere)."""
+    found = []
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        try:
+            found += [int(c) for c in (task / "children").read_text().split()]
+        except OSError:
+            continue
+    return found
+
+
 def _run_and_signal(args: list[str], out: Path, sig: int) -> tuple[int, str]:
-    """Start ``afford-logs ARGS``, send ``sig`` once a temporary output exists in ``out``."""
+    """Start ``afford-logs ARGS``, send ``sig`` once a temporary output exists in ``out``;
+    every process it started (infer's geometry workers) must be gone after it."""
     cmd = [sys.executable, "-m", "afford_logs.cli.main", *args]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -47,13 +60,30 @@ def _run_and_signal(args: list[str], out: Path, sig: int) -> tuple[int, str]:
                 pytest.fail(f"{args[0]} ended before it was signalled: {proc.stderr.read()}")
             assert time.monotonic() < deadline, "no temporary output appeared"
             time.sleep(0.02)
+        children = _children(proc.pid)
         proc.send_signal(sig)
+        if sig == signal.SIGINT:  # Ctrl-C in a terminal reaches every process of the group
+            for child in children:
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(child, sig)
         _, err = proc.communicate(timeout=60)
+        deadline = time.monotonic() + 30
+        while [c for c in children if Path(f"/proc/{c}").exists() and _alive(c)]:
+            assert time.monotonic() < deadline, f"{args[0]} left processes behind"
+            time.sleep(0.05)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
     return proc.returncode, err
+
+
+def _alive(pid: int) -> bool:
+    """``pid`` exists and is not a zombie (a child of the ended process not yet reaped)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0] != "Z"
+    except OSError:
+        return False
 
 
 @pytest.mark.parametrize(
@@ -62,6 +92,7 @@ def _run_and_signal(args: list[str], out: Path, sig: int) -> tuple[int, str]:
         ("convert", signal.SIGTERM, 143),
         ("convert", signal.SIGINT, 130),
         ("infer", signal.SIGTERM, 143),
+        ("infer", signal.SIGINT, 130),
         ("export", signal.SIGTERM, 143),
         ("view", signal.SIGTERM, 143),
     ],

@@ -138,7 +138,9 @@ class GeometryWorkers:
             mp_context=multiprocessing.get_context("spawn"),
             initializer=_start_worker,
         )
-        with _main_script_hidden():  # each submit starts a process, while there is no idle one
+        # each submit starts a process (while none is idle); they start with SIGINT ignored,
+        # inherited, so that a Ctrl-C while they import is not a traceback from each of them
+        with _main_script_hidden(), _sigint_ignored():
             self._warm = [self._pool.submit(_ready) for _ in range(processes)]
 
     def cut(
@@ -207,6 +209,22 @@ def _main_script_hidden() -> Iterator[None]:
         yield
     finally:
         main.__file__ = path
+
+
+@contextlib.contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """SIGINT ignored in this process for the block (from the main thread only: elsewhere a
+    signal handler cannot be set, and the workers set it themselves once started)."""
+    import signal
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    before = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, before)
 
 
 def _result(fut: Future[FrameGeometry]) -> FrameGeometry:
