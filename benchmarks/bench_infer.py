@@ -7,8 +7,9 @@ out) beside the parallel ceiling of the moment (what 2 processes of a pure-Pytho
 done over 1, as bench_batch.py measures it: on a shared 2-core machine it moves from run to
 run), the median milliseconds of each stage per frame and its share of the frame time,
 objects per frame, and the object precision / recall and point mIoU / Acc / mAcc of
-``eval-recording`` on the output. The model is the shipped default checkpoint (``--model``
-for another).
+``eval-recording`` on the output, then the same run with the geometry on threads of one
+process (``geometry_processes=0``) and the ratio of the two. The model is the shipped default
+checkpoint (``--model`` for another).
 Then, on ``--localize-frames`` frames of the same recording (evenly spaced), the median
 milliseconds of afford-logs' localizer (the default, ``image``) and of an open3d reference
 (voxel 1 cm + ``segment_plane`` + ``cluster_dbscan`` with open3d's customary values, as in
@@ -131,6 +132,14 @@ def main() -> int:
         close_pools()  # the geometry workers' CPU time counts once they have ended
         cpu = _cpu_s() - cpu0
         ev = evaluate_recording(src=tmp / "scene-afford.mcap")
+        # the same run with the geometry on threads of this process (the pipeline before the
+        # geometry workers), right after: side by side on the same machine state
+        wall1 = time.perf_counter()
+        threaded = infer_recording(
+            src=src, dst=tmp / "scene-threads.mcap", labels="grasp, contain, cut", model=model,
+            device=args.device, progress=False, geometry_processes=0,
+        )  # fmt: skip
+        threads_wall = time.perf_counter() - wall1
         ours_ms, ref_ms = _localize_vs_open3d(src, args.frames, args.localize_frames)
 
     counts = summary.objects_per_frame
@@ -141,6 +150,9 @@ def main() -> int:
           f"{summary.frames / cpu:.2f} frames/s per CPU second ({cpu:.1f} s CPU), "
           "model load and text encoding included; CPU of every process, geometry workers "
           "included")  # fmt: skip
+    print(f"the same with the geometry on threads (geometry_processes=0): "
+          f"{threaded.frames / threads_wall:.2f} frames/s wall; workers / threads "
+          f"{threads_wall / wall:.2f}x")  # fmt: skip
     skip = min(STEADY_SKIP, len(done_at) - 2)
     steady = (len(done_at) - 1 - skip) / (done_at[-1] - done_at[skip])
     print(f"after the first {skip} frames: {steady:.2f} frames/s; first frame out "
