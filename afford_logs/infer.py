@@ -13,10 +13,10 @@ pipeline (:mod:`afford_logs.pipeline`): reading and decoding on a thread, the ge
 (deproject, localize, sample, the model's neighbourhoods) in worker processes
 (:mod:`afford_logs.geometry.workers`; its C libraries hold the GIL, so on threads it took
 turns with the model more than it overlapped), the tracker and the model on threads of their
-own, a few frames apart, while the calling
-thread copies the messages and writes (on a one-core machine, or with
-``geometry_processes=0``, localize and sample run on threads instead). ``pipelined=False``
-does every step in turn on the calling thread. All write the same output.
+own, a few frames apart, while the calling thread copies the messages and writes (on a
+one-core machine, or with ``geometry_processes=0``, localize and sample run on threads
+instead). ``pipelined=False`` does every step in turn on the calling thread. All write the
+same output.
 """
 
 from __future__ import annotations
@@ -143,10 +143,9 @@ class _FrameSteps:
 
     def tracked(self, frame: DepthFrame, geometry: FrameGeometry) -> _Cropped:
         """A frame cut in a geometry worker, its objects given tracker ids here, in order."""
-        ids = self.cropper.tracker.assign(geometry.centroids)
-        self.cropper.last_up, self.cropper.last_up_source = geometry.up, geometry.up_source
-        crops = [replace(c, id=int(i)) for c, i in zip(geometry.crops, ids, strict=True)]
         up = (geometry.up, geometry.up_source)
+        ids = self.cropper.assign_ids(geometry.centroids, up=up[0], up_source=up[1])
+        crops = [replace(c, id=i) for c, i in zip(geometry.crops, ids, strict=True)]
         return _Cropped(frame, geometry.pixel_index, crops, geometry.timings, up)
 
     def run(
@@ -394,8 +393,8 @@ def infer_recording(
     ``on_frame`` gets each frame's :class:`FramePrediction`. ``predictor``: one already
     loaded by ``load_predictor`` (then ``model`` and ``device`` are not used), so that
     ``batch`` workers load the model once for many recordings. ``pipelined``: reading, the
-    geometry and the model overlap on threads (the default; same output as False, which runs
-    them in turn, for debugging). ``geometry_processes``: worker processes the pipeline cuts
+    geometry and the model overlap, on threads and the geometry's worker processes (the
+    default; same output as False, which runs them in turn, for debugging). ``geometry_processes``: worker processes the pipeline cuts
     the frames in (None: two where the machine has a second core; 0: on threads of this
     process; the output is the same). ``compression``: of the output MCAP's chunks (lz4,
     zstd, none; the messages are the same). Raises LabelError,

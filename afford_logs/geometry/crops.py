@@ -236,11 +236,18 @@ class FrameCropper:
         return located
 
     def track(self, located: Located) -> Located:
-        """``located`` with its objects' tracker ids (frames must come here in order); records
-        the frame's "up" as ``last_up``."""
-        ids = self.tracker.assign(located.centroids)
-        self.last_up, self.last_up_source = located.up, located.up_source
-        return replace(located, ids=tuple(int(i) for i in ids))
+        """``located`` with its objects' tracker ids (see :meth:`assign_ids`)."""
+        ids = self.assign_ids(located.centroids, up=located.up, up_source=located.up_source)
+        return replace(located, ids=ids)
+
+    def assign_ids(
+        self, centroids: NDArray[np.float32], *, up: NDArray[np.float64], up_source: UpSource
+    ) -> tuple[int, ...]:
+        """Tracker ids of a frame's objects from their ``centroids`` (K, 3) (frames must come
+        here in order); records the frame's "up" as ``last_up``."""
+        ids = self.tracker.assign(centroids)
+        self.last_up, self.last_up_source = up, up_source
+        return tuple(int(i) for i in ids)
 
     def sample(
         self, located: Located, timings: MutableMapping[str, float] | None = None

@@ -28,8 +28,8 @@ def fps_order(
 ) -> NDArray[np.int64]:
     """Return a permutation (N,) whose first ``min(n, N)`` rows are an FPS selection order.
 
-    ``points`` (N, 3). The rest keep their input order. Starts at point 0 (deterministic).
-    ``quick``: by QuickFPS (bucket KD-line, height 3) instead of the plain O(n N) loop: 4-5x
+    ``points`` (N, 3). The rest keep their input order. Starts at point 0 (deterministic;
+    ``quick`` starts elsewhere, see below). ``quick``: by QuickFPS (bucket KD-line, height 3) instead of the plain O(n N) loop: 4-5x
     faster for an object of a few hundred to 2,000 points (0.5 against 2.7 ms for 512 of
     900). It is the same greedy rule but starts elsewhere: fpsample's KD-line variants take
     ``start_idx`` as a row of their internal tree order, so its first pick is some other row
