@@ -162,7 +162,7 @@ class _FrameSteps:
         from afford_logs.pipeline import staged
 
         if processes <= 0:
-            stages = [self.locate, self.sample, self.predict]
+            stages: list[Callable[[Any], Any]] = [self.locate, self.sample, self.predict]
             return contextlib.closing(staged(frames, stages, depth=2))
         from afford_logs.geometry.workers import geometry_pool
 

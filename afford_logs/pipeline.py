@@ -20,7 +20,7 @@ from __future__ import annotations
 import queue
 import threading
 from collections import deque
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Generator, Iterable, Iterator, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any, TypeVar
 
@@ -89,7 +89,7 @@ def _stage(
 
 def staged(
     items: Iterable[Any], stages: Sequence[Callable[[Any], Any]], *, depth: int = 2
-) -> Iterator[Any]:
+) -> Generator[Any, None, None]:
     """Yield each item of ``items`` passed through every function of ``stages``, in order.
 
     ``next(items)`` and each stage run on a thread of their own (see the module docstring);

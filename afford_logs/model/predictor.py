@@ -150,8 +150,8 @@ class Predictor:
         t0 = time.perf_counter()
         if crops:
             batch = np.stack([c.normalised for c in crops])  # (B, S, 3), FPS order
-            given = [c.structure for c in crops]
-            structures = None if any(g is None for g in given) else given
+            given = [c.structure for c in crops if c.structure is not None]
+            structures = given if len(given) == len(crops) else None
             probs = self.predict(batch, query, fps_sorted=True, structures=structures)
         t1 = time.perf_counter()
         out = []
