@@ -410,7 +410,6 @@ def infer_recording(
         McapRos2Writer,
         compression_of,
     )
-    from afford_logs.model.predictor import load_predictor
 
     src, dst = Path(src), Path(dst)
     if labels is None:
@@ -426,6 +425,8 @@ def infer_recording(
 
         geometry_pool(processes)  # the workers start now, while the model loads
     if predictor is None:
+        from afford_logs.model.predictor import load_predictor  # torch: after the workers start
+
         predictor = load_predictor(model, device=device)
     cropper = FrameCropper(localize=localize, num_points=predictor.num_points)
     steps = _FrameSteps(cropper=cropper, predictor=predictor, labels=query)

@@ -67,6 +67,10 @@ def _source(items: Iterator[Any], out: queue.Queue[Any], stop: threading.Event) 
     except BaseException as err:  # carried to the consumer, which raises it
         _put(out, _Failure(err), stop)
         return
+    finally:  # a generator stopped early cleans up here, on this thread, not when collected
+        close = getattr(items, "close", None)
+        if close is not None:
+            close()
     _put(out, _END, stop)
 
 

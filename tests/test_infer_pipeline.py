@@ -151,8 +151,7 @@ def test_a_dead_geometry_worker_is_a_clear_error_and_the_next_run_starts_afresh(
         if killed:  # once per run
             return
         pool = geometry_pool(1)
-        pool._warm[0].result(timeout=60)
-        killed.extend(pool._pool._processes)
+        killed.extend(pool.pids())
         for pid in killed:
             os.kill(pid, signal.SIGKILL)
 
@@ -163,11 +162,13 @@ def test_a_dead_geometry_worker_is_a_clear_error_and_the_next_run_starts_afresh(
     assert list(tmp_path.iterdir()) == [] and pipeline_threads() == []
     killed.clear()
     kill_workers()
+    pool = geometry_pool.__globals__["_pools"][1]
     deadline = time.monotonic() + 30
-    while not geometry_pool.__globals__["_pools"][1].broken:  # noticed by its manager thread
+    while not pool.broken:  # the kernel has it down
         assert time.monotonic() < deadline
         time.sleep(0.05)
     assert _run(longer, dst, tiny_model, geometry_processes=1).frames == 24
+    assert geometry_pool(1) is not pool and not geometry_pool(1).broken
 
 
 def test_the_model_s_neighbourhoods_cut_with_the_crops_are_its_own(

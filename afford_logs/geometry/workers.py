@@ -27,7 +27,6 @@ import threading
 import time
 from collections import deque
 from collections.abc import Iterator
-from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -89,12 +88,14 @@ def cut_frame(
 
 # ---------------------------------------------------------------- in the worker process
 
-_Key = tuple[LocalizeConfig, int, bool, Levels | None]
 _croppers: dict[tuple[LocalizeConfig, int, bool], FrameCropper] = {}
+_Key = tuple[LocalizeConfig, int, bool, Levels | None]
 
 
-def _start_worker() -> None:
-    """Worker start-up: Ctrl-C is the parent's to handle (it shuts the pool down), one BLAS
+def _worker_main(frames: Any, results: Any) -> None:
+    """A worker: cut each ``(key, frame)`` from the ``frames`` queue, send the answer on the
+    ``results`` connection, in order, until None comes. Ctrl-C is the parent's to handle (it
+    started this process with SIGINT ignored; set again here in case it was not); one BLAS
     thread for the localizer's small products (as ``one_blas_thread`` in infer)."""
     import signal
 
@@ -102,15 +103,27 @@ def _start_worker() -> None:
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     threadpool_limits(limits=1, user_api="blas")
+    _ready()
+    while True:
+        job = frames.get()
+        if job is None:
+            return
+        try:
+            answer: tuple[str, Any] = ("ok", _cut(*job))
+        except Exception as err:  # raised again in the caller, with the frame's context
+            answer = ("error", err)
+        try:
+            results.send(answer)
+        except Exception as err:  # the answer would not pickle: say what it was
+            results.send(("error", RuntimeError(f"{type(err).__name__}: {err}")))
 
 
-def _ready() -> bool:
+def _ready() -> None:
     """Import what the frames will need, before the first one comes."""
     from afford_logs.geometry import localize_image, support  # noqa: F401
     from afford_logs.geometry.kdtree import _openmp_libs
 
     _openmp_libs()
-    return True
 
 
 def _cut(key: _Key, frame: DepthFrame) -> FrameGeometry:
@@ -126,6 +139,50 @@ def _cut(key: _Key, frame: DepthFrame) -> FrameGeometry:
 # ---------------------------------------------------------------- in the caller
 
 
+class _Worker:
+    """One worker process: a queue of frames to it (its feeder thread writes them, so putting
+    never blocks), a pipe of answers from it. This process keeps no copy of the pipe's sending
+    end, so a worker that dies, even halfway through an answer, is an end of file here, not a
+    wait that never ends (concurrent.futures' pool waited forever on such a half answer)."""
+
+    def __init__(self, context: Any) -> None:
+        self.frames = context.Queue()
+        self.frames.cancel_join_thread()  # exit does not wait on frames a dead worker left
+        self.results, sending = context.Pipe(duplex=False)
+        self.process = context.Process(
+            target=_worker_main, args=(self.frames, sending), name="afford-geometry", daemon=True
+        )
+        self.process.start()
+        sending.close()
+
+    def answer(self) -> FrameGeometry:
+        """The next answer, in the order the frames went in; AffordLogsError if it died."""
+        from multiprocessing.connection import wait
+
+        wait([self.results, self.process.sentinel])  # whichever comes first
+        try:
+            kind, value = self.results.recv()  # a whole answer, or EOF once it is gone
+        except (EOFError, OSError):
+            self.process.join(timeout=1)
+            raise _died(f"exit code {self.process.exitcode}") from None
+        if kind == "error":
+            raise value
+        return value  # type: ignore[no-any-return]
+
+    def stop(self) -> None:
+        if self.process.is_alive():
+            try:
+                self.frames.put(None)
+            except (OSError, ValueError):
+                pass
+            self.process.join(timeout=5)
+        if self.process.is_alive():
+            self.process.terminate()
+            self.process.join(timeout=5)
+        self.frames.close()
+        self.results.close()
+
+
 class GeometryWorkers:
     """Worker processes that cut frames (:func:`geometry_pool` makes and keeps them)."""
 
@@ -133,15 +190,20 @@ class GeometryWorkers:
         import multiprocessing
 
         self.processes = processes
-        self._pool = ProcessPoolExecutor(
-            processes,
-            mp_context=multiprocessing.get_context("spawn"),
-            initializer=_start_worker,
-        )
-        # each submit starts a process (while none is idle); they start with SIGINT ignored,
-        # inherited, so that a Ctrl-C while they import is not a traceback from each of them
+        context = multiprocessing.get_context("spawn")
+        # they start with SIGINT ignored, inherited, so that a Ctrl-C while they import is not
+        # a traceback from each of them
         with _main_script_hidden(), _sigint_ignored():
-            self._warm = [self._pool.submit(_ready) for _ in range(processes)]
+            self._workers = [_Worker(context) for _ in range(processes)]
+        self._in_flight = 0  # answers not read yet (a run stopped early leaves some)
+
+    def pids(self) -> list[int]:
+        return [w.process.pid for w in self._workers if w.process.pid is not None]
+
+    @property
+    def broken(self) -> bool:
+        """A worker has died (killed, out of memory): a new pool takes over."""
+        return any(not w.process.is_alive() for w in self._workers)
 
     def cut(
         self,
@@ -152,41 +214,43 @@ class GeometryWorkers:
         map_back: bool = True,
         levels: Levels | None = None,
     ) -> Iterator[tuple[DepthFrame, FrameGeometry]]:
-        """``(frame, geometry)`` of every frame, in input order, at most two per worker in
-        flight. The frames go without their colour image and ground truth (the geometry does
-        not read them); the caller's frame comes back as it was. ``levels``: the model's
-        (``Predictor.neighbourhood_levels``), for its neighbourhoods to come with the crops."""
+        """``(frame, geometry)`` of every frame, in input order, frame k to worker k mod N, at
+        most two per worker in flight. The frames go without their colour image and ground
+        truth (the geometry does not read them); the caller's frame comes back as it was.
+        ``levels``: the model's (``Predictor.neighbourhood_levels``), for its neighbourhoods to
+        come with the crops. One run at a time per pool."""
         key: _Key = (config, num_points, map_back, levels)
-        pending: deque[tuple[DepthFrame, Future[FrameGeometry]]] = deque()
+        pending: deque[tuple[DepthFrame, _Worker]] = deque()
+        turn = 0
         try:
             for frame in frames:
-                slim = replace(frame, color=None, ground_truth=None)
-                pending.append((frame, self._submit(key, slim)))
+                worker = self._workers[turn % self.processes]
+                turn += 1
+                worker.frames.put((key, replace(frame, color=None, ground_truth=None)))
+                pending.append((frame, worker))
                 if len(pending) >= 2 * self.processes:
-                    done, fut = pending.popleft()
-                    yield done, _result(fut)
+                    done, worker = pending.popleft()
+                    yield done, worker.answer()
             while pending:
-                done, fut = pending.popleft()
-                yield done, _result(fut)
+                done, worker = pending.popleft()
+                yield done, worker.answer()
         finally:
-            for _, fut in pending:
-                fut.cancel()
+            if pending:  # stopped early, or a worker failed: the answers still due are read
+                self._drain(pending)
 
-    def _submit(self, key: _Key, frame: DepthFrame) -> Future[Any]:
-        from concurrent.futures.process import BrokenProcessPool
-
-        try:
-            return self._pool.submit(_cut, key, frame)
-        except BrokenProcessPool as err:
-            raise _died(err) from None
-
-    @property
-    def broken(self) -> bool:
-        """A worker died (killed, out of memory): this pool takes no more frames."""
-        return bool(getattr(self._pool, "_broken", False))
+    def _drain(self, pending: deque[tuple[DepthFrame, _Worker]]) -> None:
+        """Read (and drop) the answers still due, so the next run's come in order; a pool
+        whose worker has died is left for :func:`geometry_pool` to replace."""
+        for _, worker in pending:
+            try:
+                worker.answer()
+            except Exception:  # its error was this run's, or the worker is gone
+                if self.broken:
+                    return
 
     def close(self) -> None:
-        self._pool.shutdown(wait=True, cancel_futures=True)
+        for worker in self._workers:
+            worker.stop()
 
 
 @contextlib.contextmanager
@@ -227,18 +291,9 @@ def _sigint_ignored() -> Iterator[None]:
         signal.signal(signal.SIGINT, before)
 
 
-def _result(fut: Future[FrameGeometry]) -> FrameGeometry:
-    from concurrent.futures.process import BrokenProcessPool
-
-    try:
-        return fut.result()
-    except BrokenProcessPool as err:
-        raise _died(err) from None
-
-
-def _died(err: BaseException) -> AffordLogsError:
+def _died(how: str) -> AffordLogsError:
     return AffordLogsError(
-        f"infer's geometry worker process died ({err}); run again (a new one starts), or "
+        f"infer's geometry worker process died ({how}); run again (a new one starts), or "
         "with fewer processes beside it if the machine ran out of memory"
     )
 
@@ -253,7 +308,7 @@ def geometry_pool(processes: int) -> GeometryWorkers:
     with _lock:
         pool = _pools.get(processes)
         if pool is not None and pool.broken:
-            pool._pool.shutdown(wait=False, cancel_futures=True)
+            pool.close()
             pool = None
         if pool is None:
             pool = _pools[processes] = GeometryWorkers(processes)
