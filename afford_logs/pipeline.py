@@ -26,6 +26,7 @@ from typing import Any, TypeVar
 
 _T = TypeVar("_T")
 _U = TypeVar("_U")
+_H = TypeVar("_H")  # a handle on work started elsewhere
 
 _END = object()  # the end of the stream, passed down the queues
 _POLL_S = 0.1  # how often a blocked stage looks at the stop flag
@@ -134,6 +135,33 @@ def staged(
             t.join(timeout=_JOIN_S)
 
 
+def in_order(
+    items: Iterable[_T],
+    start: Callable[[_T], _H],
+    finish: Callable[[_H], _U],
+    *,
+    window: int,
+    abandon: Callable[[list[_H]], None],
+) -> Iterator[tuple[_T, _U]]:
+    """Yield ``(item, finish(start(item)))`` in input order, at most ``window`` items started
+    and not yet finished: ``start`` hands an item to work elsewhere (a thread pool, a worker
+    process) and returns its handle, ``finish`` waits for that handle's answer. When the
+    consumer stops early, or ``finish`` raises, ``abandon`` gets the handles still due."""
+    pending: deque[tuple[_T, _H]] = deque()
+    try:
+        for item in items:
+            pending.append((item, start(item)))
+            if len(pending) >= window:
+                done, handle = pending.popleft()
+                yield done, finish(handle)
+        while pending:
+            done, handle = pending.popleft()
+            yield done, finish(handle)
+    finally:
+        if pending:
+            abandon([handle for _, handle in pending])
+
+
 def ordered_map(
     fn: Callable[[_T], _U], items: Iterator[_T], *, workers: int
 ) -> Iterator[tuple[_T, _U]]:
@@ -146,17 +174,16 @@ def ordered_map(
         for item in items:
             yield item, fn(item)
         return
-    pending: deque[tuple[_T, Future[_U]]] = deque()
     with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="afford-map") as pool:
-        try:
-            for item in items:
-                pending.append((item, pool.submit(fn, item)))
-                if len(pending) >= 2 * workers:
-                    done, fut = pending.popleft()
-                    yield done, fut.result()
-            while pending:
-                done, fut = pending.popleft()
-                yield done, fut.result()
-        finally:
-            for _, fut in pending:
+
+        def cancel(futures: list[Future[_U]]) -> None:
+            for fut in futures:
                 fut.cancel()
+
+        yield from in_order(
+            items,
+            lambda item: pool.submit(fn, item),
+            Future.result,
+            window=2 * workers,
+            abandon=cancel,
+        )

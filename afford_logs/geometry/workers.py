@@ -23,9 +23,9 @@ from __future__ import annotations
 
 import atexit
 import contextlib
+import itertools
 import threading
 import time
-from collections import deque
 from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from typing import Any
@@ -37,6 +37,7 @@ from afford_logs.errors import AffordLogsError
 from afford_logs.geometry.crops import FrameCropper
 from afford_logs.geometry.localize import LocalizeConfig
 from afford_logs.geometry.neighbours import Levels, cloud_structure
+from afford_logs.pipeline import in_order
 from afford_logs.types import DepthFrame, ObjectCrop, UpSource
 
 
@@ -220,28 +221,22 @@ class GeometryWorkers:
         ``levels``: the model's (``Predictor.neighbourhood_levels``), for its neighbourhoods to
         come with the crops. One run at a time per pool."""
         key: _Key = (config, num_points, map_back, levels)
-        pending: deque[tuple[DepthFrame, _Worker]] = deque()
-        turn = 0
-        try:
-            for frame in frames:
-                worker = self._workers[turn % self.processes]
-                turn += 1
-                worker.frames.put((key, replace(frame, color=None, ground_truth=None)))
-                pending.append((frame, worker))
-                if len(pending) >= 2 * self.processes:
-                    done, worker = pending.popleft()
-                    yield done, worker.answer()
-            while pending:
-                done, worker = pending.popleft()
-                yield done, worker.answer()
-        finally:
-            if pending:  # stopped early, or a worker failed: the answers still due are read
-                self._drain(pending)
+        turn = itertools.count()  # frame k goes to worker k mod N
 
-    def _drain(self, pending: deque[tuple[DepthFrame, _Worker]]) -> None:
-        """Read (and drop) the answers still due, so the next run's come in order; a pool
-        whose worker has died is left for :func:`geometry_pool` to replace."""
-        for _, worker in pending:
+        def send(frame: DepthFrame) -> _Worker:
+            worker = self._workers[next(turn) % self.processes]
+            worker.frames.put((key, replace(frame, color=None, ground_truth=None)))
+            return worker
+
+        yield from in_order(
+            frames, send, _Worker.answer, window=2 * self.processes, abandon=self._drain
+        )
+
+    def _drain(self, due: list[_Worker]) -> None:
+        """Read (and drop) the answers still due (a run stopped early, or a worker failed), so
+        the next run's come in order; a pool whose worker has died is left for
+        :func:`geometry_pool` to replace."""
+        for worker in due:
             try:
                 worker.answer()
             except Exception:  # its error was this run's, or the worker is gone
