@@ -24,7 +24,6 @@ from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import (
     Channel,
-    Chunk,
     ChunkIndex,
     DataEnd,
     Footer,
@@ -234,31 +233,42 @@ class ChunkedWriter:
         self._emit(lambda: self._write_chunk(chunk))
 
     def _write_chunk(self, pending: _PendingChunk) -> None:
-        """Write a chunk and its message indexes as ``mcap.writer.Writer`` lays them out."""
+        """Write a chunk and its message indexes as ``mcap.writer.Writer`` lays them out.
+
+        The chunk record's fixed fields are packed here and its data handed to the stream as
+        it is: ``Chunk.write`` into a ``RecordBuilder`` copied the megabytes of every chunk
+        twice more (the same bytes; a test compares them with mcap's).
+        """
         packed = pending.packed
         compressed, crc = packed.result() if isinstance(packed, Future) else packed
-        chunk = Chunk(
-            compression=self._compression.record_name,
-            data=compressed,
+        name = self._compression.record_name.encode()
+        body = 8 + 8 + 8 + 4 + 4 + len(name) + 8 + len(compressed)
+        head = struct.pack(
+            f"<BQQQQII{len(name)}sQ",
+            Opcode.CHUNK,
+            body,
+            pending.start_time,
+            pending.end_time,
+            pending.uncompressed_size,
+            crc,
+            len(name),
+            name,
+            len(compressed),
+        )
+        index = ChunkIndex(
             message_start_time=pending.start_time,
             message_end_time=pending.end_time,
-            uncompressed_crc=crc,
-            uncompressed_size=pending.uncompressed_size,
-        )
-        rb = RecordBuilder()
-        chunk.write(rb)
-        index = ChunkIndex(
-            message_start_time=chunk.message_start_time,
-            message_end_time=chunk.message_end_time,
             chunk_start_offset=self._pos,
-            chunk_length=rb.count,
+            chunk_length=1 + 8 + body,
             message_index_offsets={},
             message_index_length=0,
-            compression=chunk.compression,
+            compression=self._compression.record_name,
             compressed_size=len(compressed),
-            uncompressed_size=chunk.uncompressed_size,
+            uncompressed_size=pending.uncompressed_size,
         )
-        self._write(rb.end())
+        self._write(head)
+        self._write(compressed)
+        rb = RecordBuilder()
         start = self._pos
         for channel_id, message_index in pending.indices.items():
             index.message_index_offsets[channel_id] = start + rb.count
