@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 _PRESCREEN = 512  # voxels every RANSAC candidate is scored on first, with a shortlist
+_GATHER_BY_PASS = 8  # objects_from_labels: up to this many groups, one pass over the labels each
 
 
 class Localizer(Enum):
@@ -500,22 +501,32 @@ def objects_from_labels(
 
     ``sub`` (K, 3) are the points of ``rows``; groups are kept when they have ``min_points``
     and the largest side of their box is within the extent bounds, ``max_objects`` at most.
+    Only the groups large enough are gathered at all (a frame has a handful, among hundreds
+    of specks): each by one pass over the labels while they are few, else by one sort.
     """
-    labelled = np.flatnonzero(point_label >= 0)
-    if labelled.size == 0:
-        return ()
-    order = labelled[np.argsort(point_label[labelled], kind="stable")]
-    sorted_labels = point_label[order]
-    starts = np.flatnonzero(np.r_[True, sorted_labels[1:] != sorted_labels[:-1]])
-    counts = np.diff(np.r_[starts, sorted_labels.size])
-    box_min = np.minimum.reduceat(sub[order], starts, axis=0)
-    box_max = np.maximum.reduceat(sub[order], starts, axis=0)
-    extent = (box_max - box_min).max(axis=1)
     cfg = config
-    good = (counts >= cfg.min_points) & (extent >= cfg.min_extent_m) & (extent <= cfg.max_extent_m)
-    groups = np.split(rows[order], starts[1:])
-    chosen = [i for i in np.argsort(-counts, kind="stable") if good[i]][: cfg.max_objects]
-    return tuple(np.sort(groups[i]).astype(np.int64) for i in chosen)
+    labels = np.asarray(point_label, np.int64)
+    labelled = labels >= 0
+    if not labelled.any():
+        return ()
+    counts = np.bincount(labels[labelled])
+    cand = np.flatnonzero(counts >= cfg.min_points)
+    if cand.size == 0:
+        return ()
+    if cand.size <= _GATHER_BY_PASS:
+        members = [np.flatnonzero(labels == k) for k in cand]
+    else:
+        wanted = np.zeros(len(counts), bool)
+        wanted[cand] = True
+        sel = np.flatnonzero(labelled & wanted[np.maximum(labels, 0)])
+        order = sel[np.argsort(labels[sel], kind="stable")]
+        members = np.split(order, np.cumsum(counts[cand])[:-1])
+    extent = np.array([float((column_max(sub[m]) - column_min(sub[m])).max()) for m in members])
+    good = (extent >= np.float32(cfg.min_extent_m)) & (extent <= np.float32(cfg.max_extent_m))
+    chosen = [i for i in np.argsort(-counts[cand], kind="stable") if good[i]][: cfg.max_objects]
+    rows = np.asarray(rows, np.int64)
+    ordered = len(rows) < 2 or bool(np.all(rows[1:] > rows[:-1]))
+    return tuple(rows[members[i]] if ordered else np.sort(rows[members[i]]) for i in chosen)
 
 
 def _slices_objects(

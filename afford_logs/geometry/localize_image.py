@@ -81,9 +81,10 @@ def localize_image(
     if fg_rows.size < cfg.min_points:
         return with_support((), removed, pts, cfg, table_rows=table)
 
-    component = _components(pixel[fg_rows], pts[fg_rows, 2], (height, width), cfg)
-    point_label = _merge(pts[fg_rows], component, cfg)
-    objects = objects_from_labels(pts[fg_rows], fg_rows, point_label, cfg)
+    fg = pts[fg_rows]  # gathered once: the components, the merging and the filters read it
+    component = _components(pixel[fg_rows], fg[:, 2], (height, width), cfg)
+    point_label = _merge(fg, component, cfg)
+    objects = objects_from_labels(fg, fg_rows, point_label, cfg)
     return with_support(objects, removed, pts, cfg, table_rows=table)
 
 
