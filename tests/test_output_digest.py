@@ -56,12 +56,17 @@ DEMO_LABELS = "grasp, contain, wrap_grasp, pourable, support, cut"
 # their samples' order, and with it labels and scores, change; the objects do not.
 # Both infer sums re-recorded for issue 13: QuickFPS's tree height follows the object's size
 # (6, not 7, from 20,000 to 50,000 points): the largest object's sample changes; digests do not.
+# Both infer sums and INFER_DIGEST re-recorded for issue 13: the image localizer fits its planes
+# on a subgrid of ~8,000 pixels (stride 6 at 640x480, was 4) and ends the plane search at a
+# support-like sheet within 10 cm of the table: objects' rims move (606 of the 2.86 M object
+# points of bench_infer's 100 frames change object, every object found as before), labels
+# follow.
 # To re-record (only in a commit that changes the output on purpose and says so):
 # AFFORD_LOGS_RECORD_DIGESTS=1 pytest tests/test_output_digest.py -s, then paste the digests.
 DIGESTS = Path(__file__).parent / "digests"
 CONVERT_DIGEST = "a9bd2450d5142443d7f4c1a4b95ecf0a53a56892457979a87a78ace45602ff6b"
 CONVERT_SUMS = DIGESTS / "convert_sums.json"
-INFER_DIGEST = "a6ecbcb8820245bce4711e6784acbbed252bee06036fed7cf2babf6098a17fd4"
+INFER_DIGEST = "c1337cb4a1e0d8788fbcb465d923bfd65b0359b8d4184a7c840235a186caad77"
 INFER_SUMS = DIGESTS / "infer_sums.json"
 # --localizer dbscan: the localizer of every digest before the image one became the default
 # (issue 13); its output must stay what it was. Its voxel grid and DBSCAN take coordinates

@@ -74,14 +74,19 @@ class LocalizeConfig:
     ``support_above_fraction`` of an object's points lie above it.
     ``localizer`` picks the clustering (:class:`Localizer`). The image localizer fits the
     planes on ``plane_voxel_m`` voxels of every ``plane_stride``-th pixel of every
-    ``plane_stride``-th row and joins neighbouring pixels whose depths differ by less than
-    ``cluster_eps_m``: the 3D gap between neighbouring rays is about their depth step, so
-    this is DBSCAN's distance on the pixel grid.
+    ``plane_stride``-th row (by default the largest stride whose subgrid still holds
+    ``plane_probe_pixels`` pixels of the image: 6 at 640x480, 3 at 320x240, 10 at 1280x720,
+    so the plane fit costs the same at any resolution) and joins neighbouring pixels whose
+    depths differ by less than ``cluster_eps_m``: the 3D gap between neighbouring rays is
+    about their depth step, so this is DBSCAN's distance on the pixel grid.
     A plane parallel to the support found after it is a higher support (a table top over the
     floor) only when less than ``slice_ratio`` times its inliers lie within ``slice_depth_m``
     under it: seen from above, little is visible just under a table top, while a plane through
     the tops of objects (a laptop's lid and a display's edge at one height) has their bodies
-    there; such a plane ends the search for structure.
+    there; such a plane ends the search for structure, as does one within ``slice_depth_m``
+    of a support-like plane found before it (what is left of the table's noise band with
+    the objects' feet, a few degrees off the table: a table top stands far higher over a
+    floor).
     Once the support is known, an object must stand on it: the lowest tenth of its points
     within ``support_reach_m`` (along the plane) of visible support points, which drops
     pieces of the room beyond the table's edge (a wall cut by the image border). A larger
@@ -92,7 +97,8 @@ class LocalizeConfig:
     """
 
     localizer: Localizer = Localizer.IMAGE
-    plane_stride: int = 4
+    plane_stride: int | None = None
+    plane_probe_pixels: int = 8000
     plane_voxel_m: float = 0.02
 
     voxel_m: float = 0.01
@@ -123,6 +129,12 @@ class LocalizeConfig:
     stack_gap_m: float = 0.08
     stack_lift_m: float = 0.06
     seed: int = 0
+
+    def stride_for(self, height: int, width: int) -> int:
+        """The image localizer's plane subgrid stride for an image of ``height`` x ``width``."""
+        if self.plane_stride is not None:
+            return max(1, int(self.plane_stride))
+        return max(1, int(np.sqrt(height * width / max(1, self.plane_probe_pixels))))
 
 
 @dataclass(frozen=True, eq=False)
@@ -409,8 +421,9 @@ def valid_mask(points: NDArray[np.float32], config: LocalizeConfig) -> NDArray[n
     """(N,) True for the rows of :func:`valid_rows`."""
     # column by column: an (N, 3) .all(axis=1) costs ten times as much
     x, y, z = points[:, 0], points[:, 1], points[:, 2]
-    keep = np.isfinite(x) & np.isfinite(y) & np.isfinite(z)
-    keep &= (z >= config.depth_range_m[0]) & (z <= config.depth_range_m[1])
+    keep = (z >= config.depth_range_m[0]) & (z <= config.depth_range_m[1])  # False for NaN, inf
+    keep &= np.isfinite(x)
+    keep &= np.isfinite(y)
     if config.crop_box is not None:
         for k, col in enumerate((x, y, z)):
             keep &= (col >= config.crop_box[0][k]) & (col <= config.crop_box[1][k])
@@ -436,7 +449,7 @@ def structure_planes(
         if plane is None:
             break
         support = not removed or abs(float(plane[:3] @ removed[0][:3])) > np.cos(np.radians(10))
-        if removed and support and _slices_objects(voxels, plane, voxel_keep, config):
+        if removed and support and _slices_objects(voxels, plane, voxel_keep, planes, config):
             break  # a plane through objects, not a higher table: no more structure
         removed.append(plane)
         planes.append((plane, support))
@@ -533,12 +546,22 @@ def _slices_objects(
     voxels: NDArray[np.float32],
     plane: NDArray[np.float64],
     keep: NDArray[np.bool_],
+    found: list[tuple[NDArray[np.float64], bool]],
     config: LocalizeConfig,
 ) -> bool:
-    """A support-parallel plane with much just under it runs through objects (see the config)."""
+    """A support-parallel plane runs through objects (see the config): much lies just under
+    it, or its inliers lie within ``slice_depth_m`` of a support-like plane ``found`` before
+    it, above or below (a sheet of the table's noise and the objects' feet, not a higher
+    table top, nor the floor under the table)."""
     dist_vox = _signed_distance(voxels, plane)
     band_vox = _noise_band(voxels, dist_vox, config)
-    inliers = int(np.count_nonzero(keep & (np.abs(dist_vox) <= band_vox)))
+    on = keep & (np.abs(dist_vox) <= band_vox)
+    inliers = int(np.count_nonzero(on))
+    for lower, support in found:
+        if support and inliers:
+            gap = float(np.median(_signed_distance(voxels[on], lower)))
+            if abs(gap) < config.slice_depth_m:
+                return True
     under = keep & (dist_vox < -band_vox) & (dist_vox > -config.slice_depth_m)
     return int(np.count_nonzero(under)) > config.slice_ratio * max(inliers, 1)
 

@@ -6,8 +6,9 @@ are found by connected components on the image instead of a 3D neighbour search.
 1. The structure planes (table, floor, walls) are fitted as by the DBSCAN localizer
    (:func:`~afford_logs.geometry.localize.structure_planes`: seeded RANSAC, least-squares
    refinement, the structure test) but on ``plane_voxel_m`` (2 cm) voxels of a pixel
-   subgrid (every ``plane_stride``-th pixel of every ``plane_stride``-th row): a few
-   thousand voxels describe a plane as well as all of them, at a tenth of the cost.
+   subgrid (every ``plane_stride``-th pixel of every ``plane_stride``-th row, about 8,000
+   pixels whatever the resolution): a few thousand voxels describe a plane as well as all
+   of them, at a tenth of the cost.
 2. Every valid pixel off the planes' noise bands and on the camera's side of the support is
    foreground (each plane's noise measured on the same subgrid, the distances in float32).
 3. Foreground pixels are joined to their 8 neighbours when their depths differ by less than
@@ -66,13 +67,13 @@ def localize_image(
     keep = valid_mask(pts, cfg)
     if np.count_nonzero(keep) < cfg.min_points:
         return Localization(objects=())
-    probe = _subgrid_rows(pixel, height, width, max(1, int(cfg.plane_stride)))
+    probe = _subgrid_rows(pixel, height, width, cfg.stride_for(height, width))
     probe = probe[keep[probe]]
     voxels, _ = voxelize(pts[probe], cfg.plane_voxel_m)
     planes = structure_planes(voxels, cfg, shortlist=_PLANE_SHORTLIST)
     removed = [plane for plane, _ in planes]
     # the plane noise and the table's extent from the subgrid where it holds enough points
-    # (a 640x480 frame's holds ~19,000); a small image's whole cloud is cheap anyway
+    # (a 640x480 frame's holds ~8,000); a small image's whole cloud is cheap anyway
     if len(probe) >= _MIN_SUBGRID_POINTS:
         measured, table = probe, probe
     else:

@@ -220,16 +220,19 @@ def test_localizes_the_objects_of_a_rendered_tabletop_scene(kind: Localizer) -> 
         (7002, 1, 0),  # a piece of wall at the image border stands beside the table's plane
         (7005, 1, 0),  # a display's foot, cut from its screen by the thin neck
         (7003, 3, 1),  # a plane through a laptop's lid and a display's edge, parallel to the table
+        # a sheet 2 cm over the table, 3 degrees off it (what the table's noise band left, with
+        # the objects' feet), fitted as a third support-like plane: it took two objects along
+        (7004, 30, 24),
     ],
 )
 def test_rendered_scenes_that_once_gave_extra_or_lost_objects(
     kind: Localizer, seed: int, frames: int, index: int
 ) -> None:
     """Each object once, nothing else: room pieces off the table, feet joined, no slicing."""
-    from afford_logs.data.scenes import SceneConfig, render_frames
+    from afford_logs.data.scenes import SceneConfig, build_scene
     from afford_logs.geometry.deproject import deproject
 
-    frame = list(render_frames(SceneConfig(frames=frames, objects=3, seed=seed)))[index]
+    frame = build_scene(SceneConfig(frames=frames, objects=3, seed=seed)).render(index).frame
     pts, pix = deproject(frame.depth_m, frame.intrinsics)
     truth = frame.ground_truth.object_ids.reshape(-1)[pix].astype(np.int64)
     grid = PixelGrid(index=pix, shape=frame.depth_m.shape)

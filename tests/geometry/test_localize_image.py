@@ -160,3 +160,21 @@ def test_a_small_depth_image_still_finds_its_object() -> None:
     cropper = FrameCropper()
     found = sum(1 for frame in frames if cropper.crops(frame)[2])
     assert found >= 8, found
+
+
+def test_the_plane_subgrid_holds_the_same_pixels_at_any_resolution() -> None:
+    """The default stride keeps about ``plane_probe_pixels`` pixels on the subgrid (the plane
+    fit's cost does not grow with the image); an explicit ``plane_stride`` is taken as is."""
+    from afford_logs.geometry.localize_image import _subgrid_rows
+
+    cfg = LocalizeConfig()
+    strides = {}
+    for height, width in ((240, 320), (480, 640), (720, 1280), (72, 96)):
+        stride = cfg.stride_for(height, width)
+        pixel = np.arange(height * width, dtype=np.int64)
+        held = len(_subgrid_rows(pixel, height, width, stride))
+        assert held >= cfg.plane_probe_pixels or stride == 1, (height, width, held)
+        assert stride == 1 or held < 4 * cfg.plane_probe_pixels, (height, width, held)
+        strides[width] = stride
+    assert strides == {320: 3, 640: 6, 1280: 10, 96: 1}
+    assert LocalizeConfig(plane_stride=4).stride_for(480, 640) == 4
