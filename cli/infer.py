@@ -71,6 +71,16 @@ def format_summary(s: InferSummary) -> str:
     is_flag=True,
     help="Open a native Rerun viewer and stream into it as it goes (needs a display).",
 )
+@click.option(
+    "--geometry-workers",
+    "geometry_processes",
+    type=click.IntRange(min=0),
+    default=None,
+    metavar="N",
+    help="Worker processes that cut the frames (deproject, localize, sample) beside the "
+    "model: default 2 where there is a second core, else 0 (threads of this process). The "
+    "output is the same for any N; more may help on a machine with many cores.",
+)
 @compression_option
 @force_option("Overwrite OUTPUT (and --rrd) if they exist.")
 @quiet_option

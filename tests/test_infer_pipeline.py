@@ -228,3 +228,30 @@ def test_a_script_without_a_main_guard_runs_once(small_bag: Path, tmp_path: Path
     )  # fmt: skip
     assert out.returncode == 0, out.stderr
     assert out.stdout.splitlines() == ["script body runs", "frames 4"]
+
+
+def test_cli_geometry_workers_option_sets_the_pool(
+    small_bag: Path, tiny_model: Path, tmp_path: Path
+) -> None:
+    """``--geometry-workers N`` cuts the frames in N worker processes (0: on threads), with the
+    output of the default; a negative count is a usage error naming the option."""
+    from click.testing import CliRunner
+
+    from afford_logs.cli.main import main
+    from afford_logs.geometry import workers
+
+    digests = {}
+    for n in ("0", "3"):
+        workers.close_pools()
+        out = tmp_path / f"w{n}.mcap"
+        args = ["infer", str(small_bag), "-o", str(out), "--labels", LABELS, "--model"]
+        res = CliRunner().invoke(main, [*args, str(tiny_model), "--geometry-workers", n, "--quiet"])
+        assert res.exit_code == 0, res.output
+        assert sorted(workers._pools) == ([] if n == "0" else [3]), workers._pools
+        digests[n] = output_digest(out)[0]
+    workers.close_pools()
+    assert digests["0"] == digests["3"]
+    bad = CliRunner().invoke(
+        main, ["infer", str(small_bag), "-o", "x.mcap", "--geometry-workers", "-1"]
+    )
+    assert bad.exit_code == 2 and "--geometry-workers" in bad.output
