@@ -36,10 +36,12 @@ from afford_logs.geometry.localize import (
     PixelGrid,
     _signed_distance,
     flat_cells,
+    mask_rows,
     merge_fragments,
     noise_coefficient,
     objects_from_labels,
     structure_planes,
+    take_rows,
     valid_mask,
     voxelize,
 )
@@ -69,7 +71,7 @@ def localize_image(
         return Localization(objects=())
     probe = _subgrid_rows(pixel, height, width, cfg.stride_for(height, width))
     probe = probe[keep[probe]]
-    voxels, _ = voxelize(pts[probe], cfg.plane_voxel_m)
+    voxels, _ = voxelize(take_rows(pts, probe), cfg.plane_voxel_m)
     planes = structure_planes(voxels, cfg, shortlist=_PLANE_SHORTLIST)
     removed = [plane for plane, _ in planes]
     # the plane noise and the table's extent from the subgrid where it holds enough points
@@ -82,7 +84,9 @@ def localize_image(
     if fg_rows.size < cfg.min_points:
         return with_support((), removed, pts, cfg, table_rows=table)
 
-    fg = pts[fg_rows]  # gathered once: the components, the merging and the filters read it
+    fg = take_rows(
+        pts, fg_rows
+    )  # gathered once: the components, the merging and the filters read it
     component = _components(pixel[fg_rows], fg[:, 2], (height, width), cfg)
     point_label = _merge(fg, component, cfg)
     objects = objects_from_labels(fg, fg_rows, point_label, cfg)
@@ -125,7 +129,7 @@ def _off_planes(
     """
     keep = keep.copy()
     z2 = pts[:, 2] * pts[:, 2]
-    p_probe = pts[probe].astype(np.float64)
+    p_probe = take_rows(pts, probe).astype(np.float64)
     z2_probe = p_probe[:, 2] ** 2
     for plane, support in planes:
         k = noise_coefficient(z2_probe, p_probe @ plane[:3] + plane[3], cfg)
@@ -272,13 +276,14 @@ def _merge(
     small = (size > 0) & (size < config.merge_max_points)
     if not small.any() or not (size >= config.merge_max_points).any():
         return point_label
-    labelled = labelled[_near_fragments(points[labelled], small[point_label[labelled]], config)]
-    voxels, inverse = voxelize(points[labelled], config.voxel_m)
+    near = _near_fragments(take_rows(points, labelled), small[point_label[labelled]], config)
+    labelled = labelled[near]
+    voxels, inverse = voxelize(take_rows(points, labelled), config.voxel_m)
     voxel_label = np.empty(len(voxels), np.int64)
     voxel_label[inverse] = point_label[labelled]  # a voxel holds one object's points
     use = np.ones(len(voxels), bool)
     for _ in range(_MERGE_ROUNDS):
-        merged = merge_fragments(voxels[use], voxel_label[use], point_label, config)
+        merged = merge_fragments(mask_rows(voxels, use), voxel_label[use], point_label, config)
         if np.array_equal(merged, point_label):
             break
         now = np.empty_like(voxel_label)

@@ -26,7 +26,9 @@ from afford_logs.geometry.localize import (
     column_max,
     column_min,
     largest_patch,
+    mask_rows,
     plane_coords,
+    take_rows,
 )
 
 
@@ -54,7 +56,7 @@ def with_support(
         return Localization(objects=objects)
     best = candidates[0]  # fitted first: the largest
     if objects:
-        clouds = [points[o] for o in objects]
+        clouds = [take_rows(points, o) for o in objects]
         ranking = []
         for k, plane in enumerate(candidates):
             heights = [_signed_distance(c, plane) for c in clouds]
@@ -129,9 +131,9 @@ def _standing_objects(
     from afford_logs.geometry.kdtree import kd_tree
 
     plane = np.r_[normal, offset]
-    flat = [plane_coords(points[o], plane) for o in objects]
+    flat = [plane_coords(take_rows(points, o), plane) for o in objects]
     cuts = [np.quantile(h, [0.02, 0.1]) for _, h in flat]
-    lows = [xy[h <= cut[1]] for (xy, h), cut in zip(flat, cuts, strict=True)]  # lowest tenth
+    lows = [mask_rows(xy, h <= cut[1]) for (xy, h), cut in zip(flat, cuts, strict=True)]
     owner = np.arange(len(objects))
     tops = [float(h.max()) for _, h in flat]
     bottoms = [float(cut[0]) for cut in cuts]
@@ -146,10 +148,10 @@ def _standing_objects(
                 owner[j] = owner[i]
                 break
     pts = np.asarray(points, np.float32)
-    table = pts[:: max(1, len(pts) // 50_000)] if table_rows is None else pts[table_rows]
+    table = pts[:: max(1, len(pts) // 50_000)] if table_rows is None else take_rows(pts, table_rows)
     support_xy, height = plane_coords(table, plane)
-    on_plane = support_xy[np.abs(height) <= config.plane_dist_m]
-    on_plane = on_plane[largest_patch(on_plane, 0.03)]
+    on_plane = mask_rows(support_xy, np.abs(height) <= config.plane_dist_m)
+    on_plane = mask_rows(on_plane, largest_patch(on_plane, 0.03))
     reach = _DistanceMap(on_plane, [xy for xy, _ in flat], 0.02) if len(on_plane) else None
     kept = []
     for i in np.flatnonzero(owner == np.arange(len(objects))):
@@ -165,7 +167,7 @@ def _standing_objects(
             else:  # an object with its foot: the lowest tenth of the two together
                 xy = np.concatenate([flat[k][0] for k in members])
                 h = np.concatenate([flat[k][1] for k in members])
-                base = xy[h <= np.quantile(h, 0.1)]
+                base = mask_rows(xy, h <= np.quantile(h, 0.1))
             if np.median(reach.distance(base)) > config.support_reach_m:
                 continue
         kept.append(rows)
