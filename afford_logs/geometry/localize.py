@@ -431,15 +431,22 @@ def valid_rows(points: NDArray[np.float32], config: LocalizeConfig) -> NDArray[n
     return np.flatnonzero(valid_mask(points, config))
 
 
-def valid_mask(points: NDArray[np.float32], config: LocalizeConfig) -> NDArray[np.bool_]:
-    """(N,) True for the rows of :func:`valid_rows`."""
-    # column by column: an (N, 3) .all(axis=1) costs ten times as much
-    x, y, z = points[:, 0], points[:, 1], points[:, 2]
-    keep = (z >= config.depth_range_m[0]) & (z <= config.depth_range_m[1])  # False for NaN, inf
+def valid_mask(
+    points: NDArray[np.float32], config: LocalizeConfig, *, z: NDArray[np.float32] | None = None
+) -> NDArray[np.bool_]:
+    """(N,) True for the rows of :func:`valid_rows`. ``z``: ``points[:, 2]`` as a contiguous
+    array, when the caller has it."""
+    # column by column: an (N, 3) .all(axis=1) costs ten times as much; comparisons on a
+    # strided column a dozen times as much as on a contiguous copy of it
+    x, y = points[:, 0], points[:, 1]
+    z = np.ascontiguousarray(points[:, 2]) if z is None else z
+    keep = z >= config.depth_range_m[0]  # False for NaN
+    keep &= z <= config.depth_range_m[1]  # and for inf
     keep &= np.isfinite(x)
     keep &= np.isfinite(y)
     if config.crop_box is not None:
         for k, col in enumerate((x, y, z)):
+            col = np.ascontiguousarray(col)
             keep &= (col >= config.crop_box[0][k]) & (col <= config.crop_box[1][k])
     return keep
 

@@ -66,7 +66,8 @@ def localize_image(
     if len(pixel) != len(pts):
         raise ValueError(f"grid has {len(pixel)} pixels for {len(pts)} points")
     height, width = (int(v) for v in grid.shape)
-    keep = valid_mask(pts, cfg)
+    z = np.ascontiguousarray(pts[:, 2])  # read by most steps: a strided column is slow
+    keep = valid_mask(pts, cfg, z=z)
     if np.count_nonzero(keep) < cfg.min_points:
         return Localization(objects=())
     probe = _subgrid_rows(pixel, height, width, cfg.stride_for(height, width))
@@ -80,14 +81,14 @@ def localize_image(
         measured, table = probe, probe
     else:
         measured, table = np.flatnonzero(keep), None
-    fg_rows = _off_planes(pts, keep, planes, cfg, measured)
+    fg_rows = _off_planes(pts, keep, planes, cfg, measured, z=z)
     if fg_rows.size < cfg.min_points:
         return with_support((), removed, pts, cfg, table_rows=table)
 
     fg = take_rows(
         pts, fg_rows
     )  # gathered once: the components, the merging and the filters read it
-    component = _components(pixel[fg_rows], fg[:, 2], (height, width), cfg)
+    component = _components(pixel[fg_rows], z[fg_rows], (height, width), cfg)
     point_label = _merge(fg, component, cfg)
     objects = objects_from_labels(fg, fg_rows, point_label, cfg)
     return with_support(objects, removed, pts, cfg, table_rows=table)
@@ -119,8 +120,11 @@ def _off_planes(
     planes: list[tuple[NDArray[np.float64], bool]],
     cfg: LocalizeConfig,
     probe: NDArray[np.int64],
+    *,
+    z: NDArray[np.float32] | None = None,
 ) -> NDArray[np.int64]:
-    """Rows of ``keep`` that no structure plane removes (the foreground), sorted.
+    """Rows of ``keep`` that no structure plane removes (the foreground), sorted. ``z``:
+    ``pts[:, 2]`` as a contiguous array.
 
     :func:`~afford_logs.geometry.localize.off_structure` with each plane's noise coefficient
     measured on the ``probe`` subgrid (a median of thousands of points, not of hundreds of
@@ -128,7 +132,8 @@ def _off_planes(
     distances in float32.
     """
     keep = keep.copy()
-    z2 = pts[:, 2] * pts[:, 2]
+    z = np.ascontiguousarray(pts[:, 2]) if z is None else z
+    z2 = z * z
     p_probe = take_rows(pts, probe).astype(np.float64)
     z2_probe = p_probe[:, 2] ** 2
     for plane, support in planes:
@@ -136,7 +141,7 @@ def _off_planes(
         if k is None:  # too little of this plane on the subgrid: measured on all points
             rows = np.flatnonzero(keep)
             k = noise_coefficient(
-                z2[rows].astype(np.float64), _signed_distance(pts[rows], plane), cfg
+                z2[rows].astype(np.float64), _signed_distance(take_rows(pts, rows), plane), cfg
             )
         if k is None:
             k = cfg.plane_noise_per_m2
