@@ -115,7 +115,7 @@ def _frame_cloud_columns(frame: DepthFrame) -> tuple[bytes, int, float, float]:
     Colour is looked up as one packed uint32 per pixel, so a point's colour is one gather.
     """
     from afford_logs.geometry.deproject import color_pixels, deproject_columns
-    from afford_logs.io.pointcloud2 import cloud_array_from_columns, encode_cloud_array
+    from afford_logs.io.pointcloud2 import cloud_array_from_columns, cloud_cdr_buffer, columns_dtype
 
     x, y, z, _ = deproject_columns(frame.depth_m, frame.intrinsics)
     rgb = None
@@ -130,8 +130,11 @@ def _frame_cloud_columns(frame: DepthFrame) -> tuple[bytes, int, float, float]:
         )
         rgb = _packed_image(frame.color)[flat]
         rgb[~ok] = 0  # colorize's fill (0, 0, 0)
-    arr = cloud_array_from_columns(x, y, z, rgb_packed=rgb)
-    cdr = encode_cloud_array(arr, frame_id=frame.frame_id, stamp_ns=frame.stamp_ns)
+    # the points are written into the message itself (encode_cloud_array's bytes, no copy)
+    cdr, arr = cloud_cdr_buffer(
+        columns_dtype(rgb=rgb is not None), len(z), frame_id=frame.frame_id, stamp_ns=frame.stamp_ns
+    )
+    cloud_array_from_columns(x, y, z, rgb_packed=rgb, out=arr)
     if not len(z):
         return cdr, 0, np.inf, -np.inf
     return cdr, len(z), float(z.min()), float(z.max())

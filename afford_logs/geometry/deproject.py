@@ -143,25 +143,34 @@ def color_pixels(
         x, y, z = cols
     h, w = color_shape
     ok = z > 1e-6
-    inv_z = np.divide(1.0, z, out=np.zeros_like(z), where=ok)
-    # floor(x + 0.5): nearest pixel
-    u = np.multiply(x, inv_z)
-    u *= np.float32(color_intrinsics.fx)
-    u += np.float32(color_intrinsics.cx + 0.5)
-    np.floor(u, out=u)
-    v = np.multiply(y, inv_z)
-    v *= np.float32(color_intrinsics.fy)
-    v += np.float32(color_intrinsics.cy + 0.5)
-    np.floor(v, out=v)
+    # z <= 1e-6 makes inf and nan below: those points are not ok, their pixel is set to 0
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        inv_z = np.divide(np.float32(1.0), z)
+        # floor(x + 0.5): nearest pixel
+        u = np.multiply(x, inv_z)
+        u *= np.float32(color_intrinsics.fx)
+        u += np.float32(color_intrinsics.cx + 0.5)
+        np.floor(u, out=u)
+        v = np.multiply(y, inv_z)
+        v *= np.float32(color_intrinsics.fy)
+        v += np.float32(color_intrinsics.cy + 0.5)
+        np.floor(v, out=v)
     # a colour image whose size differs from its camera_info: clip to what exists
     ok &= u >= 0
     ok &= u < min(w, color_intrinsics.width)
     ok &= v >= 0
     ok &= v < min(h, color_intrinsics.height)
-    flat = v.astype(np.int64)
+    if h * w <= 2**24:
+        # the flat pixel v * w + u in float32 is exact (integers up to 2**24; 4K has 8.3 M
+        # pixels): one conversion instead of two and an int64 multiply-add
+        v[~ok] = 0.0
+        u[~ok] = 0.0
+        v *= np.float32(w)
+        v += u
+        return v.astype(np.int64), ok
+    flat = np.where(ok, v, 0).astype(np.int64)
     flat *= w
-    flat += u.astype(np.int64)
-    flat[~ok] = 0
+    flat += np.where(ok, u, 0).astype(np.int64)
     return flat, ok
 
 

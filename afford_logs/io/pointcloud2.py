@@ -83,22 +83,30 @@ def cloud_array_from_points(
     return arr
 
 
+def columns_dtype(*, rgb: bool) -> np.dtype:
+    """The packed point layout of :func:`cloud_array_from_columns`: x, y, z (+ rgb) float32."""
+    names = [("x", "<f4"), ("y", "<f4"), ("z", "<f4")]
+    if rgb:
+        names.append(("rgb", "<f4"))
+    return np.dtype(names)
+
+
 def cloud_array_from_columns(
     x: NDArray[np.float32],
     y: NDArray[np.float32],
     z: NDArray[np.float32],
     *,
     rgb_packed: NDArray[np.uint32] | None = None,
+    out: NDArray[Any] | None = None,
 ) -> NDArray[Any]:
     """The array :func:`cloud_array_from_points` builds for x, y, z (+ rgb), from (N,) columns.
 
     ``rgb_packed`` (N,) uint32 ``0x00RRGGBB`` (see :func:`pack_rgb`). Columns written straight
-    into the records: no (N, 3) points or (N, 3) colours in between.
+    into the records: no (N, 3) points or (N, 3) colours in between. ``out``: the (N,) array
+    of :func:`columns_dtype` to write them into (default: a new one).
     """
-    names = [("x", "<f4"), ("y", "<f4"), ("z", "<f4")]
-    if rgb_packed is not None:
-        names.append(("rgb", "<f4"))
-    arr = np.empty(len(x), dtype=np.dtype(names))
+    arr = np.empty(len(x), dtype=columns_dtype(rgb=rgb_packed is not None)) if out is None else out
+    names = arr.dtype.names or ()
     raw = arr.view(np.float32).reshape(len(x), len(names))
     raw[:, 0], raw[:, 1], raw[:, 2] = x, y, z
     if rgb_packed is not None:
@@ -181,9 +189,35 @@ def encode_cloud_array(arr: NDArray[Any], *, frame_id: str, stamp_ns: int) -> by
     ``uint8[] data`` is a uint32 length and the bytes, and only ``bool is_dense`` (no
     alignment) follows, so the clouds (5 MB at 640x480) are copied once, not three times.
     """
+    head, tail = _cloud_cdr_ends(arr.dtype, len(arr), frame_id=frame_id, stamp_ns=stamp_ns)
+    data = np.ascontiguousarray(arr).view(np.uint8).reshape(-1)
+    return b"".join((head, data, tail))
+
+
+def cloud_cdr_buffer(
+    dtype: np.dtype, count: int, *, frame_id: str, stamp_ns: int
+) -> tuple[bytearray, NDArray[Any]]:
+    """A PointCloud2 CDR of ``count`` points of ``dtype`` with its data still to fill: the
+    message (a bytearray, what :func:`encode_cloud_array` returns once filled) and the (count,)
+    structured array that is its data, to write the points into in place (the cloud is then
+    never copied into the message: convert's 5 MB a frame)."""
+    head, tail = _cloud_cdr_ends(dtype, count, frame_id=frame_id, stamp_ns=stamp_ns)
+    size = count * dtype.itemsize
+    msg = bytearray(len(head) + size + len(tail))
+    msg[: len(head)] = head
+    msg[len(head) + size :] = tail
+    # the data start is 4-aligned in the CDR (after its uint32 length): the fields are aligned
+    arr = np.frombuffer(msg, dtype=dtype, count=count, offset=len(head))
+    return msg, arr
+
+
+def _cloud_cdr_ends(
+    dtype: np.dtype, count: int, *, frame_id: str, stamp_ns: int
+) -> tuple[bytes, bytes]:
+    """The CDR of a PointCloud2 of ``count`` points of ``dtype`` before its data bytes (up to
+    and with the data's uint32 length) and after them (``is_dense``)."""
     b = ros2()
-    dt = arr.dtype
-    layout: Mapping[str, Any] = dt.fields or {}
+    layout: Mapping[str, Any] = dtype.fields or {}
     pfields = [
         b.types["sensor_msgs/msg/PointField"](
             name=name,
@@ -191,22 +225,21 @@ def encode_cloud_array(arr: NDArray[Any], *, frame_id: str, stamp_ns: int) -> by
             datatype=POINTFIELD_TYPES[layout[name][0].str[1:]],
             count=1,
         )
-        for name in dt.names or ()
+        for name in dtype.names or ()
     ]
     msg = b.types[POINTCLOUD2](
         header=b.header(stamp_ns=stamp_ns, frame_id=frame_id),
         height=1,
-        width=len(arr),
+        width=count,
         fields=pfields,
         is_bigendian=False,
-        point_step=dt.itemsize,
-        row_step=dt.itemsize * len(arr),
+        point_step=dtype.itemsize,
+        row_step=dtype.itemsize * count,
         data=np.zeros(0, dtype=np.uint8),
         is_dense=True,
     )
     empty = b.serialize(msg, POINTCLOUD2)  # ... | uint32 0 | is_dense
-    data = np.ascontiguousarray(arr).view(np.uint8).reshape(-1)
-    return b"".join((empty[:-5], struct.pack("<I", data.size), data, empty[-1:]))
+    return empty[:-5] + struct.pack("<I", count * dtype.itemsize), empty[-1:]
 
 
 def decode_pointcloud2(cdr: bytes | memoryview) -> tuple[NDArray[Any], str, int]:

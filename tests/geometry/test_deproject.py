@@ -81,3 +81,33 @@ def test_deproject_640x480_is_fast():
     per_frame = (time.perf_counter() - t0) / 5
     assert len(points) == 640 * 480
     assert per_frame < 0.1  # vectorised: ~10 ms here; a per-pixel loop takes seconds
+
+
+@pytest.mark.parametrize(("height", "width"), [(480, 640), (4400, 7700)])
+def test_color_pixels_match_the_plain_integer_rule(height: int, width: int) -> None:
+    """Each point's colour pixel is floor(fx x / z + cx + 0.5), floor(fy y / z + cy + 0.5)
+    as a flat row-major index, 0 where the point is behind the camera, at z = 0 or outside
+    the image; the same for an image under 2**24 pixels (computed in float32) and above."""
+    from afford_logs.geometry.deproject import color_pixels
+
+    rng = np.random.default_rng(3)
+    n = 20_000
+    z = rng.uniform(0.2, 3.0, n).astype(np.float32)
+    z[:50] = 0.0
+    z[50:100] = -1.0
+    x = (rng.uniform(-1.2, 1.2, n) * z).astype(np.float32)
+    y = (rng.uniform(-0.9, 0.9, n) * z).astype(np.float32)
+    k = Intrinsics(width=width, height=height, fx=0.45 * width, fy=0.45 * width,
+                   cx=width / 2, cy=height / 2)  # fmt: skip
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = np.floor(x * (np.float32(1) / z) * np.float32(k.fx) + np.float32(k.cx + 0.5))
+        v = np.floor(y * (np.float32(1) / z) * np.float32(k.fy) + np.float32(k.cy + 0.5))
+    ok = (z > 1e-6) & (u >= 0) & (u < width) & (v >= 0) & (v < height)
+    expected = np.where(ok, v, 0).astype(np.int64) * width + np.where(ok, u, 0).astype(np.int64)
+    with np.errstate(all="raise"):  # no warning leaks out of color_pixels
+        flat, got_ok = color_pixels(
+            x, y, z, color_shape=(height, width), color_intrinsics=k, T_color_depth=None
+        )
+    np.testing.assert_array_equal(got_ok, ok)
+    np.testing.assert_array_equal(flat, expected)
+    assert 0.2 < ok.mean() < 0.95  # points inside and outside the image
