@@ -75,7 +75,7 @@ def _localize_vs_open3d(src: Path, total: int, frames: int) -> tuple[float, floa
             if i >= frames:
                 break
             pts, pix = deproject(frame.depth_m, frame.intrinsics)
-            clouds.append((pts, PixelGrid(index=pix, shape=frame.depth_m.shape)))
+            clouds.append((pts, PixelGrid(index=pix, shape=frame.depth_m.shape, ascending=True)))
     cfg = LocalizeConfig()
     localize(clouds[0][0], config=cfg, grid=clouds[0][1])  # warm-up: imports, caches
     open3d_reference(clouds[0][0])

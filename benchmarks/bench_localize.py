@@ -93,7 +93,7 @@ def main() -> int:
             with open_recording(src) as rec:
                 for frame in rec.depth_frames():
                     pts, pix = deproject(frame.depth_m, frame.intrinsics)
-                    grid = PixelGrid(index=pix, shape=frame.depth_m.shape)
+                    grid = PixelGrid(index=pix, shape=frame.depth_m.shape, ascending=True)
                     for kind in kinds:
                         cfg = LocalizeConfig(localizer=kind)
                         times[kind.value].append(
@@ -121,7 +121,7 @@ def main() -> int:
         with open_recording(REAL_BAG) as rec:
             frame = next(iter(rec.depth_frames()))
         pts, pix = deproject(frame.depth_m, frame.intrinsics)
-        grid = PixelGrid(index=pix, shape=frame.depth_m.shape)
+        grid = PixelGrid(index=pix, shape=frame.depth_m.shape, ascending=True)
         print(f"real D435 frame: {len(pts)} valid pixels, median of {args.repeats} runs")
         for kind in kinds:
             cfg = LocalizeConfig(localizer=kind)

@@ -174,7 +174,8 @@ class FrameCropper:
         points, pixel_index = deproject(frame.depth_m, frame.intrinsics)
         if timings is not None:
             timings["deproject"] = (time.perf_counter() - t0) * 1e3
-        grid = PixelGrid(index=pixel_index, shape=frame.depth_m.shape[:2])
+        # deproject's pixels come in raster order
+        grid = PixelGrid(index=pixel_index, shape=frame.depth_m.shape[:2], ascending=True)
         located = self.locate_points(
             points, grid=grid, accel_mps2=frame.accel_mps2, timings=timings, track=track
         )

@@ -43,11 +43,14 @@ class PixelGrid:
     """Where the points of a cloud are on their depth image: what the image localizer needs.
 
     ``index`` (N,) int64: the flat row-major pixel of each point (``deproject``'s
-    ``pixel_index``); ``shape``: the image's (height, width).
+    ``pixel_index``); ``shape``: the image's (height, width). ``ascending``: ``index`` is
+    known to be strictly increasing (deproject's order), so the localizer does not check it
+    (a pass over every point); a wrong True gives wrong objects.
     """
 
     index: NDArray[np.int64]
     shape: tuple[int, int]
+    ascending: bool = False
 
 
 @dataclass(frozen=True)

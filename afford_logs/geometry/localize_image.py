@@ -70,7 +70,8 @@ def localize_image(
     keep = valid_mask(pts, cfg, z=z)
     if np.count_nonzero(keep) < cfg.min_points:
         return Localization(objects=())
-    probe = _subgrid_rows(pixel, height, width, cfg.stride_for(height, width))
+    ascending = grid.ascending or _ascending(pixel)
+    probe = _subgrid_rows(pixel, height, width, cfg.stride_for(height, width), ascending=ascending)
     probe = probe[keep[probe]]
     voxels, _ = voxelize(take_rows(pts, probe), cfg.plane_voxel_m)
     planes = structure_planes(voxels, cfg, shortlist=_PLANE_SHORTLIST)
@@ -88,24 +89,25 @@ def localize_image(
     fg = take_rows(
         pts, fg_rows
     )  # gathered once: the components, the merging and the filters read it
-    component = _components(pixel[fg_rows], z[fg_rows], (height, width), cfg)
+    component = _components(pixel[fg_rows], z[fg_rows], (height, width), cfg, ascending=ascending)
     point_label = _merge(fg, component, cfg)
     objects = objects_from_labels(fg, fg_rows, point_label, cfg)
     return with_support(objects, removed, pts, cfg, table_rows=table)
 
 
 def _subgrid_rows(
-    pixel: NDArray[np.int64], height: int, width: int, stride: int
+    pixel: NDArray[np.int64], height: int, width: int, stride: int, *, ascending: bool | None = None
 ) -> NDArray[np.int64]:
     """Rows (sorted) of the points on every ``stride``-th pixel of every ``stride``-th row.
 
     ``pixel`` (N,) the points' flat pixels; deproject gives them sorted, then this is a binary
     search of the subgrid's few thousand pixels instead of a pass over the image.
+    ``ascending``: whether ``pixel`` is known to be sorted (None: checked here).
     """
     wanted = (np.arange(0, height, stride)[:, None] * width + np.arange(0, width, stride)).reshape(
         -1
     )
-    if not _ascending(pixel):
+    if not (_ascending(pixel) if ascending is None else ascending):
         row_of_pixel = np.full(height * width, -1, np.int64)
         row_of_pixel[pixel] = np.arange(len(pixel))
         rows = row_of_pixel[wanted]
@@ -154,7 +156,12 @@ def _off_planes(
 
 
 def _components(
-    pix: NDArray[np.int64], z: NDArray[np.float32], shape: tuple[int, int], config: LocalizeConfig
+    pix: NDArray[np.int64],
+    z: NDArray[np.float32],
+    shape: tuple[int, int],
+    config: LocalizeConfig,
+    *,
+    ascending: bool | None = None,
 ) -> NDArray[np.int64]:
     """(K,) the region of each foreground pixel ``pix`` (K,) of depth ``z`` (K,); -1 is none.
 
@@ -166,14 +173,15 @@ def _components(
     those with an 8-neighbour of another region or of none). All the work is on the K
     foreground pixels, through an image of their nodes over the box around them (padded by 2:
     -1 no node, -2 outside the box); regions are numbered in raster order of their first
-    pixel.
+    pixel. ``ascending``: whether ``pix`` is known to be sorted (None: checked here).
     """
     count = len(pix)
     if count == 0:
         return np.zeros(0, np.int64)
     width = shape[1]
     # raster order (infer's pixels come so: deproject gives them sorted)
-    order = None if _ascending(pix) else np.argsort(pix, kind="stable")
+    known = _ascending(pix) if ascending is None else ascending
+    order = None if known else np.argsort(pix, kind="stable")
     pix_s, z_s = (pix, z) if order is None else (pix[order], z[order])
     r, c = np.divmod(pix_s, width)
     r0, c0 = int(r.min()), int(c.min())
@@ -230,7 +238,9 @@ def _pixel_components(
     """
     count = len(at)
     right = node_img[at + 1]  # the right neighbour's node is the next one, if any
-    joined_right = (right >= 0) & (np.abs(z - z[np.minimum(np.arange(count) + 1, count - 1)]) < eps)
+    step = np.zeros(count, z.dtype)  # |z[i] - z[i + 1]|, 0 for the last node
+    np.subtract(z[:-1], z[1:], out=step[:-1])
+    joined_right = (right >= 0) & (np.abs(step, out=step) < eps)
     starts = np.ones(count, bool)
     starts[1:] = ~joined_right[:-1]
     run = np.cumsum(starts) - 1

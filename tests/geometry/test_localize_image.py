@@ -178,3 +178,19 @@ def test_the_plane_subgrid_holds_the_same_pixels_at_any_resolution() -> None:
         strides[width] = stride
     assert strides == {320: 3, 640: 6, 1280: 10, 96: 1}
     assert LocalizeConfig(plane_stride=4).stride_for(480, 640) == 4
+
+
+def test_a_grid_known_ascending_gives_the_objects_of_a_checked_one() -> None:
+    """``PixelGrid(ascending=True)`` (deproject's raster order, as infer passes it) skips the
+    order check and finds the same objects and support as a grid whose order is checked."""
+    from afford_logs.data.scenes import SceneConfig, build_scene
+    from afford_logs.geometry.deproject import deproject
+
+    frame = build_scene(SceneConfig(frames=1, objects=3, seed=7002)).render(0).frame
+    pts, pix = deproject(frame.depth_m, frame.intrinsics)
+    shape = frame.depth_m.shape
+    checked = localize(pts, grid=PixelGrid(index=pix, shape=shape))
+    known = localize(pts, grid=PixelGrid(index=pix, shape=shape, ascending=True))
+    assert len(checked.objects) == len(known.objects) == 3
+    assert all(np.array_equal(a, b) for a, b in zip(checked.objects, known.objects, strict=True))
+    np.testing.assert_array_equal(checked.support_normal, known.support_normal)
