@@ -365,3 +365,16 @@ def test_a_ransac_shortlist_finds_the_planes_of_full_scoring() -> None:
     for (a, support_a), (b, support_b) in zip(full, short, strict=True):
         np.testing.assert_allclose(a, b, atol=2e-3)
         assert support_a == support_b
+
+
+@pytest.mark.parametrize("high", [50, 10**6, 2**62])
+def test_voxel_key_groups_are_numpy_unique_s(high: int) -> None:
+    """The voxelizer's one-sort grouping gives np.unique's inverse and counts, keys large
+    enough to overflow key * N included (np.unique itself then)."""
+    from afford_logs.geometry.localize import _group_keys
+
+    flat = np.random.default_rng(4).integers(0, high, 5000, dtype=np.int64)
+    inverse, counts = _group_keys(flat)
+    _, want_inverse, want_counts = np.unique(flat, return_inverse=True, return_counts=True)
+    np.testing.assert_array_equal(inverse, want_inverse.reshape(-1))
+    np.testing.assert_array_equal(counts, want_counts)
