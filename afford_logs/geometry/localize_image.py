@@ -293,6 +293,8 @@ def _merge(
         return point_label
     near = _near_fragments(take_rows(points, labelled), small[point_label[labelled]], config)
     labelled = labelled[near]
+    if not (size[point_label[labelled]] >= config.merge_max_points).any():
+        return point_label  # no object within reach of any fragment: nothing can join
     voxels, inverse = voxelize(take_rows(points, labelled), config.voxel_m)
     voxel_label = np.empty(len(voxels), np.int64)
     voxel_label[inverse] = point_label[labelled]  # a voxel holds one object's points
