@@ -68,7 +68,10 @@ class LocalizeConfig:
     to ``max_planes`` planes are removed (a room corner has a floor and two walls); everything
     within the plane's noise band (``plane_band_sigmas`` times the depth noise measured on the
     plane, sigma = k z**2, at least ``plane_min_band_m``; k = ``plane_noise_per_m2`` when the
-    plane has too few points to measure) or beyond it goes.
+    plane has too few points to measure) or beyond it goes. A plane after the first must be
+    structure too: covering ``min_structure_area_m2`` or with a connected patch wider than
+    ``min_structure_extent_m`` (an object's flat face is neither; a small table its objects
+    cut into pieces still covers the area).
     ``cluster_min_voxels`` well above the count of a line of voxels keeps the streaks of
     "flying pixels" between a foreground edge and the wall behind it from bridging clusters.
     A structure plane is a candidate support when its normal is within ``support_cone_deg``
@@ -113,6 +116,7 @@ class LocalizeConfig:
     min_plane_fraction: float = 0.15
     max_planes: int = 5
     min_structure_extent_m: float = 0.8
+    min_structure_area_m2: float = 0.35
     cluster_eps_m: float = 0.045
     cluster_min_voxels: int = 12
     min_points: int = 200
@@ -241,8 +245,8 @@ def _fit_plane(
     """RANSAC plane (a, b, c, d), normal towards the camera, or None when it is no structure.
 
     A plane is structure (table, floor, wall) when it holds ``min_plane_fraction`` of the
-    voxels and, after the first one, when its largest connected patch spans more than
-    ``min_structure_extent_m``: a flat face of an object is not removed, nor a plane that
+    voxels and, after the first one, when it covers ``min_structure_area_m2`` or its largest
+    connected patch spans more than ``min_structure_extent_m`` (:func:`_is_structure`): a flat face of an object is not removed, nor a plane that
     merely cuts through several objects. The RANSAC model is refined by least squares on its
     inliers.
     """
@@ -269,7 +273,7 @@ def _fit_plane(
         on_plane = mask_rows(voxels, near).astype(np.float64)
     if plane[3] < 0:  # signed distance of the camera (origin) is d: make it positive
         plane = -plane
-    if removed and _largest_patch_extent(on_plane, plane, config) <= config.min_structure_extent_m:
+    if removed and not _is_structure(on_plane, plane, config):
         return None
     return plane  # type: ignore[no-any-return]
 
@@ -324,6 +328,23 @@ def _inlier_counts(
     dist += offsets
     np.abs(dist, out=dist)
     return np.count_nonzero(dist < dist_m, axis=0)  # type: ignore[no-any-return]
+
+
+def _is_structure(
+    on_plane: NDArray[np.float64], plane: NDArray[np.float64], config: LocalizeConfig
+) -> bool:
+    """A plane after the first is structure when its points cover ``min_structure_area_m2``
+    (cells three voxels wide in the plane that hold any) or its largest connected patch spans
+    more than ``min_structure_extent_m``. The area alone keeps a small table whose top its
+    objects cut into patches of under 0.8 m (0.44 m2 covered, where the flat faces and slices
+    of objects rejected in the test scenes cover 0.15 m2 at most)."""
+    cell_m = 3 * config.voxel_m
+    xy = plane_coords(on_plane, plane)[0]
+    cell = np.floor((xy - column_min(xy)) / cell_m).astype(np.int64)
+    covered = np.unique(cell[:, 0] * (int(cell[:, 1].max(initial=0)) + 1) + cell[:, 1]).size
+    if covered * cell_m**2 >= config.min_structure_area_m2:
+        return True
+    return _largest_patch_extent(on_plane, plane, config) > config.min_structure_extent_m
 
 
 def _largest_patch_extent(

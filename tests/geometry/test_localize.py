@@ -223,6 +223,9 @@ def test_localizes_the_objects_of_a_rendered_tabletop_scene(kind: Localizer) -> 
         # a sheet 2 cm over the table, 3 degrees off it (what the table's noise band left, with
         # the objects' feet), fitted as a third support-like plane: it took two objects along
         (7004, 30, 24),
+        # a small table its three objects cut into patches under 0.8 m wide, 0.45 m2 covered:
+        # not taken for structure, it stayed in the foreground and swallowed the objects
+        (4242, 10, 9),
     ],
 )
 def test_rendered_scenes_that_once_gave_extra_or_lost_objects(
