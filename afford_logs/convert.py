@@ -78,7 +78,7 @@ class _Plan:
 
 def frame_cloud(
     frame: DepthFrame, *, voxel_m: float | None = None
-) -> tuple[bytes, int, float, float]:
+) -> tuple[bytes | bytearray, int, float, float]:
     """Return (PointCloud2 CDR, point count, min z, max z) of one depth frame.
 
     Points in the depth optical frame, coloured through the extrinsics when the frame has
@@ -109,7 +109,7 @@ def frame_cloud(
     return cdr, len(points), float(points[:, 2].min()), float(points[:, 2].max())
 
 
-def _frame_cloud_columns(frame: DepthFrame) -> tuple[bytes, int, float, float]:
+def _frame_cloud_columns(frame: DepthFrame) -> tuple[bytes | bytearray, int, float, float]:
     """:func:`frame_cloud` without thinning, column by column (the same bytes, 3x faster).
 
     Colour is looked up as one packed uint32 per pixel, so a point's colour is one gather.
@@ -320,7 +320,7 @@ def _write_streams(
 
 def _timed_cloud(
     frame: DepthFrame, *, voxel_m: float | None
-) -> tuple[tuple[bytes, int, float, float], float]:
+) -> tuple[tuple[bytes | bytearray, int, float, float], float]:
     """:func:`frame_cloud` and the milliseconds it took (the summary's "cloud" stage)."""
     t0 = time.perf_counter()
     out = frame_cloud(frame, voxel_m=voxel_m)
@@ -328,7 +328,7 @@ def _timed_cloud(
 
 
 def _cloud_messages(
-    built: Iterator[tuple[DepthFrame, tuple[tuple[bytes, int, float, float], float]]],
+    built: Iterator[tuple[DepthFrame, tuple[tuple[bytes | bytearray, int, float, float], float]]],
     *,
     rec: Recording,
     plan: _Plan,

@@ -14,7 +14,7 @@ from __future__ import annotations
 import struct
 import zlib
 from collections import OrderedDict, defaultdict, deque
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from enum import Enum
 from typing import IO
@@ -292,7 +292,7 @@ class ChunkedWriter:
         rb = RecordBuilder()
         offsets: list[SummaryOffset] = []
 
-        def group(opcode: Opcode, records: list[Schema] | list[Channel] | list[object]) -> None:
+        def group(opcode: Opcode, records: Sequence[object]) -> None:
             begin = rb.count
             for record in records:
                 record.write(rb)  # type: ignore[attr-defined]
