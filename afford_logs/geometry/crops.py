@@ -19,7 +19,13 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from afford_logs.geometry.localize import CentroidTracker, LocalizeConfig, PixelGrid, take_rows
+from afford_logs.geometry.localize import (
+    CentroidTracker,
+    LocalizeConfig,
+    PixelGrid,
+    column_mean,
+    take_rows,
+)
 from afford_logs.geometry.sample import NUM_POINTS, farthest_point_sample, nearest_sample
 from afford_logs.labels import NONE_ID
 from afford_logs.types import DepthFrame, GroundTruth, ObjectCrop, UpSource
@@ -219,9 +225,7 @@ class FrameCropper:
 
         t1 = time.perf_counter()
         found = localize(points, config=config, grid=grid) if len(points) else Localization(())
-        centroids = np.array(
-            [_column_means(take_rows(points, g)) for g in found.objects], np.float32
-        )
+        centroids = np.array([column_mean(take_rows(points, g)) for g in found.objects], np.float32)
         up, source = frame_up(found, accel_mps2=accel_mps2)
         located = Located(
             points=points,
@@ -276,9 +280,3 @@ class FrameCropper:
         if timings is not None:
             timings["sample"] = (time.perf_counter() - t2) * 1e3
         return crops
-
-
-def _column_means(points: NDArray[np.float32]) -> list[float]:
-    """The mean of each column of ``points`` (N, 3), column by column: 5x faster than
-    ``mean(axis=0)``, whose sum over rows also rounds more (pairwise per column here)."""
-    return [float(points[:, k].mean()) for k in range(points.shape[1])]

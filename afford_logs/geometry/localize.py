@@ -180,6 +180,12 @@ def column_max(a: NDArray) -> NDArray:
     return np.array([a[:, k].max() for k in range(a.shape[1])], a.dtype)
 
 
+def column_mean(a: NDArray) -> NDArray:
+    """(C,) the mean of each column of ``a`` (N, C), column by column: 5x faster than
+    ``a.mean(axis=0)``, whose sum over the rows also rounds more (pairwise per column here)."""
+    return np.array([a[:, k].mean() for k in range(a.shape[1])], a.dtype)
+
+
 def take_rows(a: NDArray, index: NDArray) -> NDArray:
     """``a[index]`` for an (N, C) ``a`` and integer ``index``: ``np.take`` along the rows, 4x
     faster than advanced indexing for the few columns of a cloud (the same values)."""
@@ -246,8 +252,9 @@ def _fit_plane(
 
     A plane is structure (table, floor, wall) when it holds ``min_plane_fraction`` of the
     voxels and, after the first one, when it covers ``min_structure_area_m2`` or its largest
-    connected patch spans more than ``min_structure_extent_m`` (:func:`_is_structure`): a flat face of an object is not removed, nor a plane that
-    merely cuts through several objects. The RANSAC model is refined by least squares on its
+    connected patch spans more than ``min_structure_extent_m`` (:func:`_is_structure`): a
+    flat face of an object is not removed, nor a plane that merely cuts through several
+    objects. The RANSAC model is refined by least squares on its
     inliers.
     """
     if len(voxels) < 3:
@@ -260,7 +267,7 @@ def _fit_plane(
     # table): refit by least squares, re-select inliers, a few rounds.
     last = None
     for _ in range(3):
-        centre = np.array([on_plane[:, k].mean() for k in range(3)])  # 5x axis=0's speed
+        centre = column_mean(on_plane)
         offsets = on_plane - centre
         normal = np.linalg.eigh(offsets.T @ offsets)[1][:, 0]  # least variance: the normal
         plane = np.r_[normal, -normal @ centre]
@@ -344,20 +351,19 @@ def _is_structure(
     covered = np.unique(cell[:, 0] * (int(cell[:, 1].max(initial=0)) + 1) + cell[:, 1]).size
     if covered * cell_m**2 >= config.min_structure_area_m2:
         return True
-    return _largest_patch_extent(on_plane, plane, config) > config.min_structure_extent_m
+    return _largest_patch_extent(on_plane, xy, cell_m) > config.min_structure_extent_m
 
 
 def _largest_patch_extent(
-    on_plane: NDArray[np.float64], plane: NDArray[np.float64], config: LocalizeConfig
+    on_plane: NDArray[np.float64], xy: NDArray[np.float64], cell_m: float
 ) -> float:
     """Return the largest side of the box of the biggest connected patch of plane voxels.
 
-    Computed on a grid of cells three voxels wide in the plane, grown by one cell (gaps
-    under ~6-9 cm join): a structure measure, cheap.
+    ``xy`` (N, 2): the voxels' coordinates along the plane. Computed on a grid of ``cell_m``
+    cells (three voxels wide), grown by one cell (gaps under ~6-9 cm join): a structure
+    measure, cheap.
     """
-    patch = mask_rows(
-        on_plane, largest_patch(plane_coords(on_plane, plane)[0], 3 * config.voxel_m, grow=1)
-    )
+    patch = mask_rows(on_plane, largest_patch(xy, cell_m, grow=1))
     if len(patch) == 0:
         return 0.0
     return float((column_max(patch) - column_min(patch)).max())

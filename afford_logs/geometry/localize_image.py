@@ -86,9 +86,8 @@ def localize_image(
     if fg_rows.size < cfg.min_points:
         return with_support((), removed, pts, cfg, table_rows=table)
 
-    fg = take_rows(
-        pts, fg_rows
-    )  # gathered once: the components, the merging and the filters read it
+    # gathered once: the components, the merging and the filters read it
+    fg = take_rows(pts, fg_rows)
     component = _components(pixel[fg_rows], z[fg_rows], (height, width), cfg, ascending=ascending)
     point_label = _merge(fg, component, cfg)
     objects = objects_from_labels(fg, fg_rows, point_label, cfg)
