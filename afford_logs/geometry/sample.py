@@ -140,7 +140,9 @@ def nearest_sample(points: NDArray[np.float32], sample: NDArray[np.int64]) -> ND
         if len(taken) == count:  # every row 0..count-1 is in the sample
             return first.astype(np.int64)
     pts = np.asarray(points, np.float32).reshape(-1, 3)
-    return nearest_index(pts, np.take(pts, rows, axis=0))  # np.take: 4x pts[rows]
+    from afford_logs.geometry.localize import take_rows
+
+    return nearest_index(pts, take_rows(pts, rows))
 
 
 def propagate_to_points(
