@@ -4,22 +4,26 @@ mcap's ``Writer`` compresses each chunk, computes its CRC and writes it on the c
 which in ``convert`` (a 5 MB point cloud per frame) is most of the run. :class:`ChunkedWriter`
 lays out the file exactly as ``mcap.writer.Writer`` with its defaults does (same chunking rule,
 records, indexes, summary, CRCs), but hands each full chunk to a pool: compression and CRC run
-on ``workers`` threads (lz4, zstandard and zlib release the GIL), and one more thread writes the
-finished chunks to the stream in order. The bytes do not depend on ``workers`` (a test
-compares them with mcap's ``Writer``); at most ``2 * workers + 2`` chunks are in flight.
+on ``workers`` threads (lz4, zstandard and ISA-L's CRC release the GIL), and one more thread
+writes the finished chunks to the stream in order. The bytes do not depend on ``workers`` (a
+test compares them with mcap's ``Writer``); at most ``2 * workers + 2`` chunks are in flight.
+
+A chunk is held as a list of buffers, not one: a message's data of :data:`BY_REFERENCE` bytes
+or more is kept as the caller passed it, between the packed small records, and lz4 and the
+CRC run over the pieces in turn (lz4's streaming frame gives the bytes of its one-shot call).
+mcap's ``ChunkBuilder`` copied every point cloud into the chunk first.
 """
 
 from __future__ import annotations
 
 import struct
-import zlib
 from collections import OrderedDict, defaultdict, deque
 from collections.abc import Callable, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from enum import Enum
 from typing import IO
 
-from mcap._chunk_builder import ChunkBuilder
+from isal.isal_zlib import crc32  # zlib's CRC-32, 3-4x faster (PCLMUL)
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import (
@@ -28,7 +32,6 @@ from mcap.records import (
     DataEnd,
     Footer,
     Header,
-    Message,
     MessageIndex,
     Metadata,
     MetadataIndex,
@@ -39,6 +42,10 @@ from mcap.records import (
 from mcap.writer import MCAP0_MAGIC
 
 CHUNK_SIZE = 1024 * 1024  # mcap's default: a chunk ends once it holds more than this
+BY_REFERENCE = 64 * 1024  # message data this large joins a chunk as it is, not copied
+
+Buffer = bytes | bytearray | memoryview
+_MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, times
 
 
 class Compression(Enum):
@@ -54,28 +61,99 @@ class Compression(Enum):
         return "" if self is Compression.NONE else self.value
 
 
-def _compressor(compression: Compression) -> Callable[[bytes], bytes]:
+def _compressor(compression: Compression) -> Callable[[list[Buffer], int], list[Buffer]]:
+    """The chunk compression: (the chunk's pieces, their total size) -> the compressed pieces."""
     if compression is Compression.LZ4:
         import lz4.frame
 
-        return lz4.frame.compress  # type: ignore[no-any-return]
+        def lz4_frame(parts: list[Buffer], size: int) -> list[Buffer]:
+            # the frame lz4.frame.compress(b"".join(parts)) writes, without the join
+            compressor = lz4.frame.LZ4FrameCompressor()
+            out: list[Buffer] = [compressor.begin(size)]
+            for part in parts:
+                piece = compressor.compress(part)
+                if piece:
+                    out.append(piece)
+            out.append(compressor.flush())
+            return out
+
+        return lz4_frame
     if compression is Compression.ZSTD:
         import zstandard
 
-        return zstandard.compress  # type: ignore[no-any-return]
-    return bytes
+        return lambda parts, _: [zstandard.compress(b"".join(parts))]
+    return lambda parts, _: parts
+
+
+class _ChunkRecords:
+    """The records of the chunk being built, as mcap's ``ChunkBuilder`` lays them out.
+
+    Schemas, channels, message headers and small message data are packed into a bytearray;
+    data of :data:`BY_REFERENCE` bytes or more is kept as passed, so the writer holds a
+    reference to it until its chunk is written (the caller must not change it).
+    """
+
+    def __init__(self) -> None:
+        self.parts: list[Buffer] = []
+        self._tail = bytearray()
+        self.count = 0  # bytes of records
+        self.num_messages = 0
+        self.message_start_time = 0
+        self.message_end_time = 0
+        self.message_indices: dict[int, MessageIndex] = {}
+
+    def add_record(self, record: Schema | Channel) -> None:
+        rb = RecordBuilder()
+        record.write(rb)
+        data = rb.end()
+        self._tail += data
+        self.count += len(data)
+
+    def add_message(
+        self, channel_id: int, log_time: int, data: Buffer, publish_time: int, sequence: int
+    ) -> None:
+        if self.num_messages == 0:
+            self.message_start_time = log_time
+        else:
+            self.message_start_time = min(self.message_start_time, log_time)
+        self.message_end_time = max(self.message_end_time, log_time)
+        index = self.message_indices.get(channel_id)
+        if index is None:
+            index = self.message_indices[channel_id] = MessageIndex(
+                channel_id=channel_id, records=[]
+            )
+        index.records.append((log_time, self.count))
+        self.num_messages += 1
+        if isinstance(data, memoryview):
+            data = data.cast("B")
+        size = len(data)
+        self._tail += _MESSAGE_HEAD.pack(
+            Opcode.MESSAGE, 22 + size, channel_id, sequence, log_time, publish_time
+        )
+        if size >= BY_REFERENCE:
+            self.parts += (self._tail, data)
+            self._tail = bytearray()
+        else:
+            self._tail += data
+        self.count += _MESSAGE_HEAD.size + size
+
+    def end(self) -> list[Buffer]:
+        """The chunk's pieces, in order."""
+        return self.parts + [self._tail] if self._tail else list(self.parts)
 
 
 class _PendingChunk:
     """A full chunk on its way to the stream: its records, indexes and the compression job."""
 
     def __init__(
-        self, builder: ChunkBuilder, packed: Future[tuple[bytes, int]] | tuple[bytes, int]
+        self,
+        records: _ChunkRecords,
+        packed: Future[tuple[list[Buffer], int]] | tuple[list[Buffer], int],
     ) -> None:
-        self.start_time = builder.message_start_time
-        self.end_time = builder.message_end_time
-        self.indices: dict[int, MessageIndex] = dict(builder.message_indices)
-        self.uncompressed_size = 0
+        self.start_time = records.message_start_time
+        self.end_time = records.message_end_time
+        self.indices: dict[int, MessageIndex] = records.message_indices
+        self.uncompressed_size = records.count
         self.packed = packed
 
 
@@ -93,7 +171,7 @@ class ChunkedWriter:
         self._stream = stream
         self._compression = compression
         self._compress = _compressor(compression)
-        self._builder = ChunkBuilder()
+        self._builder = _ChunkRecords()
         self._schemas: OrderedDict[int, Schema] = OrderedDict()
         self._channels: OrderedDict[int, Channel] = OrderedDict()
         self._chunk_indices: list[ChunkIndex] = []
@@ -133,7 +211,7 @@ class ChunkedWriter:
         while self._in_flight:
             self._in_flight.popleft().result()
 
-    def _write(self, data: bytes) -> None:
+    def _write(self, data: Buffer) -> None:
         self._stream.write(data)
         self._pos += len(data)
 
@@ -155,7 +233,7 @@ class ChunkedWriter:
         schema = Schema(id=schema_id, data=data, encoding=encoding, name=name)
         self._schemas[schema_id] = schema
         self._stats.schema_count += 1
-        self._builder.add_schema(schema)
+        self._builder.add_record(schema)
         self._maybe_end_chunk()
         return schema_id
 
@@ -172,13 +250,15 @@ class ChunkedWriter:
         )
         self._channels[channel_id] = channel
         self._stats.channel_count += 1
-        self._builder.add_channel(channel)
+        self._builder.add_record(channel)
         self._maybe_end_chunk()
         return channel_id
 
     def add_message(
-        self, channel_id: int, log_time: int, data: bytes, publish_time: int, sequence: int = 0
+        self, channel_id: int, log_time: int, data: Buffer, publish_time: int, sequence: int = 0
     ) -> None:
+        """Add a message; ``data`` of :data:`BY_REFERENCE` bytes or more is kept by reference
+        until its chunk is written: do not change it after the call."""
         stats = self._stats
         if stats.message_count == 0:
             stats.message_start_time = log_time
@@ -187,15 +267,7 @@ class ChunkedWriter:
         stats.message_end_time = max(log_time, stats.message_end_time)
         stats.channel_message_counts[channel_id] += 1
         stats.message_count += 1
-        self._builder.add_message(
-            Message(
-                channel_id=channel_id,
-                log_time=log_time,
-                data=data,
-                publish_time=publish_time,
-                sequence=sequence,
-            )
-        )
+        self._builder.add_message(channel_id, log_time, data, publish_time, sequence)
         self._maybe_end_chunk()
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
@@ -218,18 +290,25 @@ class ChunkedWriter:
         if self._builder.count > CHUNK_SIZE:
             self._end_chunk()
 
-    def _pack(self, data: bytes) -> tuple[bytes, int]:
-        return self._compress(data), zlib.crc32(data)
+    def _pack(self, parts: list[Buffer], size: int) -> tuple[list[Buffer], int]:
+        crc = 0
+        for part in parts:
+            crc = crc32(part, crc)
+        return self._compress(parts, size), crc
 
     def _end_chunk(self) -> None:
-        if self._builder.num_messages == 0:
+        records = self._builder
+        if records.num_messages == 0:
             return
         self._stats.chunk_count += 1
-        data = self._builder.end()
-        packed = self._pool.submit(self._pack, data) if self._pool else self._pack(data)
-        chunk = _PendingChunk(self._builder, packed)
-        chunk.uncompressed_size = len(data)
-        self._builder.reset()
+        parts = records.end()
+        packed = (
+            self._pool.submit(self._pack, parts, records.count)
+            if self._pool
+            else self._pack(parts, records.count)
+        )
+        chunk = _PendingChunk(records, packed)
+        self._builder = _ChunkRecords()
         self._emit(lambda: self._write_chunk(chunk))
 
     def _write_chunk(self, pending: _PendingChunk) -> None:
@@ -241,8 +320,9 @@ class ChunkedWriter:
         """
         packed = pending.packed
         compressed, crc = packed.result() if isinstance(packed, Future) else packed
+        size = sum(len(piece) for piece in compressed)
         name = self._compression.record_name.encode()
-        body = 8 + 8 + 8 + 4 + 4 + len(name) + 8 + len(compressed)
+        body = 8 + 8 + 8 + 4 + 4 + len(name) + 8 + size
         head = struct.pack(
             f"<BQQQQII{len(name)}sQ",
             Opcode.CHUNK,
@@ -253,7 +333,7 @@ class ChunkedWriter:
             crc,
             len(name),
             name,
-            len(compressed),
+            size,
         )
         index = ChunkIndex(
             message_start_time=pending.start_time,
@@ -263,11 +343,12 @@ class ChunkedWriter:
             message_index_offsets={},
             message_index_length=0,
             compression=self._compression.record_name,
-            compressed_size=len(compressed),
+            compressed_size=size,
             uncompressed_size=pending.uncompressed_size,
         )
         self._write(head)
-        self._write(compressed)
+        for piece in compressed:
+            self._write(piece)
         rb = RecordBuilder()
         start = self._pos
         for channel_id, message_index in pending.indices.items():
@@ -314,8 +395,8 @@ class ChunkedWriter:
         for offset in offsets:
             offset.write(rb)
         summary = rb.end()
-        crc = zlib.crc32(summary)
-        crc = zlib.crc32(
+        crc = crc32(summary)
+        crc = crc32(
             struct.pack("<BQQQ", Opcode.FOOTER, 8 + 8 + 4, summary_start, summary_offset_start),
             crc,
         )

@@ -14,10 +14,11 @@ against the bytes that are there before anything is allocated.
 from __future__ import annotations
 
 import struct
-import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
+
+from isal.isal_zlib import crc32
 
 from afford_logs.io.recover import note_garbage
 
@@ -175,7 +176,7 @@ def _chunk_data(content: bytes, complete: bool) -> tuple[bytes, bool]:
     if whole:
         if len(data) != size:
             raise BadRecord(f"it decompresses to {len(data)} bytes, not {size}")
-        if crc and zlib.crc32(data) != crc:
+        if crc and crc32(data) != crc:
             raise BadRecord("its CRC does not match")
     return data, whole
 

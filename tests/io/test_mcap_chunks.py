@@ -19,7 +19,12 @@ _MCAP_TYPES = {
 
 
 def _write(writer: Writer | ChunkedWriter) -> None:
-    """A convert-like stream: metadata, two channels, big clouds and small infos interleaved."""
+    """A convert-like stream: metadata, two channels, big clouds and small infos interleaved.
+
+    ChunkedWriter is given the clouds as bytes, bytearray and memoryview in turn (what convert
+    passes: the bytearray a cloud is built in), mcap's Writer as bytes.
+    """
+    ours = isinstance(writer, ChunkedWriter)
     rng = np.random.default_rng(0)
     writer.start(profile="ros2", library="test")
     writer.add_metadata("afford_logs", {"layout": "x"})
@@ -31,8 +36,9 @@ def _write(writer: Writer | ChunkedWriter) -> None:
         # compressible, and larger than a chunk every third frame
         size = 1_500_000 if i % 3 == 0 else 200_000
         cloud = rng.integers(0, 16, size, dtype=np.uint8).tobytes()
+        data = (cloud, bytearray(cloud), memoryview(cloud))[i % 3] if ours else cloud
         writer.add_message(c2, 1000 * i, b"info%d" % i, 1000 * i, i)
-        writer.add_message(c1, 1000 * i + 1, cloud, 1000 * i + 1, i)
+        writer.add_message(c1, 1000 * i + 1, data, 1000 * i + 1, i)  # type: ignore[arg-type]
     writer.finish()
 
 
@@ -62,7 +68,7 @@ def test_a_failed_compression_is_raised_and_the_threads_stop() -> None:
 
     writer = ChunkedWriter(io.BytesIO(), compression=Compression.LZ4, workers=2)
 
-    def fail(data: bytes) -> bytes:
+    def fail(parts: list[bytes], size: int) -> list[bytes]:
         raise Boom
 
     writer._compress = fail  # type: ignore[method-assign]
