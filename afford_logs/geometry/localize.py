@@ -186,6 +186,41 @@ def column_mean(a: NDArray) -> NDArray:
     return np.array([a[:, k].mean() for k in range(a.shape[1])], a.dtype)
 
 
+def median_of(values: NDArray[np.float64]) -> float:
+    """``np.median`` of a 1-D float array without NaN: one partition and np.median's own rule
+    (the middle value, or the mean of the two middle ones), without its checks and copies:
+    2-3x faster on an object's 10,000 heights. NaN for an empty array."""
+    n = len(values)
+    if n == 0:
+        return float("nan")
+    half = n // 2
+    if n % 2:
+        return float(np.partition(values, half)[half])
+    part = np.partition(values, (half - 1, half))
+    return float((part[half - 1] + part[half]) / 2)
+
+
+def quantiles_of(values: NDArray[np.float64], qs: tuple[float, ...]) -> list[float]:
+    """``np.quantile(values, qs)`` (its default linear rule, the same floating-point steps) of
+    a non-empty 1-D float array without NaN, by one partition: 3x faster on 10,000 values."""
+    n = len(values)
+    q = np.asarray(qs, np.float64)
+    virtual = (n - 1) * q  # numpy's virtual index for its linear rule
+    before = np.floor(virtual)
+    after = before + 1
+    high, low = virtual >= n - 1, virtual < 0
+    before[high], after[high] = -1, -1
+    before[low], after[low] = 0, 0
+    below, above = before.astype(np.intp), after.astype(np.intp)
+    part = np.partition(values, np.unique(np.concatenate(([0, n - 1], below % n, above % n))))
+    a, b = part[below], part[above]
+    t = virtual - below
+    diff = b - a
+    out = a + diff * t
+    np.subtract(b, diff * (1 - t), out=out, where=t >= 0.5)  # numpy's _lerp
+    return [float(v) for v in out]
+
+
 def take_rows(a: NDArray, index: NDArray) -> NDArray:
     """``a[index]`` for an (N, C) ``a`` and integer ``index``: ``np.take`` along the rows, 4x
     faster than advanced indexing for the few columns of a cloud (the same values)."""
@@ -198,22 +233,39 @@ def mask_rows(a: NDArray, mask: NDArray[np.bool_]) -> NDArray:
     return np.take(a, np.flatnonzero(mask), axis=0)
 
 
-def flat_cells(
-    cells: NDArray[np.int64], *, pad: int = 0
+def cell_keys(
+    points: NDArray[np.floating], cell_m: float, *, group: int = 1, pad: int = 0
 ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-    """One int key per row of integer 3D cell coordinates ``cells`` (N, 3), and the grid's
-    dims (3,): row-major over the box of the cells, ``pad`` free cells on each side (so
-    neighbours of every cell have keys too). Changes ``cells`` in place."""
-    cells -= column_min(cells) - pad
-    dims = column_max(cells) + 1 + pad
-    return (cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2], dims
+    """One int key per row of ``points`` (N, 3): its cell of edge ``cell_m`` (``floor(p /
+    cell_m)`` in the points' dtype), or of ``group`` such cells a side (``// group`` of that),
+    row-major over the box of the cells with ``pad`` free cells on each side (so neighbours
+    of every cell have keys too); and the grid's dims (3,).
+
+    Column by column on contiguous floats: the same keys from the int64 (N, 3) cells took 9x
+    longer (strided int64 columns, numpy's slow integer floor division).
+    """
+    cols = []
+    for k in range(3):
+        c = np.floor(np.ascontiguousarray(points[:, k]) / cell_m)
+        if group > 1:  # exact: integers well under 2**53 divided in float64, then floored
+            c = np.floor(c.astype(np.float64) / group)
+        cols.append(c)
+    if len(points) == 0:
+        return np.zeros(0, np.int64), np.full(3, 1 + 2 * pad, np.int64)
+    low = [float(c.min()) - pad for c in cols]
+    dims = np.array([int(float(c.max()) - lo) + 1 + pad for c, lo in zip(cols, low, strict=True)])
+    flat = (cols[0] - low[0]).astype(np.int64)
+    for c, lo, d in zip(cols[1:], low[1:], dims[1:], strict=True):
+        flat *= d
+        flat += (c - lo).astype(np.int64)
+    return flat, dims
 
 
 def voxelize(
     points: NDArray[np.float32], voxel_m: float
 ) -> tuple[NDArray[np.float32], NDArray[np.int64]]:
     """Return voxel centroids (M, 3) and, for every point, the row of its voxel (N,)."""
-    flat, _ = flat_cells(np.floor(points / voxel_m).astype(np.int64))
+    flat, _ = cell_keys(points, voxel_m)
     inverse, counts = _group_keys(flat)
     sums = np.stack(
         [np.bincount(inverse, weights=points[:, k], minlength=counts.size) for k in range(3)],
@@ -430,7 +482,7 @@ def noise_coefficient(
     near = np.abs(dist) < 3 * config.plane_dist_m
     if np.count_nonzero(near) < 100:
         return None
-    return 1.4826 * float(np.median(np.abs(dist[near]) / z2[near]))
+    return 1.4826 * median_of(np.abs(dist[near]) / z2[near])
 
 
 def _signed_distance(
@@ -635,7 +687,7 @@ def _slices_objects(
     inliers = int(np.count_nonzero(on))
     for lower, support in found:
         if support and inliers:
-            gap = float(np.median(_signed_distance(mask_rows(voxels, on), lower)))
+            gap = median_of(_signed_distance(mask_rows(voxels, on), lower))
             if abs(gap) < config.slice_depth_m:
                 return True
     under = keep & (dist_vox < -band_vox) & (dist_vox > -config.slice_depth_m)

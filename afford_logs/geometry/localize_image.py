@@ -35,7 +35,7 @@ from afford_logs.geometry.localize import (
     LocalizeConfig,
     PixelGrid,
     _signed_distance,
-    flat_cells,
+    cell_keys,
     mask_rows,
     merge_fragments,
     noise_coefficient,
@@ -193,20 +193,28 @@ def _components(
     eps = np.float32(config.cluster_eps_m)
 
     component = _pixel_components(node_img, at, z_s, pw, eps)
+    # the region of every box pixel (-1 no node, -2 outside the box), and its depth: each
+    # neighbour below is then one gather, not a node gather and a gather through it
+    comp = component.astype(np.int32)
+    comp_img = node_img  # not read as nodes again: reused
+    comp_img[at] = comp
     border = np.zeros(count, bool)
     for dr, dc in _HALF_NEIGHBOURS:
         for off in (dr * pw + dc, -(dr * pw + dc)):
-            nb = node_img[at + off]
-            border |= (nb == -1) | ((nb >= 0) & (component[nb] != component))
+            nb = comp_img[at + off]
+            border |= (nb != comp) & (nb != -2)  # another region, or no node (not outside)
     rim = np.flatnonzero(border)
-    own, z_own, at_rim = component[rim], z_s[rim], at[rim]
+    own, at_rim = comp[rim], at[rim]
+    z_img = np.zeros(len(comp_img), np.float32)
+    z_img[at] = z_s
+    z_own = z_img[at_rim]
     src, dst = [], []
     for dr, dc in _RING2:
-        nb = node_img[at_rim + (dr * pw + dc)]
-        other = component[nb]
-        joined = (nb >= 0) & (other != own) & (np.abs(z_s[nb] - z_own) < eps)
-        src.append(own[joined])
-        dst.append(other[joined])
+        ring = at_rim + (dr * pw + dc)
+        other = comp_img[ring]
+        joined = (other >= 0) & (other != own) & (np.abs(z_img[ring] - z_own) < eps)
+        src.append(own[joined].astype(np.int64))
+        dst.append(other[joined].astype(np.int64))
     linked = _components_of(src, dst, int(component.max()) + 1)[component]
     if order is None:
         return linked
@@ -316,7 +324,7 @@ def _near_fragments(
     """(N,) True for the points of ``points`` (N, 3) in a coarse cell next to a ``fragment``
     point's (or its own): cells of whole voxels, ``merge_gap_m`` + one voxel wide."""
     reach = int(np.ceil(config.merge_gap_m / config.voxel_m)) + 1  # voxels per coarse cell
-    flat, dims = flat_cells(np.floor(points / config.voxel_m).astype(np.int64) // reach, pad=1)
+    flat, dims = cell_keys(points, config.voxel_m, group=reach, pad=1)
     around = np.array(
         [
             (a * dims[1] + b) * dims[2] + c

@@ -27,7 +27,9 @@ from afford_logs.geometry.localize import (
     column_min,
     largest_patch,
     mask_rows,
+    median_of,
     plane_coords,
+    quantiles_of,
     take_rows,
 )
 
@@ -55,22 +57,27 @@ def with_support(
     if not candidates:
         return Localization(objects=objects)
     best = candidates[0]  # fitted first: the largest
+    clouds = [take_rows(points, o) for o in objects]
     if objects:
-        clouds = [take_rows(points, o) for o in objects]
-        ranking = []
-        for k, plane in enumerate(candidates):
+        above_of = []
+        for plane in candidates:
             heights = [_signed_distance(c, plane) for c in clouds]
-            above = [h for h in heights if (h > 0).mean() >= config.support_above_fraction]
-            if above:
-                gap = float(np.mean([np.median(h) for h in above]))
-                ranking.append((-len(above), gap, k))
-        if not ranking:
+            above_of.append([h for h in heights if (h > 0).mean() >= config.support_above_fraction])
+        most = max(len(above) for above in above_of)
+        if most == 0:
             return Localization(objects=objects)
-        best = candidates[min(ranking)[2]]
+        # the most objects above wins; the gap (a median per object) only breaks a tie
+        tied = [k for k, above in enumerate(above_of) if len(above) == most]
+        gaps = (
+            [float(np.mean([median_of(h) for h in above_of[k]])) for k in tied]
+            if len(tied) > 1
+            else [0.0]
+        )
+        best = candidates[min(zip(gaps, tied, strict=True))[1]]
     norm = float(np.linalg.norm(best[:3]))
     normal, offset = best[:3] / norm, float(best[3]) / norm
     if objects:
-        objects = _standing_objects(objects, points, normal, offset, config, table_rows)
+        objects = _standing_objects(objects, clouds, points, normal, offset, config, table_rows)
     return Localization(objects=objects, support_normal=normal, support_offset=offset)
 
 
@@ -116,6 +123,7 @@ class _DistanceMap:
 
 def _standing_objects(
     objects: tuple[NDArray[np.int64], ...],
+    clouds: list[NDArray[np.float32]],
     points: NDArray[np.float32],
     normal: NDArray[np.float64],
     offset: float,
@@ -131,8 +139,8 @@ def _standing_objects(
     from afford_logs.geometry.kdtree import kd_tree
 
     plane = np.r_[normal, offset]
-    flat = [plane_coords(take_rows(points, o), plane) for o in objects]
-    cuts = [np.quantile(h, [0.02, 0.1]) for _, h in flat]
+    flat = [plane_coords(cloud, plane) for cloud in clouds]  # the objects' points
+    cuts = [quantiles_of(h, (0.02, 0.1)) for _, h in flat]
     lows = [mask_rows(xy, h <= cut[1]) for (xy, h), cut in zip(flat, cuts, strict=True)]
     owner = np.arange(len(objects))
     tops = [float(h.max()) for _, h in flat]
@@ -167,8 +175,8 @@ def _standing_objects(
             else:  # an object with its foot: the lowest tenth of the two together
                 xy = np.concatenate([flat[k][0] for k in members])
                 h = np.concatenate([flat[k][1] for k in members])
-                base = mask_rows(xy, h <= np.quantile(h, 0.1))
-            if np.median(reach.distance(base)) > config.support_reach_m:
+                base = mask_rows(xy, h <= quantiles_of(h, (0.1,))[0])
+            if median_of(reach.distance(base)) > config.support_reach_m:
                 continue
         kept.append(rows)
     kept.sort(key=len, reverse=True)

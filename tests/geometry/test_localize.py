@@ -381,3 +381,41 @@ def test_voxel_key_groups_are_numpy_unique_s(high: int) -> None:
     _, want_inverse, want_counts = np.unique(flat, return_inverse=True, return_counts=True)
     np.testing.assert_array_equal(inverse, want_inverse.reshape(-1))
     np.testing.assert_array_equal(counts, want_counts)
+
+
+def test_median_of_and_quantiles_of_are_numpys_to_the_bit() -> None:
+    """The partition-based median and quantiles give np.median's and np.quantile's values
+    exactly (the same floating-point steps), for odd and even sizes, ties and one value."""
+    from afford_logs.geometry.localize import median_of, quantiles_of
+
+    rng = np.random.default_rng(11)
+    qs = (0.0, 0.02, 0.1, 0.5, 0.9, 0.999, 1.0)
+    for n in list(range(1, 40)) + [999, 1000, 10_001]:
+        for values in (
+            rng.normal(0.3, 0.2, n),
+            rng.integers(0, 4, n).astype(np.float64),  # ties
+            rng.uniform(0, 1, n).astype(np.float32),
+        ):
+            assert median_of(values.copy()) == float(np.median(values)), n
+            assert quantiles_of(values.copy(), qs) == [float(v) for v in np.quantile(values, qs)], n
+    assert np.isnan(median_of(np.zeros(0)))
+
+
+@pytest.mark.parametrize(("group", "pad"), [(1, 0), (1, 1), (6, 1), (3, 2)])
+def test_cell_keys_are_the_row_major_keys_of_the_integer_cells(group: int, pad: int) -> None:
+    """cell_keys gives the keys of floor(p / cell) // group, row-major over their box padded
+    by ``pad``, as the int64 (N, 3) formula it replaced; float32 and float64 points."""
+    from afford_logs.geometry.localize import cell_keys
+
+    rng = np.random.default_rng(5)
+    for dtype in (np.float32, np.float64):
+        points = (rng.normal(0, 0.4, (5000, 3)) + [-0.3, 0.2, 1.4]).astype(dtype)
+        cells = np.floor(points / 0.01).astype(np.int64) // group
+        cells -= cells.min(axis=0) - pad
+        dims = cells.max(axis=0) + 1 + pad
+        expected = (cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2]
+        flat, got_dims = cell_keys(points, 0.01, group=group, pad=pad)
+        np.testing.assert_array_equal(got_dims, dims)
+        np.testing.assert_array_equal(flat, expected)
+    flat, dims = cell_keys(np.zeros((0, 3), np.float32), 0.01, pad=pad)
+    assert flat.size == 0 and (dims == 1 + 2 * pad).all()
