@@ -382,11 +382,12 @@ def _inlier_counts(
     dist_m: float,
 ) -> NDArray[np.int64]:
     """(I,) how many of ``probe`` (P, 3) lie within ``dist_m`` of each plane (I, 3) + (I,)."""
-    # one float32 (P, 3) @ (3, I) product, then in place: the temporaries cost more than it
-    dist = probe.astype(np.float32) @ normals.T
-    dist += offsets
+    # one float32 (I, 3) @ (3, P) product, then in place (the temporaries cost more than it);
+    # a plane per row: the counts are contiguous row reductions (axis 0 was 10-30% slower)
+    dist = normals @ probe.astype(np.float32).T
+    dist += offsets[:, None]
     np.abs(dist, out=dist)
-    return np.count_nonzero(dist < dist_m, axis=0)  # type: ignore[no-any-return]
+    return np.count_nonzero(dist < dist_m, axis=1)  # type: ignore[no-any-return]
 
 
 def _is_structure(
