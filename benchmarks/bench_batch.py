@@ -14,6 +14,11 @@ about 2x; on a busy one with the kernel's autogroup scheduling (CPU shared per s
 started from one session can beat it.
 
     python benchmarks/bench_batch.py [--recordings 8] [--frames 20] [--objects 2] [--model CKPT]
+        [--repeat 3]
+
+The 1- and 2-worker runs alternate ``--repeat`` times (3) on the one cluster: each pair's
+ratio is printed, and the table gives the median of each run's times (this machine's speed
+drifts by tens of percent within a minute; one pair is at its mercy).
 
 Goal (issue 14): 2 workers >= 1.6x the throughput of 1 worker on 2 cores. The wall times include
 each worker's start-up (importing torch and the rest, loading the model, the first frame's
@@ -27,6 +32,8 @@ from __future__ import annotations
 import argparse
 import multiprocessing
 import os
+import shutil
+import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -63,7 +70,6 @@ def _steady(rows: list) -> tuple[float, float]:
     others are what a fleet of long recordings sees. Start-up: the mean over workers of the
     first recording's seconds minus the median of its others.
     """
-    import statistics
 
     by_worker: dict[str, list] = {}
     for row in sorted(rows, key=lambda r: r.started):  # each worker's rows in its order
@@ -86,6 +92,7 @@ def main() -> int:
     ap.add_argument("--width", type=int, default=640)
     ap.add_argument("--height", type=int, default=480)
     ap.add_argument("--model", default=None, help="checkpoint (default: the shipped one)")
+    ap.add_argument("--repeat", type=int, default=3, help="pairs of 1- and 2-worker runs")
     args = ap.parse_args()
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
@@ -116,25 +123,34 @@ def main() -> int:
         t0 = time.perf_counter()
         session = connect_ray(num_cpus=2)
         print(f"Ray start-up {time.perf_counter() - t0:.1f} s ({session.description})")
-        walls: dict[str, float] = {}
+        runs: dict[str, list[float]] = {}
         loads: dict[str, str] = {}
-        steady: dict[int, float] = {}
-        startup: dict[int, float] = {}
+        steady: dict[int, list[float]] = {1: [], 2: []}
+        startup: dict[int, list[float]] = {1: [], 2: []}
         try:
-            for workers in (1, 2):
-                name = f"batch, {workers} worker{'s' if workers > 1 else ''}"
-                summary = run_batch(
-                    sources=[src], out_dir=tmp / f"out{workers}", labels=LABELS,
-                    model=args.model, workers=workers, progress=False,
-                )  # fmt: skip
-                assert not summary.failed and summary.frames == frames, summary.failed
-                walls[name] = summary.wall_s
-                loads[name] = _load()
-                steady[workers], startup[workers] = _steady(summary.rows)
+            for _ in range(max(1, args.repeat)):
+                for workers in (1, 2):
+                    name = f"batch, {workers} worker{'s' if workers > 1 else ''}"
+                    out = tmp / f"out{workers}"
+                    shutil.rmtree(out, ignore_errors=True)
+                    summary = run_batch(
+                        sources=[src], out_dir=out, labels=LABELS,
+                        model=args.model, workers=workers, progress=False,
+                    )  # fmt: skip
+                    assert not summary.failed and summary.frames == frames, summary.failed
+                    runs.setdefault(name, []).append(summary.wall_s)
+                    loads[name] = _load()
+                    rate, first = _steady(summary.rows)
+                    steady[workers].append(rate)
+                    startup[workers].append(first)
         finally:
             session.close()
         ceiling.append(_parallel_ceiling())
 
+        pair_ratios = [
+            a / b for a, b in zip(runs["batch, 1 worker"], runs["batch, 2 workers"], strict=True)
+        ]
+        walls = {name: statistics.median(times) for name, times in runs.items()}
         seq = f"{args.recordings} x infer"
         t0 = time.perf_counter()
         for rec in sorted(src.glob("*.bag")):
@@ -156,18 +172,26 @@ def main() -> int:
         )
     two = walls["batch, 2 workers"]
     print()
-    print(f"2 workers / 1 worker throughput: {one / two:.2f}x (goal >= 1.6x on 2 cores)")
+    for k, (a, b, r) in enumerate(
+        zip(runs["batch, 1 worker"], runs["batch, 2 workers"], pair_ratios, strict=True), 1
+    ):
+        print(f"pair {k}: 1 worker {a:.1f} s, 2 workers {b:.1f} s: {r:.2f}x")
+    print(
+        f"2 workers / 1 worker throughput: {statistics.median(pair_ratios):.2f}x, the median of "
+        f"the {len(pair_ratios)} pairs (goal >= 1.6x on 2 cores); the table: median walls"
+    )
     print(f"parallel ceiling before / after the batch runs: {ceiling[0]:.2f}x / {ceiling[1]:.2f}x")
     print(f"2 workers / {args.recordings} sequential infer: {walls[seq] / two:.2f}x")
     print(
         f"after start-up (each worker's recordings but its first, frames / seconds of running "
-        f"them): 1 worker {steady[1]:.2f} frames/s, 2 workers {steady[2]:.2f} frames/s, "
-        f"{steady[2] / steady[1]:.2f}x"
+        f"them; medians): 1 worker {statistics.median(steady[1]):.2f} frames/s, 2 workers "
+        f"{statistics.median(steady[2]):.2f} frames/s, "
+        f"{statistics.median(steady[2]) / statistics.median(steady[1]):.2f}x"
     )
     print(
         "start-up per worker (its first recording's seconds over the median of its others: "
-        f"imports, model load, first-frame warm-up): 1 worker {startup[1]:.1f} s, 2 workers "
-        f"{startup[2]:.1f} s"
+        f"imports, model load, first-frame warm-up; medians): 1 worker "
+        f"{statistics.median(startup[1]):.1f} s, 2 workers {statistics.median(startup[2]):.1f} s"
     )
     print(f"load {_load()} at end")
     return 0

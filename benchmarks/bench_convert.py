@@ -9,11 +9,14 @@ views cycled so that rendering does not dominate), then times, in this run and o
 - ``rosbags-convert --src IN.bag --dst DIR``: the ROS 1 -> rosbag2 container conversion
   (byte-level re-serialisation, no point clouds).
 
-Both run as command-line processes, start-up included. Prints frames per second and the ratio
-of the two times, wall clock and CPU (user + system; steadier on a shared machine), and the
-machine's load average before and after (the ratio means little on a busy machine).
+Both run as command-line processes, start-up included, one after the other ``--repeat`` times
+(3; this machine's speed drifts by tens of percent within a minute, and a single pair is at its
+mercy). Prints each pair's times and ratio, then the median of each tool's times, frames per
+second and the median of the pairs' ratios, wall clock and CPU (user + system; steadier on a
+shared machine), and the machine's load average before and after (the ratio means little on
+a busy machine).
 
-    python benchmarks/bench_convert.py [--frames 300] [--distinct 10]
+    python benchmarks/bench_convert.py [--frames 300] [--distinct 10] [--repeat 3]
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ import dataclasses
 import os
 import resource
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -67,6 +71,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=300)
     parser.add_argument("--distinct", type=int, default=10, help="distinct rendered views, cycled")
+    parser.add_argument("--repeat", type=int, default=3, help="pairs of runs, alternating")
     args = parser.parse_args()
     bindir = Path(sys.executable).parent
     afford, rosbags = bindir / "afford-logs", bindir / "rosbags-convert"
@@ -79,8 +84,14 @@ def main() -> None:
         build_s = build_recording(src, frames=args.frames, distinct=args.distinct)
         size_mb = src.stat().st_size / 1e6
         ours_dst, theirs_dst = Path(tmp) / "out.mcap", Path(tmp) / "rosbag2_out"
-        ours, ours_cpu = timed([str(afford), "convert", str(src), "-o", str(ours_dst), "--quiet"])
-        theirs, theirs_cpu = timed([str(rosbags), "--src", str(src), "--dst", str(theirs_dst)])
+        pairs = []
+        for _ in range(max(1, args.repeat)):
+            ours = timed(
+                [str(afford), "convert", str(src), "-o", str(ours_dst), "--quiet", "--force"]
+            )
+            shutil.rmtree(theirs_dst, ignore_errors=True)
+            theirs = timed([str(rosbags), "--src", str(src), "--dst", str(theirs_dst)])
+            pairs.append((ours, theirs))
         from afford_logs.io.bags import open_recording
 
         with open_recording(ours_dst) as rec:
@@ -92,16 +103,26 @@ def main() -> None:
     print(
         f"input: {frames} frames 640x480 realsense-ros1 .bag, {size_mb:.0f} MB (built in {build_s:.1f} s)"
     )
+    for k, ((ow, oc), (tw, tc)) in enumerate(pairs, 1):
+        print(
+            f"pair {k}: afford-logs {ow:.2f} s wall {oc:.2f} s CPU, rosbags-convert {tw:.2f} s wall "
+            f"{tc:.2f} s CPU: ratio wall {ow / tw:.2f}, CPU {oc / tc:.2f}"
+        )
+    ours, ours_cpu = (statistics.median(p[0][i] for p in pairs) for i in (0, 1))
+    theirs, theirs_cpu = (statistics.median(p[1][i] for p in pairs) for i in (0, 1))
     print(
         f"afford-logs convert : {ours:7.2f} s wall {frames / ours:6.1f} frames/s, {ours_cpu:6.2f} s CPU "
-        f"({clouds} coloured PointCloud2 + all messages, {out_mb:.0f} MB MCAP)"
+        f"({clouds} coloured PointCloud2 + all messages, {out_mb:.0f} MB MCAP; median of {len(pairs)})"
     )
     print(
         f"rosbags-convert     : {theirs:7.2f} s wall {frames / theirs:6.1f} frames/s, {theirs_cpu:6.2f} s CPU "
-        f"(container only, {theirs_mb:.0f} MB rosbag2)"
+        f"(container only, {theirs_mb:.0f} MB rosbag2; median of {len(pairs)})"
     )
+    wall_ratio = statistics.median(o[0] / t[0] for o, t in pairs)
+    cpu_ratio = statistics.median(o[1] / t[1] for o, t in pairs)
     print(
-        f"ratio afford-logs / rosbags-convert: wall {ours / theirs:.2f}, CPU {ours_cpu / theirs_cpu:.2f}"
+        f"ratio afford-logs / rosbags-convert (median of the {len(pairs)} pairs): wall "
+        f"{wall_ratio:.2f}, CPU {cpu_ratio:.2f}"
     )
     load_after = os.getloadavg()
     print(
