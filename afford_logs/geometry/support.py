@@ -66,14 +66,12 @@ def with_support(
         most = max(len(above) for above in above_of)
         if most == 0:
             return Localization(objects=objects)
-        # the most objects above wins; the gap (a median per object) only breaks a tie
+        # the most objects above wins; of several, the closest under them (the mean of their
+        # median heights: medians only for a tie), then the one fitted first
         tied = [k for k, above in enumerate(above_of) if len(above) == most]
-        gaps = (
-            [float(np.mean([median_of(h) for h in above_of[k]])) for k in tied]
-            if len(tied) > 1
-            else [0.0]
-        )
-        best = candidates[min(zip(gaps, tied, strict=True))[1]]
+        if len(tied) > 1:
+            tied.sort(key=lambda k: (float(np.mean([median_of(h) for h in above_of[k]])), k))
+        best = candidates[tied[0]]
     norm = float(np.linalg.norm(best[:3]))
     normal, offset = best[:3] / norm, float(best[3]) / norm
     if objects:
