@@ -183,9 +183,11 @@ def convert_recording(
         or is not an .mcap. ConfigError: an unknown compression.
     """
     from afford_logs.atomic import atomic_output
+    from afford_logs.heap import keep_freed_memory
     from afford_logs.io.bags import open_recording
     from afford_logs.io.mcap_out import McapRos2Writer, compression_of
 
+    keep_freed_memory()  # a 5 MB cloud and its columns a frame, allocated anew each time
     src, dst = Path(src), Path(dst)
     _check_options(dst=dst, stride=stride, voxel_m=voxel_m)
     chunks = compression_of(compression)

@@ -402,6 +402,7 @@ def infer_recording(
     ``force``, or is the input).
     """
     from afford_logs.atomic import atomic_output
+    from afford_logs.heap import keep_freed_memory
     from afford_logs.io import afford_msgs as msgs
     from afford_logs.io.bags import open_recording
     from afford_logs.io.mcap_out import (
@@ -410,6 +411,8 @@ def infer_recording(
         McapRos2Writer,
         compression_of,
     )
+
+    keep_freed_memory()  # the per-frame clouds, masks and crops: their pages kept
 
     src, dst = Path(src), Path(dst)
     if labels is None:

@@ -123,6 +123,9 @@ def main(ctx: click.Context, debug: bool) -> None:
       afford-logs view run-afford.mcap --spawn
     """
     ctx.meta[DEBUG_KEY] = debug
+    from afford_logs.heap import keep_freed_memory
+
+    keep_freed_memory()  # every command's per-frame arrays: see afford_logs.heap
 
 
 if __name__ == "__main__":

@@ -102,8 +102,11 @@ def _worker_main(frames: Any, results: Any) -> None:
 
     from threadpoolctl import threadpool_limits
 
+    from afford_logs.heap import keep_freed_memory
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     threadpool_limits(limits=1, user_api="blas")
+    keep_freed_memory()
     _ready()
     while True:
         job = frames.get()
