@@ -241,12 +241,16 @@ def run_batch(
     max_frames: int | None = None,
     cpus_per_worker: int = 1,
     device: str = "cpu",
+    runtime: str = "auto",
     progress: bool = True,
 ) -> BatchSummary:
     """Run ``infer`` on every recording under ``sources`` on Ray; write ``OUT_DIR/manifest.jsonl``.
 
     ``workers`` actors of ``cpus_per_worker`` CPUs each (default: as many as the local machine
-    or the cluster at ``address`` has CPUs for, at most one per recording). ``resume`` skips
+    or the cluster at ``address`` has CPUs for, at most one per recording). ``runtime``: what
+    runs the model in the workers (auto: the numpy student where it runs the checkpoint, so a
+    worker starts without importing torch; see
+    :func:`afford_logs.model.runtime.load_inference_predictor`). ``resume`` skips
     recordings whose output exists and passes
     :func:`afford_logs.io.infer_output.check_infer_output` (others run again and replace it);
     ``force`` overwrites outputs. Without either, existing outputs are a ConfigError before
@@ -267,6 +271,7 @@ def run_batch(
     )
     out = Path(out_dir).resolve()
     items = _plan(sources=sources, out_dir=out_dir, out=out, rrd=rrd, resume=resume, force=force)
+    texts = _label_embeddings(model, query, runtime=runtime, device=device)
     out.mkdir(parents=True, exist_ok=True)
 
     local_workers = workers or os.cpu_count() or 1
@@ -283,6 +288,8 @@ def run_batch(
             "labels": query,
             "model": str(Path(model).resolve()) if model is not None else None,
             "device": device,
+            "runtime": runtime,
+            "embeddings": texts,
             "stride": stride,
             "max_frames": max_frames,
             "threads": cpus_per_worker,
@@ -310,6 +317,24 @@ def run_batch(
         cluster=session.description,
         wall_s=time.perf_counter() - started,
     )
+
+
+def _label_embeddings(
+    model: str | Path | None, query: Sequence[str], *, runtime: str, device: str
+) -> dict[str, Any] | None:
+    """Embeddings of the labels the checkpoint does not cache, encoded here once, for the
+    workers; None when there are none (or the workers run the torch model, which encodes its
+    own). A worker of the numpy model then never imports torch or loads the text encoder:
+    1.5-2 s and a few hundred MB per worker, for every worker of the cluster."""
+    if runtime == "torch" or device != "cpu":
+        return None
+    from afford_logs.model.numpy_student import load_numpy_predictor
+
+    predictor, _ = load_numpy_predictor(model)
+    if predictor is None or not predictor.missing(query):
+        return None
+    missing = predictor.missing(query)
+    return dict(zip(missing, predictor.embed(missing), strict=True))
 
 
 def _check_options(
@@ -461,7 +486,7 @@ def _dispatch(
 
     todo = largest_first(items)[::-1]  # popped from the end
     bar = tqdm(total=len(items), unit="rec", desc="batch", disable=not progress)
-    failed = 0
+    failed = finished_frames = 0
     shown = (-1, -1)
     try:
         while todo or pool.busy:
@@ -479,8 +504,12 @@ def _dispatch(
                     )
                 rows[index] = row
                 failed += row.status is Status.FAILED
+                finished_frames += row.frames if row.status is Status.OK else 0
                 bar.update(1)
-            if progress and shown != (now := (pool.frames(), failed)):
+            # the counter has the frames of the recordings running too; a report that did not
+            # reach it (progress only: a worker never waits long for it) is in the rows
+            frames = max(pool.frames(), finished_frames) if progress else 0
+            if progress and shown != (now := (frames, failed)):
                 bar.set_postfix(frames=now[0], failed=failed)
                 shown = now
     finally:

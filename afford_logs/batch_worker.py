@@ -9,7 +9,8 @@ by threadpoolctl for the libraries the worker process has loaded already), not t
 ``runtime_env``: an actor with a runtime environment gets a freshly
 spawned worker process instead of one of the idle ones Ray keeps ready, about a second more
 per worker (measured on 2 cores: 2.8-3.0 s against 1.8-2.2 s from creating the actor to torch
-loaded in it).
+loaded in it). The model runs in numpy where it can (:mod:`afford_logs.model.runtime`): such a
+worker does not import torch at all, unless a label has to be encoded.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from __future__ import annotations
 import enum
 import os
 import socket
+import sys
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
@@ -106,6 +108,8 @@ class InferWorker:
         model: str | None,
         device: str,
         stride: int,
+        runtime: str = "auto",
+        embeddings: dict[str, Any] | None = None,
         max_frames: int | None,
         threads: int,
         counter: Any | None = None,
@@ -121,6 +125,8 @@ class InferWorker:
         self.labels = tuple(labels)
         self.model = model
         self.device = device
+        self.runtime = runtime
+        self.embeddings = embeddings  # of labels the checkpoint does not cache, from the driver
         self.stride = stride
         self.max_frames = max_frames
         self.threads = threads
@@ -129,15 +135,20 @@ class InferWorker:
         self._predictor: Any = None
 
     def describe(self) -> dict[str, Any]:
-        """Return where this worker runs and how many threads torch and BLAS start with in it."""
+        """Return where this worker runs, what runs its model, and how many threads BLAS and
+        torch (None where the worker has not imported it) start with in it."""
+        import sys
+
         import numpy  # noqa: F401  (loads its BLAS, for threadpoolctl to see)
         from threadpoolctl import threadpool_info
 
-        from afford_logs.model.threads import torch_threads
-
+        torch_loaded = "torch" in sys.modules
+        if torch_loaded:
+            from afford_logs.model.threads import torch_threads
         return {
             "worker": self.name,
-            "torch_threads": torch_threads(),
+            "runtime": getattr(self._predictor, "runtime", None),
+            "torch_threads": torch_threads() if torch_loaded else None,
             "blas_threads": sorted(
                 {p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"}
             ),
@@ -147,11 +158,18 @@ class InferWorker:
     def _load(self) -> Any:
         # Loaded on first use: a --resume run that skips everything never pays for it.
         if self._predictor is None:
-            from afford_logs.model.predictor import load_predictor
+            from afford_logs.model.runtime import load_inference_predictor
+
+            predictor = load_inference_predictor(
+                self.model, device=self.device, runtime=self.runtime
+            )
+            if self.embeddings:
+                predictor.add_embeddings(self.embeddings)
+            self._predictor = predictor
+        if "torch" in sys.modules:  # the torch model, or the text encoder of a label
             from afford_logs.model.threads import limit_threads
 
             limit_threads(self.threads)
-            self._predictor = load_predictor(self.model, device=self.device)
         return self._predictor
 
     def run(self, item: BatchItem, *, resume: bool, force: bool) -> ManifestRow:

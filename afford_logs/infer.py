@@ -22,6 +22,7 @@ same output.
 from __future__ import annotations
 
 import contextlib
+import sys
 import time
 from collections import Counter
 from collections.abc import Callable, Iterator, Sequence
@@ -42,7 +43,7 @@ from afford_logs.types import STAGES, DepthFrame, FramePrediction, ObjectCrop, P
 
 if TYPE_CHECKING:
     from afford_logs.geometry.workers import FrameGeometry
-    from afford_logs.model.predictor import Predictor
+    from afford_logs.model.runtime import PredictorBase as Predictor
 
 
 @dataclass
@@ -61,6 +62,7 @@ class InferSummary:
     messages_out: int
     wall_s: float
     viewer: str | None = None  # the Rerun viewer streamed to (gRPC URL), if any
+    runtime: str | None = None  # what ran the model: "numpy" or "torch"
 
     @property
     def fps(self) -> float:
@@ -72,6 +74,7 @@ class InferSummary:
             "src": str(self.src),
             "dst": str(self.dst),
             "rrd": str(self.rrd) if self.rrd else None,
+            "runtime": self.runtime,
             "labels": list(self.labels),
             "frames": self.frames,
             "objects_per_frame": self.objects_per_frame,
@@ -378,6 +381,7 @@ def infer_recording(
     localize: LocalizeConfig | None = None,
     on_frame: Callable[[FramePrediction], None] | None = None,
     predictor: Any | None = None,
+    runtime: str = "auto",
     pipelined: bool = True,
     compression: str = "lz4",
     geometry_processes: int | None = None,
@@ -391,8 +395,10 @@ def infer_recording(
     writes a Rerun recording; ``connect`` (a viewer's address, "" for Rerun's default) or
     ``spawn`` (a new native viewer) streams the frames live as they are computed.
     ``on_frame`` gets each frame's :class:`FramePrediction`. ``predictor``: one already
-    loaded by ``load_predictor`` (then ``model`` and ``device`` are not used), so that
-    ``batch`` workers load the model once for many recordings. ``pipelined``: reading, the
+    loaded by ``load_inference_predictor`` (then ``model``, ``device`` and ``runtime`` are
+    not used), so that ``batch`` workers load the model once for many recordings.
+    ``runtime``: what runs the model (auto: the numpy student where it runs the checkpoint,
+    else torch; see :func:`afford_logs.model.runtime.load_inference_predictor`). ``pipelined``: reading, the
     geometry and the model overlap, on threads and the geometry's worker processes (the
     default; same output as False, which runs them in turn, for debugging). ``geometry_processes``: worker processes the pipeline cuts
     the frames in (None: two where the machine has a second core; 0: on threads of this
@@ -428,9 +434,9 @@ def infer_recording(
 
         geometry_pool(processes)  # the workers start now, while the model loads
     if predictor is None:
-        from afford_logs.model.predictor import load_predictor  # torch: after the workers start
+        from afford_logs.model.runtime import load_inference_predictor  # after the workers start
 
-        predictor = load_predictor(model, device=device)
+        predictor = load_inference_predictor(model, device=device, runtime=runtime)
     cropper = FrameCropper(localize=localize, num_points=predictor.num_points)
     steps = _FrameSteps(cropper=cropper, predictor=predictor, labels=query)
     predictor.embed(query)  # the labels' text, encoded once per run before the frames
@@ -460,12 +466,15 @@ def infer_recording(
     if logger is not None and logger.stream_error:  # the MCAP and .rrd are in place
         raise OutputError(f"wrote {dst}, but {logger.stream_error}")
     rrd_path = Path(rrd) if rrd is not None else None
-    return run.summary(
-        src=src,
-        dst=dst,
-        rrd=rrd_path,
-        viewer=logger.url if logger is not None else None,
-        wall_s=time.perf_counter() - started,
+    return replace(
+        run.summary(
+            src=src,
+            dst=dst,
+            rrd=rrd_path,
+            viewer=logger.url if logger is not None else None,
+            wall_s=time.perf_counter() - started,
+        ),
+        runtime=getattr(predictor, "runtime", None),
     )
 
 
@@ -494,7 +503,7 @@ def _model_threads(pipelined: bool) -> Iterator[None]:
     from afford_logs.model.threads import one_blas_thread
 
     with one_blas_thread():
-        if not pipelined:
+        if not pipelined or "torch" not in sys.modules:  # the numpy model: one BLAS thread
             yield
             return
         from afford_logs.model.threads import limit_threads, torch_threads

@@ -45,7 +45,7 @@ def predict_cloud_file(
     """
     from afford_logs.atomic import atomic_output
     from afford_logs.geometry.cloud_io import read_cloud, write_colored_ply
-    from afford_logs.model.predictor import load_predictor
+    from afford_logs.model.runtime import load_inference_predictor
 
     src, out = Path(src), Path(out)
     if out.suffix.lower() not in OUTPUT_SUFFIXES:
@@ -56,7 +56,7 @@ def predict_cloud_file(
     # rows with a nan / inf coordinate cannot be scored; they keep their place in the output
     # (label none, score 0) so that row i of the output is row i of the input
     finite = np.isfinite(points).all(axis=1)
-    predictor = load_predictor(model, device=device, clip_checkpoint=clip_checkpoint)
+    predictor = load_inference_predictor(model, device=device, clip_checkpoint=clip_checkpoint)
     prediction = predictor.predict_points(points[finite], query, up=up_vec)
     none_id = query.index("none") if "none" in query else len(query) - 1
     scores = np.zeros((len(points), len(query)), np.float32)  # (N, L)

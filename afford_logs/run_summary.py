@@ -105,6 +105,7 @@ def infer_run(summary: InferSummary) -> dict[str, Any]:
         labels=d["labels"],
         wall_s=d["wall_s"],
         objects=d["dominant"],
+        runtime=d["runtime"],
     )
 
 

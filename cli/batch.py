@@ -15,6 +15,7 @@ from afford_logs.cli.common import (
     max_frames_option,
     model_option,
     quiet_option,
+    runtime_option,
     stride_option,
 )
 
@@ -65,7 +66,8 @@ def format_summary(s: BatchSummary) -> str:
     default=None,
     help="Ray workers, each loads the model once (default: one per CPU of the machine or cluster).",
 )
-@count_option("--cpus-per-worker", default=1, help="CPUs (and torch threads) each worker holds.")
+@count_option("--cpus-per-worker", default=1, help="CPUs (and model threads) each worker holds.")
+@runtime_option()
 @click.option(
     "--address",
     default=None,
@@ -86,6 +88,7 @@ def batch(
     model: str | None,
     workers: int | None,
     cpus_per_worker: int,
+    runtime: str,
     address: str | None,
     resume: bool,
     force: bool,
@@ -119,6 +122,7 @@ def batch(
         model=model,
         workers=workers,
         cpus_per_worker=cpus_per_worker,
+        runtime=runtime,
         address=address,
         resume=resume,
         force=force,

@@ -221,6 +221,20 @@ def device_option(help: str | None = None, *, choices: Sequence[str] | None = No
     )
 
 
+def runtime_option(help: str | None = None) -> Decorator:
+    """``--runtime``: which implementation runs the model (auto: numpy where it can)."""
+    return click.option(
+        "--runtime",
+        type=click.Choice(["auto", "numpy", "torch"]),
+        default="auto",
+        show_default=True,
+        help=help
+        or "What runs the model: numpy (the student with the cosine head, on the CPU: starts "
+        "without importing torch) or torch (every model, CPU or CUDA); auto takes numpy where "
+        "it runs the checkpoint. The two agree to float rounding.",
+    )
+
+
 def model_option(help: str) -> Decorator:
     """``--model CKPT``: a checkpoint of ``afford-logs train`` (None: the shipped model)."""
     return file_option("--model", help=help)
@@ -230,7 +244,7 @@ def checkpoint_path(value: str) -> str:
     """A checkpoint argument: ``shipped`` is the model infer uses by default, else a path."""
     if value != "shipped":
         return value
-    from afford_logs.model.predictor import default_checkpoint_path
+    from afford_logs.model.runtime import default_checkpoint_path
 
     return str(default_checkpoint_path())
 

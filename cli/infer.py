@@ -22,6 +22,7 @@ from afford_logs.cli.common import (
     model_option,
     output_option,
     quiet_option,
+    runtime_option,
     stride_option,
 )
 from afford_logs.labels import describe_labels
@@ -61,6 +62,7 @@ def format_summary(s: InferSummary) -> str:
 )
 @model_option("Checkpoint from `afford-logs train` (default: the shipped model).")
 @device_option("Where the model runs.", choices=("cpu", "cuda"))
+@runtime_option()
 @stride_option("Run on every N-th depth frame (all messages are still carried over).")
 @max_frames_option("Stop after this many processed frames.")
 @localizer_option

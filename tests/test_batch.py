@@ -205,7 +205,7 @@ def test_batch_outputs_manifest_and_resume(
     """Acceptance: 3 complete outputs equal to infer's, 4 manifest rows, non-zero exit; resume."""
     from afford_logs.cli.main import main
     from afford_logs.infer import infer_recording
-    from afford_logs.model.predictor import load_predictor
+    from afford_logs.model.runtime import load_inference_predictor
 
     out = tmp_path / "out"
     args = ["batch", str(fleet), "-o", str(out), "--labels", LABELS, "--model", str(tiny_model)]
@@ -221,7 +221,7 @@ def test_batch_outputs_manifest_and_resume(
     assert broken["status"] == "failed" and broken["frames"] == 0
     assert "broken.bag cannot be read as a ROS 1 bag" in broken["error"]
     assert not (out / "broken-afford.mcap").exists()
-    predictor = load_predictor(tiny_model)
+    predictor = load_inference_predictor(tiny_model)  # what infer loads
     for name, row in rows.items():
         assert row["status"] == "ok" and row["error"] is None, row
         assert row["frames"] == 2 and len(row["objects_per_frame"]) == 2, row
@@ -280,8 +280,26 @@ def test_batch_outputs_manifest_and_resume(
     assert sorted(p.name for p in out.iterdir() if p.name.startswith(".")) == []
 
 
+@pytest.fixture(scope="module")
+def cached_model(tiny_model: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """``tiny_model`` with embeddings of QUERY's labels cached in it (no text encoder to run)."""
+    import torch
+
+    obj = torch.load(tiny_model, weights_only=True)
+    vectors = torch.randn(len(QUERY), 384, generator=torch.Generator().manual_seed(1))
+    obj["label_embeddings"] = {"labels": list(QUERY), "embeddings": vectors}
+    path = tmp_path_factory.mktemp("cached") / "cached.pt"
+    torch.save(obj, path)
+    return path
+
+
 def _described(
-    model: Path, workers: int, cpus: int, run: Any | None = None
+    model: Path,
+    workers: int,
+    cpus: int,
+    run: Any | None = None,
+    runtime: str = "auto",
+    **more: Any,
 ) -> tuple[list[dict[str, Any]], list[Any]]:
     """``describe()`` of each worker of a fresh pool (after it ran ``run``, a BatchItem, if
     given), and the rows of those runs; the pool is killed after."""
@@ -290,7 +308,8 @@ def _described(
     from afford_logs.batch import _WorkerPool
 
     options = {"labels": QUERY, "model": str(model), "device": "cpu", "stride": 1}
-    pool = _WorkerPool(ray, workers, cpus, {**options, "max_frames": None, "threads": cpus})
+    options |= {"max_frames": None, "threads": cpus, "runtime": runtime, **more}
+    pool = _WorkerPool(ray, workers, cpus, options)
     try:
         rows = (
             [ray.get(w.run.remote(run, resume=False, force=False)) for w in pool.idle]
@@ -303,23 +322,45 @@ def _described(
 
 
 def test_each_worker_holds_one_thread(
-    ray_cluster: Any, tiny_model: Path, fleet: Path, tmp_path: Path
+    ray_cluster: Any, cached_model: Path, fleet: Path, tmp_path: Path
 ) -> None:
-    """N workers on N cores: torch, OpenMP and BLAS keep to the CPUs each one holds."""
+    """N workers on N cores: torch, OpenMP and BLAS keep to the CPUs each one holds; with the
+    numpy model and the labels cached in the checkpoint, a worker never imports torch."""
     from afford_logs.batch_worker import BatchItem
 
-    seen, _ = _described(tiny_model, 2, 1)
-    assert [s["torch_threads"] for s in seen] == [1, 1]
+    seen, _ = _described(cached_model, 2, 1)
+    assert [s["torch_threads"] for s in seen] == [None, None]  # nothing imported torch
     assert [s["blas_threads"] for s in seen] == [[1], [1]]
     assert [s["omp_num_threads"] for s in seen] == ["1", "1"]
     assert len({s["worker"] for s in seen}) == 2
-    # and still once a recording has run in the worker
+    # and still once a recording has run in the worker, on the numpy model
     item = BatchItem(src=fleet / "a.bag", dst=tmp_path / "a-afford.mcap")
-    (after,), (row,) = _described(tiny_model, 1, 1, run=item)
+    (after,), (row,) = _described(cached_model, 1, 1, run=item)
     assert row.status.value == "ok"
-    assert (after["torch_threads"], after["blas_threads"]) == (1, [1])
+    assert (after["runtime"], after["torch_threads"], after["blas_threads"]) == ("numpy", None, [1])
+    # a label the checkpoint does not cache: the driver encodes it once, the workers take it
+    from afford_logs.batch import _label_embeddings
+    from afford_logs.model.text import get_text_encoder
+
+    labels = [*QUERY, "hold it by the rim"]
+    texts = _label_embeddings(cached_model, labels, runtime="auto", device="cpu")
+    assert texts is not None and list(texts) == ["hold it by the rim"]
+    want = get_text_encoder("minilm").encode(["hold it by the rim"])[0].numpy()
+    np.testing.assert_allclose(texts["hold it by the rim"], want, atol=1e-6)
+    assert _label_embeddings(cached_model, QUERY, runtime="auto", device="cpu") is None
+    assert _label_embeddings(cached_model, labels, runtime="torch", device="cpu") is None
+    item = BatchItem(src=fleet / "a.bag", dst=tmp_path / "a-new-label.mcap")
+    (after,), (row,) = _described(cached_model, 1, 1, run=item, labels=labels, embeddings=texts)
+    assert row.status.value == "ok", row.error
+    assert (after["runtime"], after["torch_threads"]) == ("numpy", None)
+    # on the torch model, torch keeps to the worker's CPUs too
+    item = BatchItem(src=fleet / "a.bag", dst=tmp_path / "a-torch.mcap")
+    (after,), (row,) = _described(cached_model, 1, 1, run=item, runtime="torch")
+    assert row.status.value == "ok"
+    assert (after["runtime"], after["torch_threads"], after["blas_threads"]) == ("torch", 1, [1])
     # and a worker of 2 CPUs gets 2 of each
-    (wide,), _ = _described(tiny_model, 1, 2)
+    item = BatchItem(src=fleet / "a.bag", dst=tmp_path / "a-wide.mcap")
+    (wide,), _ = _described(cached_model, 1, 2, run=item, runtime="torch")
     assert (wide["torch_threads"], wide["blas_threads"], wide["omp_num_threads"]) == (2, [2], "2")
 
 
@@ -463,3 +504,15 @@ def test_progress_bar_counts_the_frames_workers_report(
         assert pool.counter is None and pool.frames() == 0
     finally:
         pool.kill()
+    # a worker's reports reach the counter actor (the bar also counts finished rows' frames)
+    from afford_logs.batch_worker import FrameCounter, _FrameReporter
+
+    counter = ray.remote(num_cpus=0)(FrameCounter).remote()
+    try:
+        report = _FrameReporter(counter)
+        for _ in range(3):
+            report(None)
+        report.flush(wait=True)
+        assert ray.get(counter.total.remote()) == 3
+    finally:
+        ray.kill(counter)

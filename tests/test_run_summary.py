@@ -115,6 +115,7 @@ def test_infer_json_in_its_own_process(scene_bag: Path, tmp_path: Path) -> None:
     ids = {str(o.id) for f in frames for o in f.objects}
     assert set(summary["objects"]) == ids
     assert all(v["label"] in summary["labels"] for v in summary["objects"].values())
+    assert summary["runtime"] == "numpy"  # the shipped student, labels cached in it
 
 
 def test_export_json(scene_bag: Path, tmp_path: Path) -> None:

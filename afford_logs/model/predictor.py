@@ -11,8 +11,7 @@ checkpoint; other labels are encoded at run time with the checkpoint's text enco
 
 from __future__ import annotations
 
-import time
-from collections.abc import MutableMapping, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -20,28 +19,24 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from afford_logs.errors import CheckpointError, LabelError
-from afford_logs.geometry.crops import crop_object, map_to_points
-from afford_logs.geometry.frame import object_rotation
-from afford_logs.geometry.sample import NUM_POINTS
+from afford_logs.errors import CheckpointError
 from afford_logs.model.network import AffordanceNet, load_network, torch_device
+from afford_logs.model.runtime import (
+    DEFAULT_CHECKPOINT,
+    MAX_BATCH,
+    PredictorBase,
+    default_checkpoint_path,
+)
 from afford_logs.model.sampling import FPS_PREFIX, fps_order_batch
 from afford_logs.model.text import get_text_encoder
-from afford_logs.types import ObjectCrop, Prediction, UpSource
 
-DEFAULT_CHECKPOINT = "student_minilm.pt"
-MAX_BATCH = 4  # clouds per forward: larger batches fall out of the CPU caches (slower per cloud)
+__all__ = ["DEFAULT_CHECKPOINT", "Predictor", "default_checkpoint_path", "load_predictor"]
 
 
-def default_checkpoint_path() -> Path:
-    """Return the path of the shipped default checkpoint (``afford_logs/weights/``)."""
-    return Path(__file__).resolve().parents[1] / "weights" / DEFAULT_CHECKPOINT
-
-
-class Predictor:
+class Predictor(PredictorBase):
     """A loaded affordance network; see :func:`load_predictor`."""
 
-    num_points: int = NUM_POINTS
+    runtime = "torch"
 
     def __init__(
         self,
@@ -66,7 +61,7 @@ class Predictor:
 
     def embed(self, labels: Sequence[str]) -> torch.Tensor:
         """Return (L, D) text embeddings: cached ones from the checkpoint, others encoded now."""
-        missing = [lab for lab in dict.fromkeys(labels) if lab not in self._cache]
+        missing = self.missing(labels)
         if missing:
             if self.text_encoder == "clip" and not self._clip_checkpoint:
                 raise CheckpointError(
@@ -77,6 +72,10 @@ class Predictor:
             for label, vec in zip(missing, encoder.encode(missing).cpu(), strict=True):
                 self._cache[label] = vec
         return torch.stack([self._cache[lab] for lab in labels]).to(self.device)  # (L, D)
+
+    def add_embeddings(self, embeddings: dict[str, Any]) -> None:
+        for label, vec in embeddings.items():
+            self._cache[str(label)] = torch.as_tensor(np.asarray(vec, np.float32)).reshape(-1)
 
     def neighbourhood_levels(self) -> tuple[tuple[int, int], ...] | None:
         """What :func:`afford_logs.geometry.neighbours.cloud_structure` needs to compute this
@@ -102,16 +101,7 @@ class Predictor:
         ``structures``: each cloud's neighbourhoods, computed beforehand (see
         :meth:`neighbourhood_levels`; FPS-sorted clouds only); the same output.
         """
-        if structures is not None and not fps_sorted:
-            raise ValueError("precomputed structures need FPS-sorted clouds (fps_sorted=True)")
-        labels = [str(lab) for lab in labels]
-        if not labels:
-            raise LabelError("no labels given: pass at least one label, e.g. 'grasp, none'")
-        pts = np.asarray(points, dtype=np.float32)
-        if pts.ndim == 2:
-            pts = pts[None]
-        if pts.ndim != 3 or pts.shape[-1] != 3 or pts.shape[1] == 0:
-            raise ValueError(f"points must be (B, N, 3) with N > 0, got {pts.shape}")
+        pts, labels = self._checked(points, labels, fps_sorted, structures)
         text = self.embed(labels)
         out = np.empty((pts.shape[0], pts.shape[1], len(labels)), dtype=np.float32)
         for start in range(0, pts.shape[0], MAX_BATCH):
@@ -133,63 +123,6 @@ class Predictor:
                 probs = log_probs.exp().float().cpu().numpy()
             np.put_along_axis(out[start : start + len(chunk)], order[..., None], probs, axis=1)
         return out
-
-    def predict_crops(
-        self,
-        crops: Sequence[ObjectCrop],
-        labels: Sequence[str],
-        *,
-        timings: MutableMapping[str, float] | None = None,
-    ) -> list[Prediction]:
-        """Predict every point of each crop: one batched pass over the samples, then map back.
-
-        ``timings``, when given, gets the forward pass's milliseconds added under ``model``
-        and mapping back's under ``sample`` (the inverse of sampling).
-        """
-        query = tuple(str(lab) for lab in labels)
-        t0 = time.perf_counter()
-        if crops:
-            batch = np.stack([c.normalised for c in crops])  # (B, S, 3), FPS order
-            given = [c.structure for c in crops if c.structure is not None]
-            structures = given if len(given) == len(crops) else None
-            probs = self.predict(batch, query, fps_sorted=True, structures=structures)
-        t1 = time.perf_counter()
-        out = []
-        for crop, p in zip(crops, probs if crops else (), strict=True):
-            scores = map_to_points(crop, p)  # (K, L)
-            out.append(
-                Prediction(labels=query, crop=crop, scores=scores, label_ids=scores.argmax(axis=1))
-            )
-        if timings is not None:
-            timings["model"] = timings.get("model", 0.0) + (t1 - t0) * 1e3
-            timings["sample"] = timings.get("sample", 0.0) + (time.perf_counter() - t1) * 1e3
-        return out
-
-    def predict_points(
-        self,
-        points: NDArray[np.float32],
-        labels: Sequence[str],
-        *,
-        up: Sequence[float] | NDArray[np.float64] = (0.0, 0.0, 1.0),
-    ) -> Prediction:
-        """Predict every point of one object's ``points`` (N, 3), as they are (any N, any scale).
-
-        ``up`` (3,): the direction in the cloud's frame that points away from what the object
-        stands on; the cloud is turned into the object frame with z = ``up`` and x the cloud's
-        own z projected on the plane normal to it (for a cloud in a camera's optical frame its
-        view direction, as ``infer`` does), or the cloud's x when ``up`` is within 10 degrees
-        of its z: so the default (0, 0, 1) leaves a z-up cloud as it is. The cloud is sampled to
-        :attr:`num_points` by farthest point sampling, normalised as in training, scored for
-        ``labels``, and each point gets the scores of its nearest sample.
-        """
-        rotation = object_rotation(up=up, forward=(0.0, 0.0, 1.0), fallback=(1.0, 0.0, 0.0))
-        crop = crop_object(
-            np.asarray(points, np.float32),
-            num_points=self.num_points,
-            rotation=rotation,
-            up_source=UpSource.GIVEN,
-        )
-        return self.predict_crops([crop], labels)[0]
 
 
 def load_predictor(
