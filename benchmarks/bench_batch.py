@@ -14,17 +14,19 @@ about 2x; on a busy one with the kernel's autogroup scheduling (CPU shared per s
 started from one session can beat it.
 
     python benchmarks/bench_batch.py [--recordings 8] [--frames 20] [--objects 2] [--model CKPT]
-        [--repeat 3]
+        [--repeat 3] [--runtime auto|numpy|torch]
 
 The 1- and 2-worker runs alternate ``--repeat`` times (3) on the one cluster: each pair's
 ratio is printed, and the table gives the median of each run's times (this machine's speed
 drifts by tens of percent within a minute; one pair is at its mercy).
 
 Goal (issue 14): 2 workers >= 1.6x the throughput of 1 worker on 2 cores. The wall times include
-each worker's start-up (importing torch and the rest, loading the model, the first frame's
-warm-up: about 3 s), which N workers pay side by side, once; with recordings of 20 frames that
-is a fifth of the 1-worker run. So it also prints the throughput after start-up (each
-worker's recordings but its first) and the start-up itself, from the manifest rows.
+each worker's start-up (imports, loading the model, the first frame's warm-up), which N
+workers pay side by side, once: with the torch model (``--runtime torch``) about 2-3 s, most
+of it importing torch, a fifth of the 1-worker run with recordings of 20 frames; with the
+numpy model (the default) a few tenths of a second. So it also prints the throughput after
+start-up (each worker's recordings but its first) and the start-up itself, from the manifest
+rows.
 """
 
 from __future__ import annotations
@@ -93,6 +95,9 @@ def main() -> int:
     ap.add_argument("--height", type=int, default=480)
     ap.add_argument("--model", default=None, help="checkpoint (default: the shipped one)")
     ap.add_argument("--repeat", type=int, default=3, help="pairs of 1- and 2-worker runs")
+    ap.add_argument(
+        "--runtime", default="auto", choices=("auto", "numpy", "torch"), help="the workers' model"
+    )
     args = ap.parse_args()
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
@@ -115,7 +120,7 @@ def main() -> int:
         frames = args.recordings * args.frames
         print(
             f"{args.recordings} recordings x {args.frames} frames, {args.width}x{args.height}, "
-            f"{args.objects} objects; labels {LABELS}"
+            f"{args.objects} objects; labels {LABELS}; --runtime {args.runtime}"
         )
 
         ceiling = [_parallel_ceiling()]
@@ -136,6 +141,7 @@ def main() -> int:
                     summary = run_batch(
                         sources=[src], out_dir=out, labels=LABELS,
                         model=args.model, workers=workers, progress=False,
+                        runtime=args.runtime,
                     )  # fmt: skip
                     assert not summary.failed and summary.frames == frames, summary.failed
                     runs.setdefault(name, []).append(summary.wall_s)
@@ -156,7 +162,7 @@ def main() -> int:
         for rec in sorted(src.glob("*.bag")):
             s = infer_recording(
                 src=rec, dst=tmp / f"{rec.stem}-infer.mcap", labels=LABELS, model=args.model,
-                progress=False,
+                progress=False, runtime=args.runtime,
             )  # fmt: skip
             assert s.frames == args.frames
         walls[seq] = time.perf_counter() - t0

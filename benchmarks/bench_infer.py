@@ -53,7 +53,7 @@ def _parallel_ceiling() -> float:
 
 def _model(path: str | None) -> tuple[Path | None, str]:
     """The checkpoint to time: the one given, else the shipped default."""
-    from afford_logs.model.predictor import default_checkpoint_path
+    from afford_logs.model.runtime import default_checkpoint_path
 
     if path is not None:
         return Path(path), path

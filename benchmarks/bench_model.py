@@ -15,7 +15,9 @@ frame's batch of 3 FPS-ordered clouds through the shipped checkpoint (its aggreg
 named) and a student with the edge aggregation (the checkpoints before 2026-12), each in
 eager torch with torch's default threads and with 1 thread (what infer's pipeline gives the
 model), eager with the output layer folded into the cosine head (``AffordanceNet.log_probs``,
-what infer runs), torch.compile and ONNX Runtime (an exported graph), 1 thread each. Every runtime's
+what infer ran on torch), the numpy student (:mod:`afford_logs.model.numpy_student`, what
+infer runs now on the CPU: no torch), torch.compile and ONNX Runtime (an exported graph), 1
+thread each. Every runtime's
 probabilities are compared with eager torch's (max abs difference, must be <= 1e-4 to
 count); the fastest that matches is the one to keep. A runtime that fails to build says why.
 
@@ -147,6 +149,27 @@ def _runtime_rows(
     add(f"eager, {default_threads} threads", lambda: lambda: model(x3, text), default_threads)
     add("eager, 1 thread", lambda: lambda: model(x3, text), 1)
     add("eager, folded head, 1 thr", lambda: lambda: model.folded(x3, text), 1)
+
+    def numpy_student():
+        from threadpoolctl import threadpool_limits
+
+        from afford_logs.geometry.neighbours import cloud_structure, stack_structures
+        from afford_logs.model.numpy_student import NumpyStudent
+
+        net = model.net
+        state = {k: v.detach().numpy() for k, v in net.state_dict().items()}
+        fast = NumpyStudent(dict(net.cfg.backbone_config), state)
+        pts, t = x3.numpy(), text.numpy()
+        levels = fast.neighbourhood_levels()
+
+        def run() -> np.ndarray:
+            with threadpool_limits(1, user_api="blas"):  # the neighbourhoods included, as eager
+                st = stack_structures([cloud_structure(c, levels) for c in pts])
+                return fast.probabilities(pts, t, st)
+
+        return run
+
+    add("numpy student, 1 thread", numpy_student, 1)
     add("torch.compile, 1 thread", compiled, 1)
     with tempfile.TemporaryDirectory() as tmp:
         add("onnxruntime, 1 thread", lambda: _onnx_session(model, x3, text, f"{tmp}/m.onnx"), 1)
