@@ -562,27 +562,54 @@ def structure_planes(
     """Fit the structure planes of a scene's ``voxels`` (M, 3): ``(plane, is_support_like)``.
 
     Up to ``max_planes``, each fitted on the voxels the planes before it left. The first
-    plane, and any parallel to it (a table top above the floor), is support-like: it goes
-    with all beyond it (floor past the table edge, table legs); other structure (walls) only
-    with its noise band, since objects may stand in front of or behind it. ``shortlist``:
-    see :func:`_ransac_plane`.
+    plane within ``support_cone_deg`` of the camera's up (the cone a support must be in, see
+    :mod:`afford_logs.geometry.support`), and any parallel to it (a table top above the
+    floor), is support-like: it goes with all beyond it (floor past the table edge, table
+    legs); other structure (walls) only with its noise band, since objects may stand in front
+    of or behind it. A wall larger in view than the table is fitted first and is not the
+    reference: taking the first plane as it (as before 2026-12-24) left the table and the
+    floor only their bands, the floor under the table's edge joined the objects and none
+    stood on the table (12 of 20 frames of a scene with a wall behind the table lost both
+    objects). Where no plane is within the cone (a camera looking straight down, a room
+    corner), the planes are fitted again with the first as the reference, as before.
+    ``shortlist``: see :func:`_ransac_plane`.
     """
+    planes, in_cone = _structure_planes(voxels, config, shortlist=shortlist, cone=True)
+    if not in_cone and planes:  # fitted again as they were, the first plane the reference
+        planes, _ = _structure_planes(voxels, config, shortlist=shortlist, cone=False)
+    return planes
+
+
+def _structure_planes(
+    voxels: NDArray[np.float32], config: LocalizeConfig, *, shortlist: int | None, cone: bool
+) -> tuple[list[tuple[NDArray[np.float64], bool]], bool]:
+    """:func:`structure_planes` with the reference the first plane in the support cone
+    (``cone``) or the first plane; and whether a plane was in the cone."""
+    cos_cone = np.cos(np.radians(config.support_cone_deg))
+    cos_parallel = np.cos(np.radians(10))
     voxel_keep = np.ones(len(voxels), bool)
     planes: list[tuple[NDArray[np.float64], bool]] = []
     removed: list[NDArray[np.float64]] = []
+    reference: NDArray[np.float64] | None = None
     for _ in range(config.max_planes):
         plane = _fit_plane(
             mask_rows(voxels, voxel_keep), config, removed=removed, shortlist=shortlist
         )
         if plane is None:
             break
-        support = not removed or abs(float(plane[:3] @ removed[0][:3])) > np.cos(np.radians(10))
-        if removed and support and _slices_objects(voxels, plane, voxel_keep, planes, config):
-            break  # a plane through objects, not a higher table: no more structure
+        unit = plane[:3] / np.linalg.norm(plane[:3])
+        if reference is None:
+            support = bool(-unit[1] >= cos_cone) or not cone
+            if support:
+                reference = unit
+        else:
+            support = abs(float(unit @ reference)) > cos_parallel
+            if support and _slices_objects(voxels, plane, voxel_keep, planes, config):
+                break  # a plane through objects, not a higher table: no more structure
         removed.append(plane)
         planes.append((plane, support))
         voxel_keep &= off_structure(voxels, [(plane, support)], config)
-    return planes
+    return planes, reference is not None
 
 
 def off_structure(

@@ -251,6 +251,34 @@ def test_rendered_scenes_that_once_gave_extra_or_lost_objects(
 
 
 @BOTH
+@pytest.mark.parametrize("index", [2, 5, 13])
+def test_a_wall_larger_in_view_than_the_table_does_not_hide_the_objects(
+    kind: Localizer, index: int
+) -> None:
+    """Seed 1: a wall behind the table is the largest plane in these frames. Taken as the
+    reference of support-like planes, it left the table and the floor only their noise bands;
+    the floor past the table's edge stayed in the foreground and no object stood on the
+    table: both objects were lost, in 12 of the 20 frames."""
+    from afford_logs.data.scenes import SceneConfig, build_scene
+    from afford_logs.geometry.deproject import deproject
+
+    frame = build_scene(SceneConfig(frames=20, objects=2, seed=1)).render(index).frame
+    pts, pix = deproject(frame.depth_m, frame.intrinsics)
+    truth = frame.ground_truth.object_ids.reshape(-1)[pix].astype(np.int64)
+    grid = PixelGrid(index=pix, shape=frame.depth_m.shape)
+    found = localize(pts, config=LocalizeConfig(localizer=kind), grid=grid)
+    assert found.has_support and -found.support_normal[1] > 0.7  # the table, not the wall
+    sizes = np.bincount(truth)
+    best = []
+    for rows in found.objects:
+        inter = np.bincount(truth[rows], minlength=len(sizes))
+        k = int(inter[1:].argmax()) + 1
+        if inter[k] / (len(rows) + sizes[k] - inter[k]) >= 0.5:
+            best.append(k)
+    assert len(found.objects) == 2 and sorted(best) == [1, 2], (len(found.objects), best)
+
+
+@BOTH
 def test_small_fragment_next_to_a_big_object_joins_it(kind: Localizer) -> None:
     rng = np.random.default_rng(5)
     pts, truth = _table_scene(rng, [(0.0, 1.0)], floor=False)
