@@ -570,27 +570,17 @@ def structure_planes(
     reference: taking the first plane as it (as before 2026-12-24) left the table and the
     floor only their bands, the floor under the table's edge joined the objects and none
     stood on the table (12 of 20 frames of a scene with a wall behind the table lost both
-    objects). Where no plane is within the cone (a camera looking straight down, a room
-    corner), the planes are fitted again with the first as the reference, as before.
-    ``shortlist``: see :func:`_ransac_plane`.
+    objects). Until a plane is within the cone, and where none is (a camera looking straight
+    down, a room corner), the first plane is the reference, as before. ``shortlist``: see
+    :func:`_ransac_plane`.
     """
-    planes, in_cone = _structure_planes(voxels, config, shortlist=shortlist, cone=True)
-    if not in_cone and planes:  # fitted again as they were, the first plane the reference
-        planes, _ = _structure_planes(voxels, config, shortlist=shortlist, cone=False)
-    return planes
-
-
-def _structure_planes(
-    voxels: NDArray[np.float32], config: LocalizeConfig, *, shortlist: int | None, cone: bool
-) -> tuple[list[tuple[NDArray[np.float64], bool]], bool]:
-    """:func:`structure_planes` with the reference the first plane in the support cone
-    (``cone``) or the first plane; and whether a plane was in the cone."""
     cos_cone = np.cos(np.radians(config.support_cone_deg))
     cos_parallel = np.cos(np.radians(10))
     voxel_keep = np.ones(len(voxels), bool)
     planes: list[tuple[NDArray[np.float64], bool]] = []
     removed: list[NDArray[np.float64]] = []
-    reference: NDArray[np.float64] | None = None
+    first: NDArray[np.float64] | None = None  # the reference until a plane is in the cone
+    reference: NDArray[np.float64] | None = None  # the first plane within the support cone
     for _ in range(config.max_planes):
         plane = _fit_plane(
             mask_rows(voxels, voxel_keep), config, removed=removed, shortlist=shortlist
@@ -598,18 +588,26 @@ def _structure_planes(
         if plane is None:
             break
         unit = plane[:3] / np.linalg.norm(plane[:3])
-        if reference is None:
-            support = bool(-unit[1] >= cos_cone) or not cone
-            if support:
+        in_cone = bool(-unit[1] >= cos_cone)
+        if first is None:
+            first, support = unit, True  # beyond a wall lies nothing the camera sees
+            if in_cone:
                 reference = unit
+        elif reference is None and in_cone:
+            reference, support = unit, True
         else:
-            support = abs(float(unit @ reference)) > cos_parallel
+            support = abs(float(unit @ (first if reference is None else reference))) > cos_parallel
             if support and _slices_objects(voxels, plane, voxel_keep, planes, config):
                 break  # a plane through objects, not a higher table: no more structure
         removed.append(plane)
         planes.append((plane, support))
         voxel_keep &= off_structure(voxels, [(plane, support)], config)
-    return planes, reference is not None
+    if reference is not None and first is not reference:  # a wall came first: its band only
+        planes = [
+            (p, bool(abs(float(p[:3] @ reference)) / np.linalg.norm(p[:3]) > cos_parallel))
+            for p, _ in planes
+        ]
+    return planes
 
 
 def off_structure(
