@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from afford_logs.errors import CheckpointError
-from afford_logs.model.runtime import MAX_BATCH, PredictorBase
+from afford_logs.model.runtime import PredictorBase
 
 F32 = np.float32
 BN_EPS = 1e-5  # torch.nn.BatchNorm1d's default, which every BatchNorm of the student keeps
@@ -238,41 +238,19 @@ class NumpyPredictor(PredictorBase):
         clip_checkpoint: str | Path | None = None,
         source: str = "checkpoint",
     ) -> None:
+        super().__init__(
+            checkpoint=checkpoint, device="cpu", clip_checkpoint=clip_checkpoint, source=source
+        )
         self.net = net
-        self.device = "cpu"
-        self.labels_trained: tuple[str, ...] = tuple(checkpoint["labels"])
-        self.text_encoder: str = str(checkpoint.get("text_encoder") or "minilm")
-        self._clip_checkpoint = clip_checkpoint or checkpoint.get("text_checkpoint")
-        self._source = source
-        self._cache: dict[str, Array] = {}
-        emb = checkpoint.get("label_embeddings")
-        if emb:
-            for label, vec in zip(emb["labels"], emb["embeddings"], strict=True):
-                self._cache[str(label)] = np.asarray(vec, F32)
+
+    def _vector(self, vec: Any) -> Array:
+        return np.asarray(vec, F32).reshape(-1)
+
+    def _stacked(self, vectors: list[Any]) -> Array:
+        return np.stack(vectors)
 
     def neighbourhood_levels(self) -> tuple[tuple[int, int], ...]:
         return self.net.neighbourhood_levels()
-
-    def embed(self, labels: Sequence[str]) -> Array:
-        """(L, D) text embeddings: cached ones from the checkpoint, others encoded now (the
-        text encoder runs on torch: a label the checkpoint does not cache loads it)."""
-        missing = self.missing(labels)
-        if missing:
-            if self.text_encoder == "clip" and not self._clip_checkpoint:
-                raise CheckpointError(
-                    f"{self._source} uses the clip text encoder and {missing[0]!r} is not cached "
-                    "in it: pass the CLIP checkpoint file (--clip-checkpoint)"
-                )
-            from afford_logs.model.text import get_text_encoder
-
-            encoder = get_text_encoder(self.text_encoder, checkpoint=self._clip_checkpoint)
-            for label, vec in zip(missing, encoder.encode(missing).cpu().numpy(), strict=True):
-                self._cache[label] = np.asarray(vec, F32)
-        return np.stack([self._cache[lab] for lab in labels])
-
-    def add_embeddings(self, embeddings: dict[str, Any]) -> None:
-        for label, vec in embeddings.items():
-            self._cache[str(label)] = np.asarray(vec, F32).reshape(-1)
 
     def predict(
         self,
@@ -284,25 +262,18 @@ class NumpyPredictor(PredictorBase):
     ) -> NDArray[np.float32]:
         """Return (B, N, L) probabilities for ``points`` (B, N, 3), as ``Predictor.predict``."""
         from afford_logs.geometry.neighbours import cloud_structure, stack_structures
-        from afford_logs.model.sampling import FPS_PREFIX, fps_order_batch
 
         pts, query = self._checked(points, labels, fps_sorted, structures)
         text = self.embed(query)
         levels = self.neighbourhood_levels()
         out = np.empty((pts.shape[0], pts.shape[1], len(query)), dtype=F32)
-        for start in range(0, pts.shape[0], MAX_BATCH):
-            chunk = pts[start : start + MAX_BATCH]
-            if fps_sorted:
-                order = np.broadcast_to(np.arange(chunk.shape[1]), chunk.shape[:2])
-            else:
-                order = fps_order_batch(chunk, FPS_PREFIX)  # (b, N)
-            xyz = np.ascontiguousarray(np.take_along_axis(chunk, order[..., None], axis=1))
+        for start, order, xyz in self._chunks(pts, fps_sorted):
             if structures is not None:
-                given = list(structures[start : start + MAX_BATCH])
+                given = list(structures[start : start + len(order)])
             else:
                 given = [cloud_structure(cloud, levels) for cloud in xyz]
             probs = self.net.probabilities(xyz, text, stack_structures(given))
-            np.put_along_axis(out[start : start + len(chunk)], order[..., None], probs, axis=1)
+            np.put_along_axis(out[start : start + len(order)], order[..., None], probs, axis=1)
         return out
 
 

@@ -23,12 +23,9 @@ from afford_logs.errors import CheckpointError
 from afford_logs.model.network import AffordanceNet, load_network, torch_device
 from afford_logs.model.runtime import (
     DEFAULT_CHECKPOINT,
-    MAX_BATCH,
     PredictorBase,
     default_checkpoint_path,
 )
-from afford_logs.model.sampling import FPS_PREFIX, fps_order_batch
-from afford_logs.model.text import get_text_encoder
 
 __all__ = ["DEFAULT_CHECKPOINT", "Predictor", "default_checkpoint_path", "load_predictor"]
 
@@ -47,35 +44,16 @@ class Predictor(PredictorBase):
         clip_checkpoint: str | Path | None = None,
         source: str = "checkpoint",
     ) -> None:
+        super().__init__(
+            checkpoint=checkpoint, device=device, clip_checkpoint=clip_checkpoint, source=source
+        )
         self.net = net.to(device).eval()
-        self.device = device
-        self.labels_trained: tuple[str, ...] = tuple(checkpoint["labels"])
-        self.text_encoder: str = str(checkpoint.get("text_encoder") or "minilm")
-        self._clip_checkpoint = clip_checkpoint or checkpoint.get("text_checkpoint")
-        self._source = source
-        self._cache: dict[str, torch.Tensor] = {}
-        emb = checkpoint.get("label_embeddings")
-        if emb:
-            for label, vec in zip(emb["labels"], emb["embeddings"], strict=True):
-                self._cache[label] = vec.float()
 
-    def embed(self, labels: Sequence[str]) -> torch.Tensor:
-        """Return (L, D) text embeddings: cached ones from the checkpoint, others encoded now."""
-        missing = self.missing(labels)
-        if missing:
-            if self.text_encoder == "clip" and not self._clip_checkpoint:
-                raise CheckpointError(
-                    f"{self._source} uses the clip text encoder and {missing[0]!r} is not cached "
-                    "in it: pass the CLIP checkpoint file (--clip-checkpoint)"
-                )
-            encoder = get_text_encoder(self.text_encoder, checkpoint=self._clip_checkpoint)
-            for label, vec in zip(missing, encoder.encode(missing).cpu(), strict=True):
-                self._cache[label] = vec
-        return torch.stack([self._cache[lab] for lab in labels]).to(self.device)  # (L, D)
+    def _vector(self, vec: Any) -> torch.Tensor:
+        return torch.as_tensor(vec).float().reshape(-1)
 
-    def add_embeddings(self, embeddings: dict[str, Any]) -> None:
-        for label, vec in embeddings.items():
-            self._cache[str(label)] = torch.as_tensor(np.asarray(vec, np.float32)).reshape(-1)
+    def _stacked(self, vectors: list[Any]) -> torch.Tensor:
+        return torch.stack(vectors).to(self.device)  # (L, D)
 
     def neighbourhood_levels(self) -> tuple[tuple[int, int], ...] | None:
         """What :func:`afford_logs.geometry.neighbours.cloud_structure` needs to compute this
@@ -104,24 +82,18 @@ class Predictor(PredictorBase):
         pts, labels = self._checked(points, labels, fps_sorted, structures)
         text = self.embed(labels)
         out = np.empty((pts.shape[0], pts.shape[1], len(labels)), dtype=np.float32)
-        for start in range(0, pts.shape[0], MAX_BATCH):
-            chunk = pts[start : start + MAX_BATCH]
-            if fps_sorted:
-                order = np.broadcast_to(np.arange(chunk.shape[1]), chunk.shape[:2])
-            else:
-                order = fps_order_batch(chunk, FPS_PREFIX)  # (b, N)
-            sorted_pts = np.take_along_axis(chunk, order[..., None], axis=1)
+        for start, order, sorted_pts in self._chunks(pts, fps_sorted):
             st = None
             if structures is not None:
                 from afford_logs.geometry.neighbours import stack_structures
 
-                arrays = stack_structures(structures[start : start + MAX_BATCH])
+                arrays = stack_structures(structures[start : start + len(order)])
                 st = {k: torch.from_numpy(a).to(self.device) for k, a in arrays.items()}
             with torch.inference_mode():
-                xyz = torch.from_numpy(np.ascontiguousarray(sorted_pts)).to(self.device)
+                xyz = torch.from_numpy(sorted_pts).to(self.device)
                 log_probs = self.net.log_probs(xyz, text, fps_sorted=True, structure=st)
                 probs = log_probs.exp().float().cpu().numpy()
-            np.put_along_axis(out[start : start + len(chunk)], order[..., None], probs, axis=1)
+            np.put_along_axis(out[start : start + len(order)], order[..., None], probs, axis=1)
         return out
 
 

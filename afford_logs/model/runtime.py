@@ -14,14 +14,14 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import MutableMapping, Sequence
+from collections.abc import Iterator, MutableMapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from afford_logs.errors import LabelError
+from afford_logs.errors import CheckpointError, LabelError
 from afford_logs.geometry.crops import crop_object, map_to_points
 from afford_logs.geometry.frame import object_rotation
 from afford_logs.geometry.sample import NUM_POINTS
@@ -39,26 +39,41 @@ def default_checkpoint_path() -> Path:
 
 
 class PredictorBase:
-    """The calls infer and predict make of a predictor; subclasses give ``predict``,
-    ``embed`` and ``neighbourhood_levels``."""
+    """The calls infer and predict make of a predictor, and what both predictors share: the
+    checkpoint's facts, its cached label embeddings, the text encoder for the others, the
+    batching. Subclasses give ``predict``, ``neighbourhood_levels`` and how they keep a
+    vector (``_vector``, ``_stacked``)."""
 
     num_points: int = NUM_POINTS
     runtime: str = "?"
 
+    def __init__(
+        self,
+        *,
+        checkpoint: dict[str, Any],
+        device: str,
+        clip_checkpoint: str | Path | None,
+        source: str,
+    ) -> None:
+        self.device = device
+        self.labels_trained: tuple[str, ...] = tuple(checkpoint["labels"])
+        self.text_encoder: str = str(checkpoint.get("text_encoder") or "minilm")
+        self._clip_checkpoint = clip_checkpoint or checkpoint.get("text_checkpoint")
+        self._source = source
+        self._cache: dict[str, Any] = {}
+        emb = checkpoint.get("label_embeddings")
+        if emb:
+            self.add_embeddings(dict(zip(emb["labels"], emb["embeddings"], strict=True)))
+
+    def _vector(self, vec: Any) -> Any:
+        """One label's (D,) embedding as this predictor keeps it."""
+        raise NotImplementedError
+
+    def _stacked(self, vectors: list[Any]) -> Any:
+        """(L, D) of kept vectors, as the forward pass takes them."""
+        raise NotImplementedError
+
     def neighbourhood_levels(self) -> tuple[tuple[int, int], ...] | None:
-        raise NotImplementedError
-
-    def embed(self, labels: Sequence[str]) -> Any:
-        raise NotImplementedError
-
-    _cache: dict[str, Any]
-
-    def missing(self, labels: Sequence[str]) -> list[str]:
-        """The labels (once each) whose embeddings are neither cached nor added yet."""
-        return [lab for lab in dict.fromkeys(str(lab) for lab in labels) if lab not in self._cache]
-
-    def add_embeddings(self, embeddings: dict[str, Any]) -> None:
-        """Take text embeddings encoded elsewhere (``batch``'s driver), label -> (D,) vector."""
         raise NotImplementedError
 
     def predict(
@@ -70,6 +85,47 @@ class PredictorBase:
         structures: Sequence[dict[str, NDArray[Any]]] | None = None,
     ) -> NDArray[np.float32]:
         raise NotImplementedError
+
+    def embed(self, labels: Sequence[str]) -> Any:
+        """Return (L, D) text embeddings: cached ones from the checkpoint, others encoded now
+        (the text encoder runs on torch: a label the checkpoint does not cache loads it)."""
+        missing = self.missing(labels)
+        if missing:
+            if self.text_encoder == "clip" and not self._clip_checkpoint:
+                raise CheckpointError(
+                    f"{self._source} uses the clip text encoder and {missing[0]!r} is not cached "
+                    "in it: pass the CLIP checkpoint file (--clip-checkpoint)"
+                )
+            from afford_logs.model.text import get_text_encoder
+
+            encoder = get_text_encoder(self.text_encoder, checkpoint=self._clip_checkpoint)
+            self.add_embeddings(dict(zip(missing, encoder.encode(missing).cpu(), strict=True)))
+        return self._stacked([self._cache[str(lab)] for lab in labels])
+
+    def missing(self, labels: Sequence[str]) -> list[str]:
+        """The labels (once each) whose embeddings are neither cached nor added yet."""
+        return [lab for lab in dict.fromkeys(str(lab) for lab in labels) if lab not in self._cache]
+
+    def add_embeddings(self, embeddings: dict[str, Any]) -> None:
+        """Take text embeddings encoded elsewhere (``batch``'s driver), label -> (D,) vector."""
+        for label, vec in embeddings.items():
+            self._cache[str(label)] = self._vector(vec)
+
+    @staticmethod
+    def _chunks(
+        pts: NDArray[np.float32], fps_sorted: bool
+    ) -> Iterator[tuple[int, NDArray[np.int64], NDArray[np.float32]]]:
+        """(first cloud, order (b, N), the clouds in FPS order (b, N, 3)) per batch of at most
+        MAX_BATCH clouds of ``pts`` (B, N, 3); ``fps_sorted``: they are in that order already."""
+        from afford_logs.model.sampling import FPS_PREFIX, fps_order_batch
+
+        for start in range(0, pts.shape[0], MAX_BATCH):
+            chunk = pts[start : start + MAX_BATCH]
+            if fps_sorted:
+                order = np.broadcast_to(np.arange(chunk.shape[1]), chunk.shape[:2])
+            else:
+                order = fps_order_batch(chunk, FPS_PREFIX)  # (b, N)
+            yield start, order, np.ascontiguousarray(np.take_along_axis(chunk, order[..., None], 1))
 
     @staticmethod
     def _checked(
@@ -160,7 +216,7 @@ def load_inference_predictor(
     (``runtime`` "auto" or "numpy", the CPU, the student backbone with the cosine head), else
     the torch one (``load_predictor``'s; "numpy" then raises CheckpointError). The environment
     variable ``AFFORD_LOGS_RUNTIME=torch`` makes "auto" load the torch one."""
-    from afford_logs.errors import CheckpointError, ConfigError
+    from afford_logs.errors import ConfigError
 
     if runtime not in RUNTIMES:
         raise ConfigError(f"runtime {runtime!r}: use one of {', '.join(RUNTIMES)}")
