@@ -486,7 +486,7 @@ def _dispatch(
 
     todo = largest_first(items)[::-1]  # popped from the end
     bar = tqdm(total=len(items), unit="rec", desc="batch", disable=not progress)
-    failed = finished_frames = 0
+    failed = 0
     shown = (-1, -1)
     try:
         while todo or pool.busy:
@@ -504,12 +504,8 @@ def _dispatch(
                     )
                 rows[index] = row
                 failed += row.status is Status.FAILED
-                finished_frames += row.frames if row.status is Status.OK else 0
                 bar.update(1)
-            # the counter has the frames of the recordings running too; a report that did not
-            # reach it (progress only: a worker never waits long for it) is in the rows
-            frames = max(pool.frames(), finished_frames) if progress else 0
-            if progress and shown != (now := (frames, failed)):
+            if progress and shown != (now := (pool.frames(), failed)):
                 bar.set_postfix(frames=now[0], failed=failed)
                 shown = now
     finally:

@@ -245,25 +245,31 @@ class InferWorker:
 class _FrameReporter:
     """``on_frame`` callback: counts frames, tells the counter actor every FRAME_REPORT_S."""
 
-    def __init__(self, counter: Any | None) -> None:
+    def __init__(self, counter: Any | None, *, interval_s: float = FRAME_REPORT_S) -> None:
         self.counter = counter
+        self.interval_s = interval_s
         self.pending = 0
         self.last = time.monotonic()
+        self.sent: Any | None = None  # the last report sent: one caller's calls run in order
 
     def __call__(self, _result: Any) -> None:
         self.pending += 1
-        if time.monotonic() - self.last >= FRAME_REPORT_S:
+        if time.monotonic() - self.last >= self.interval_s:
             self.flush()
 
     def flush(self, *, wait: bool = False) -> None:
-        """Send the frames counted since the last report (``wait``: until the counter has them)."""
+        """Send the frames counted since the last report; ``wait``: until the counter has every
+        report sent, those sent before without waiting included (a fresh counter actor may not
+        have run them yet: waiting only for a last one with nothing pending left the bar short
+        of the frames of a recording that had just finished)."""
         if self.counter is not None and self.pending:
-            ref = self.counter.add.remote(self.pending)  # otherwise fire and forget
-            if wait:
-                import ray
+            self.sent = self.counter.add.remote(self.pending)  # otherwise fire and forget
+        if wait and self.sent is not None:
+            import ray
 
-                try:
-                    ray.get(ref, timeout=10)
-                except Exception:  # progress only: never fail a recording on it
-                    pass
+            try:
+                ray.get(self.sent, timeout=10)
+            except Exception:  # progress only: never fail a recording on it
+                pass
+            self.sent = None
         self.pending, self.last = 0, time.monotonic()

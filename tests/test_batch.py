@@ -484,7 +484,11 @@ def test_ctrl_c_stops_the_cluster_and_leaves_no_partial_output(
 
 
 def test_progress_bar_counts_the_frames_workers_report(
-    ray_cluster: Any, fleet: Path, tiny_model: Path, tmp_path: Path, capsys: Any
+    ray_cluster: Any,
+    fleet: Path,
+    tiny_model: Path,
+    tmp_path: Path,
+    capsys: Any,
 ) -> None:
     """With the bar on, workers report frames to a counter actor; with it off, no counter."""
     import ray
@@ -504,15 +508,22 @@ def test_progress_bar_counts_the_frames_workers_report(
         assert pool.counter is None and pool.frames() == 0
     finally:
         pool.kill()
-    # a worker's reports reach the counter actor (the bar also counts finished rows' frames)
-    from afford_logs.batch_worker import FrameCounter, _FrameReporter
+    # a worker's reports reach the counter actor before its row reaches the driver, those
+    # sent without waiting included
+    from afford_logs.batch_worker import FRAME_REPORT_S, FrameCounter, _FrameReporter
 
-    counter = ray.remote(num_cpus=0)(FrameCounter).remote()
-    try:
-        report = _FrameReporter(counter)
+    @ray.remote(num_cpus=0)
+    def report_frames(counter: Any, interval_s: float) -> None:  # another process: a worker
+        report = _FrameReporter(counter, interval_s=interval_s)
         for _ in range(3):
             report(None)
         report.flush(wait=True)
-        assert ray.get(counter.total.remote()) == 3
-    finally:
-        ray.kill(counter)
+
+    for interval_s in (FRAME_REPORT_S, 0.0):  # 0: every frame sent at once, none left pending
+        for _ in range(3):
+            counter = ray.remote(num_cpus=0)(FrameCounter).remote()  # fresh, still starting
+            try:
+                ray.get(report_frames.remote(counter, interval_s))
+                assert ray.get(counter.total.remote()) == 3, interval_s
+            finally:
+                ray.kill(counter)
