@@ -8,7 +8,7 @@ layer into the head), the same gathers, in float32 with numpy's BLAS. Weights co
 checkpoint read without torch (:mod:`afford_logs.model.torch_file`); the neighbourhoods from
 :func:`afford_logs.geometry.neighbours.cloud_structure`, as the torch student takes them at
 inference. Outputs agree with torch's to float rounding (tests/model/test_numpy_student.py:
-probabilities to 1e-5 on the shipped model).
+probabilities to 2e-5, the shipped model and checkpoints with perturbed BatchNorms).
 """
 
 from __future__ import annotations
