@@ -258,7 +258,7 @@ def run_batch(
     :attr:`BatchSummary.failed`. Raises LabelError, CheckpointError, RecordingError (a source
     missing), ConfigError (bad options, name clash, cluster unreachable), OutputError.
     """
-    started = time.perf_counter()
+    started, began = time.perf_counter(), time.time()
     query = parse_labels(labels if isinstance(labels, str) else list(labels))
     _check_options(
         workers=workers,
@@ -301,7 +301,9 @@ def run_batch(
             if pool is not None:
                 pool.kill()  # first: a killed worker writes no more
             _remove_partials(items)
-            _mark_unfinished(items, rows)
+            _mark_unfinished(
+                items, rows, began=began, labels=query, stride=stride, max_frames=max_frames
+            )
             _write_manifest(out / MANIFEST_NAME, items, rows)
         raise
     finally:
@@ -561,17 +563,44 @@ def _remove_partials(items: Sequence[BatchItem]) -> None:
                 remove_leftovers(final)
 
 
-def _mark_unfinished(items: Sequence[BatchItem], rows: dict[int, ManifestRow]) -> None:
+def _mark_unfinished(
+    items: Sequence[BatchItem],
+    rows: dict[int, ManifestRow],
+    *,
+    began: float,
+    labels: Sequence[str],
+    stride: int,
+    max_frames: int | None,
+) -> None:
+    """Rows for the recordings whose row never came back, once the workers are dead: failed,
+    or ok where the output is in place, written since the run ``began`` (Unix time) and
+    complete (a worker renamed it just before Ctrl-C, its row still on the way)."""
+    from afford_logs.io.infer_output import check_infer_output
+
     for index, item in enumerate(items):
-        if index not in rows:
-            rows[index] = ManifestRow(
-                source=str(item.src),
-                output=str(item.dst),
-                rrd=str(item.rrd) if item.rrd else None,
-                status=Status.FAILED,
-                error="interrupted (Ctrl-C) before it finished; no output was written for it: "
-                "run the batch again with --resume",
-            )
+        if index in rows:
+            continue
+        row = ManifestRow(
+            source=str(item.src),
+            output=str(item.dst),
+            rrd=str(item.rrd) if item.rrd else None,
+            status=Status.FAILED,
+            error="interrupted (Ctrl-C) before it finished; no output was written for it: "
+            "run the batch again with --resume",
+        )
+        written = item.dst.is_file() and item.dst.stat().st_mtime >= began
+        if written and (item.rrd is None or item.rrd.is_file()):
+            try:
+                check = check_infer_output(
+                    item.dst, labels=labels, stride=stride, max_frames=max_frames
+                )
+            except RecordingError:
+                pass
+            else:
+                row.status, row.error = Status.OK, None
+                row.frames, row.objects_per_frame = check.frames, check.objects_per_frame
+                row.note = "finished as the run was interrupted (Ctrl-C): the output is complete"
+        rows[index] = row
 
 
 def _write_manifest(path: Path, items: Sequence[BatchItem], rows: dict[int, ManifestRow]) -> Path:

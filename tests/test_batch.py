@@ -433,6 +433,35 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
+def test_an_output_renamed_just_before_ctrl_c_is_ok_in_the_manifest(
+    fleet: Path, tiny_model: Path, tmp_path: Path
+) -> None:
+    """A worker that renamed its output as Ctrl-C came: its row never reached the driver, but
+    the output is complete and was written by this run, so the manifest says ok, not failed.
+    One written before the run (an old output --force was to replace) does not count."""
+    import shutil
+
+    from afford_logs.batch import _mark_unfinished
+    from afford_logs.batch_worker import BatchItem
+    from afford_logs.infer import infer_recording
+
+    began = time.time()
+    done = BatchItem(src=fleet / "a.bag", dst=tmp_path / "a-afford.mcap")
+    infer_recording(src=done.src, dst=done.dst, labels=LABELS, model=tiny_model, progress=False)
+    old = BatchItem(src=fleet / "b", dst=tmp_path / "b-afford.mcap")
+    shutil.copy(done.dst, old.dst)
+    os.utime(old.dst, (began - 60, began - 60))
+    missing = BatchItem(src=fleet / "c.db3", dst=tmp_path / "c-afford.mcap")
+    rows: dict[int, Any] = {}
+    _mark_unfinished(
+        [done, old, missing], rows, began=began, labels=QUERY, stride=1, max_frames=None
+    )
+    assert rows[0].status.value == "ok" and rows[0].frames == 2 and rows[0].error is None
+    assert "interrupted" in rows[0].note and len(rows[0].objects_per_frame) == 2
+    for row in (rows[1], rows[2]):
+        assert row.status.value == "failed" and "interrupted (Ctrl-C)" in row.error
+
+
 @pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc to find Ray's processes")
 def test_ctrl_c_stops_the_cluster_and_leaves_no_partial_output(
