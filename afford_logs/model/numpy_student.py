@@ -48,8 +48,13 @@ def _folded(state: dict[str, Array], linear: str, norm: str) -> tuple[Array, Arr
     return np.ascontiguousarray((state[f"{linear}.weight"] * scale[:, None]).T), shift
 
 
-def _row_mlp(state: dict[str, Array], prefix: str, count: int) -> list[tuple[Array, Array]]:
-    return [_folded(state, f"{prefix}.linears.{i}", f"{prefix}.norms.{i}") for i in range(count)]
+def _row_mlp(
+    state: dict[str, Array], prefix: str, count: int, *, first: int = 0
+) -> list[tuple[Array, Array]]:
+    """A ``_RowMLP``'s folded layers ``first`` to ``count`` (the ones before ran elsewhere)."""
+    return [
+        _folded(state, f"{prefix}.linears.{i}", f"{prefix}.norms.{i}") for i in range(first, count)
+    ]
 
 
 def _run_rows(h: Array, layers: Sequence[tuple[Array, Array]]) -> Array:
@@ -65,13 +70,6 @@ def _flat(idx: Array, n: int) -> Array:
     """Rows ``idx`` (B, ...) into each cloud's n rows -> rows of the flattened (B * n) batch."""
     b = idx.shape[0]
     return idx + (np.arange(b, dtype=np.int64) * n).reshape(b, *([1] * (idx.ndim - 1)))
-
-
-def _gather(points: Array, idx: Array) -> Array:
-    """``points`` (B, N, C), ``idx`` (B, *S) -> (B, *S, C)."""
-    b, n, c = points.shape
-    rows = np.take(points.reshape(b * n, c), _flat(idx, n).reshape(-1), axis=0)
-    return rows.reshape(*idx.shape, c)
 
 
 def _gather_max(feats: Array, idx: Array) -> Array:
@@ -162,7 +160,7 @@ class NumpyStudent:
             self.fps = []
             for i, widths in enumerate(fp):
                 weight, shift = _folded(st, f"fps.{i}.linears.0", f"fps.{i}.norms.0")
-                rest = _row_mlp_from(st, f"fps.{i}", 1, len(widths))
+                rest = _row_mlp(st, f"fps.{i}", len(widths), first=1)
                 self.fps.append((weight, shift, rest))
             scale, shift = _affine(st, "out_bn")
             self.out_w = (st["out.weight"] * scale[:, None]).astype(F32)  # (D, C)
@@ -215,14 +213,6 @@ class NumpyStudent:
         np.exp(logits, out=logits)
         logits /= logits.sum(axis=-1, keepdims=True)
         return logits.astype(F32, copy=False)
-
-
-def _row_mlp_from(
-    state: dict[str, Array], prefix: str, first: int, count: int
-) -> list[tuple[Array, Array]]:
-    return [
-        _folded(state, f"{prefix}.linears.{i}", f"{prefix}.norms.{i}") for i in range(first, count)
-    ]
 
 
 class NumpyPredictor(PredictorBase):
