@@ -333,9 +333,9 @@ def _label_embeddings(
     from afford_logs.model.numpy_student import load_numpy_predictor
 
     predictor, _ = load_numpy_predictor(model)
-    if predictor is None or not predictor.missing(query):
+    missing = predictor.missing(query) if predictor is not None else []
+    if predictor is None or not missing:
         return None
-    missing = predictor.missing(query)
     return dict(zip(missing, predictor.embed(missing), strict=True))
 
 

@@ -137,8 +137,6 @@ class InferWorker:
     def describe(self) -> dict[str, Any]:
         """Return where this worker runs, what runs its model, and how many threads BLAS and
         torch (None where the worker has not imported it) start with in it."""
-        import sys
-
         import numpy  # noqa: F401  (loads its BLAS, for threadpoolctl to see)
         from threadpoolctl import threadpool_info
 
