@@ -556,6 +556,12 @@ def valid_mask(
     return keep
 
 
+def in_support_cone(plane: NDArray[np.float64], config: LocalizeConfig) -> bool:
+    """``plane``'s unit normal (towards the camera) is within ``support_cone_deg`` of the
+    camera's up, -y: the cone a support must lie in (:mod:`afford_logs.geometry.support`)."""
+    return bool(-plane[1] >= np.cos(np.radians(config.support_cone_deg)))
+
+
 def structure_planes(
     voxels: NDArray[np.float32], config: LocalizeConfig, *, shortlist: int | None = None
 ) -> list[tuple[NDArray[np.float64], bool]]:
@@ -574,7 +580,6 @@ def structure_planes(
     down, a room corner), the first plane is the reference, as before. ``shortlist``: see
     :func:`_ransac_plane`.
     """
-    cos_cone = np.cos(np.radians(config.support_cone_deg))
     cos_parallel = np.cos(np.radians(10))
     voxel_keep = np.ones(len(voxels), bool)
     planes: list[tuple[NDArray[np.float64], bool]] = []
@@ -588,7 +593,7 @@ def structure_planes(
         if plane is None:
             break
         unit = plane[:3] / np.linalg.norm(plane[:3])
-        in_cone = bool(-unit[1] >= cos_cone)
+        in_cone = in_support_cone(unit, config)
         if first is None:
             first, support = unit, True  # beyond a wall lies nothing the camera sees
             if in_cone:

@@ -25,6 +25,7 @@ from afford_logs.geometry.localize import (
     _signed_distance,
     column_max,
     column_min,
+    in_support_cone,
     largest_patch,
     mask_rows,
     median_of,
@@ -52,8 +53,7 @@ def with_support(
     above it; the one with the most such objects wins, then the one closest under them (the
     median height of their points). Without objects, the largest candidate is the support.
     """
-    cos_cone = np.cos(np.radians(config.support_cone_deg))
-    candidates = [p for p in planes if -p[1] >= cos_cone]  # -p[1]: cosine to the camera's -y
+    candidates = [p for p in planes if in_support_cone(p, config)]
     if not candidates:
         return Localization(objects=objects)
     best = candidates[0]  # fitted first: the largest
