@@ -6,7 +6,11 @@ cluster with 2 CPUs, then times in this one run, side by side: ``run_batch`` wit
 sequential ``infer_recording`` calls as 8 ``afford-logs infer`` runs make them (the model loaded
 per call, torch with its default threads; the interpreter start-up of 8 separate commands is
 not counted). Batch times include starting the workers and loading the model, not the cluster
-start-up, which is printed on its own. Prints the machine load (``os.getloadavg()``) around each
+start-up, which is printed on its own. Before each batch run the cluster is given 2 idle worker
+processes (Ray's, which an actor takes when it starts), as a fresh cluster's prestart gives them:
+one cluster serves all the runs, and the actors of a run end with it, so without this the
+1-worker run found the one process Ray had kept idle and the 2-worker run waited about 0.5 s
+for Ray to start a second (the cluster's start-up, which a fresh cluster pays in its own). Prints the machine load (``os.getloadavg()``) around each
 measurement, and before and after the batch runs the parallel ceiling of the moment: how much
 more a pure-Python loop gets done in 2 processes than in 1. On a quiet 2-core machine that is
 about 2x; on a busy one with the kernel's autogroup scheduling (CPU shared per session, see
@@ -63,6 +67,26 @@ def _parallel_ceiling() -> float:
         one = pool.map(_spin, [0])[0]
         two = max(pool.map(_spin, [0, 1]))
     return 2 * one / two
+
+
+def _pid_after(seconds: float) -> int:
+    time.sleep(seconds)
+    return os.getpid()
+
+
+def _idle_processes(ray: object, n: int) -> int:
+    """Have the cluster start ``n`` worker processes and leave them idle; return how many.
+
+    ``n`` tasks of one CPU that sleep side by side run in ``n`` processes once Ray has them
+    (it starts one for a task that finds none idle); they are idle when the tasks return.
+    """
+    task = ray.remote(num_cpus=1)(_pid_after)  # type: ignore[attr-defined]
+    pids: set[int] = set()
+    for _ in range(10):
+        pids = set(ray.get([task.remote(0.5) for _ in range(n)]))  # type: ignore[attr-defined]
+        if len(pids) >= n:
+            break
+    return len(pids)
 
 
 def _steady(rows: list) -> tuple[float, float]:
@@ -128,6 +152,8 @@ def main() -> int:
         t0 = time.perf_counter()
         session = connect_ray(num_cpus=2)
         print(f"Ray start-up {time.perf_counter() - t0:.1f} s ({session.description})")
+        import ray
+
         runs: dict[str, list[float]] = {}
         loads: dict[str, str] = {}
         steady: dict[int, list[float]] = {1: [], 2: []}
@@ -138,6 +164,8 @@ def main() -> int:
                     name = f"batch, {workers} worker{'s' if workers > 1 else ''}"
                     out = tmp / f"out{workers}"
                     shutil.rmtree(out, ignore_errors=True)
+                    idle = _idle_processes(ray, 2)
+                    assert idle == 2, f"Ray started {idle} worker processes for 2 tasks"
                     summary = run_batch(
                         sources=[src], out_dir=out, labels=LABELS,
                         model=args.model, workers=workers, progress=False,
