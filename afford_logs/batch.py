@@ -4,7 +4,10 @@ A fleet produces recordings faster than one ``infer`` at a time can follow. Here
 (:class:`afford_logs.batch_worker.InferWorker`) holds ``cpus_per_worker`` CPUs and as many
 threads, loads the model once and runs :func:`afford_logs.infer.infer_recording` (the function
 ``infer`` runs) for one recording after another; the driver hands the next recording to
-whichever worker is free. Without an address the driver starts a local cluster sized to the workers and
+whichever worker is free. When none is left to start, a free worker of one CPU is lent to a
+running recording instead: it cuts and predicts frames that the recording's worker sends it,
+while that worker reads, tracks and writes them in order (so the output is the same), and
+the last, or the only, long recordings do not run on one worker while the others wait. Without an address the driver starts a local cluster sized to the workers and
 stops it at the end; with one it joins an existing cluster (``ray start --head``; ``auto`` or
 ``ray://host:10001``) and leaves it running. Sources and outputs are paths that every node
 reads and writes at the same place (a shared filesystem); object stores are not handled.
@@ -31,6 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from afford_logs.batch_worker import (
+    CONTROL,
     FRAME_REPORT_S,
     BatchItem,
     FrameCounter,
@@ -247,7 +251,9 @@ def run_batch(
     """Run ``infer`` on every recording under ``sources`` on Ray; write ``OUT_DIR/manifest.jsonl``.
 
     ``workers`` actors of ``cpus_per_worker`` CPUs each (default: as many as the local machine
-    or the cluster at ``address`` has CPUs for, at most one per recording). ``runtime``: what
+    or the cluster at ``address`` has CPUs for; with ``cpus_per_worker`` > 1 at most one per
+    recording). Once every recording has started, a free worker of one CPU is lent to a running
+    one and cuts and predicts some of its frames (the output is the same). ``runtime``: what
     runs the model in the workers (auto: the numpy student where it runs the checkpoint, so a
     worker starts without importing torch; see
     :func:`afford_logs.model.runtime.load_inference_predictor`). ``resume`` skips
@@ -403,7 +409,9 @@ def _plan(
 
 
 def _worker_count(ray: Any, workers: int | None, cpus_per_worker: int, n_items: int) -> int:
-    """Workers to start: as asked, or all the cluster's CPUs hold; never more than recordings."""
+    """Workers to start: as asked, or all the cluster's CPUs hold. Workers of one CPU beyond
+    one per recording help the running ones (:meth:`_WorkerPool.lend_idle`); larger ones run
+    infer's own pipeline, which takes no helpers, so there are never more than recordings."""
     fit = int(ray.cluster_resources().get("CPU", 0)) // cpus_per_worker
     if fit < 1:
         raise ConfigError(
@@ -411,7 +419,9 @@ def _worker_count(ray: Any, workers: int | None, cpus_per_worker: int, n_items: 
             f"({ray.cluster_resources().get('CPU', 0)} CPUs in all)"
         )
     # More workers than the cluster has CPUs for would wait for resources that never come.
-    return max(1, min(workers or fit, fit, n_items))
+    if cpus_per_worker > 1:
+        return max(1, min(workers or fit, fit, n_items))
+    return max(1, min(workers or fit, fit))
 
 
 class _WorkerPool:
@@ -424,10 +434,16 @@ class _WorkerPool:
         # the frame counter feeds the progress bar only: without one, no actor (a process of
         # its own starting beside the workers) and no reports from the workers
         self.counter = ray.remote(num_cpus=0)(FrameCounter).remote() if count_frames else None
-        self._cls = ray.remote(InferWorker).options(num_cpus=cpus, max_restarts=0)
+        # add_helper in a group of its own: it must reach a worker while its run goes on
+        self._cls = ray.remote(concurrency_groups={CONTROL: 1})(InferWorker).options(
+            num_cpus=cpus, max_restarts=0
+        )
         self._options = options
+        # a worker of one thread runs a recording in turn, and can take helpers for it
+        self.can_help = cpus == 1
         self.idle = [self._new() for _ in range(n)]
         self.busy: dict[Any, tuple[Any, int]] = {}  # ObjectRef -> (actor, item index)
+        self.lent: dict[Any, list[Any]] = {}  # ObjectRef of a run -> the workers helping it
 
     def _new(self) -> Any:
         return self._cls.remote(counter=self.counter, **self._options)
@@ -436,12 +452,26 @@ class _WorkerPool:
         actor = self.idle.pop()
         self.busy[actor.run.remote(item, resume=resume, force=force)] = (actor, index)
 
+    def lend_idle(self) -> None:
+        """Lend each idle worker to the running recording with the fewest helpers: with no
+        recording left to start, it cuts and predicts frames of one that runs (the longest
+        recordings, started last, no longer keep one worker busy while the others wait)."""
+        if not self.can_help or not self.busy:
+            return
+        while self.idle:
+            ref = min(self.busy, key=lambda r: len(self.lent.get(r, [])))
+            helper = self.idle.pop()
+            self.lent.setdefault(ref, []).append(helper)
+            actor, _ = self.busy[ref]
+            actor.add_helper.options(concurrency_group=CONTROL).remote(helper)
+
     def wait(self, timeout_s: float) -> list[tuple[int, ManifestRow | None, str | None]]:
         """Return (index, row, None) per finished run, or (index, None, error) for a crash."""
         ready, _ = self.ray.wait(list(self.busy), num_returns=1, timeout=timeout_s)
         done: list[tuple[int, ManifestRow | None, str | None]] = []
         for ref in ready:
             actor, index = self.busy.pop(ref)
+            self.idle.extend(self.lent.pop(ref, []))  # the run has taken all their answers
             try:
                 done.append((index, self.ray.get(ref), None))
                 self.idle.append(actor)
@@ -461,6 +491,7 @@ class _WorkerPool:
     def kill(self) -> None:
         """Kill every worker and wait (briefly) until their running calls have ended."""
         actors = [a for a, _ in self.busy.values()] + self.idle
+        actors += [h for helpers in self.lent.values() for h in helpers]
         if self.counter is not None:
             actors.append(self.counter)
         for actor in actors:
@@ -470,7 +501,7 @@ class _WorkerPool:
                 pass  # already gone with its node: nothing left to stop
         if self.busy:
             self.ray.wait(list(self.busy), num_returns=len(self.busy), timeout=30)
-        self.idle, self.busy, self.counter = [], {}, None
+        self.idle, self.busy, self.lent, self.counter = [], {}, {}, None
 
 
 def _dispatch(
@@ -495,6 +526,8 @@ def _dispatch(
             while todo and pool.idle:
                 index = todo.pop()
                 pool.submit(index, items[index], resume=resume, force=force)
+            if not todo:
+                pool.lend_idle()
             for index, row, crash in pool.wait(timeout_s=FRAME_REPORT_S):
                 if row is None:
                     row = ManifestRow(

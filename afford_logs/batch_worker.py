@@ -28,6 +28,10 @@ from typing import Any
 from afford_logs.errors import RecordingError
 
 FRAME_REPORT_S = 0.5  # how often a worker tells the driver how many frames it has done
+HELPER_FRAMES = 2  # frames a helping worker holds at once for the run it helps
+CONTROL = "control"
+"""The actor's concurrency group of calls that must not wait for a running recording
+(``add_helper``); every other call runs one at a time in the default group."""
 
 
 class Status(enum.StrEnum):
@@ -62,6 +66,7 @@ class ManifestRow:
     note: str | None = None  # why a recording was skipped, or ran again under --resume
     worker: str | None = None  # host:pid of the worker that ran it
     started: float | None = None  # when the worker began it (Unix time, s)
+    helped_frames: int = 0  # frames other (idle) workers cut and predicted for it
 
     def as_dict(self) -> dict[str, Any]:
         out = asdict(self)
@@ -133,6 +138,19 @@ class InferWorker:
         self.counter = counter
         self.name = f"{socket.gethostname()}:{os.getpid()}"
         self._predictor: Any = None
+        self.helpers: list[Any] = []  # idle workers lent to the running recording
+
+    def add_helper(self, helper: Any) -> None:
+        """Lend ``helper`` (another InferWorker) to the recording running now: it cuts and
+        predicts some of its frames (call in the ``CONTROL`` group, beside ``run``)."""
+        self.helpers.append(helper)
+
+    def help_frame(self, key: Any, frame: Any) -> Any:
+        """Cut and predict one frame of another worker's recording
+        (:func:`afford_logs.infer.help_frame`)."""
+        from afford_logs.infer import help_frame
+
+        return help_frame(key, frame, predictor=self._load(), labels=self.labels)
 
     def describe(self) -> dict[str, Any]:
         """Return where this worker runs, what runs its model, and how many threads BLAS and
@@ -194,6 +212,8 @@ class InferWorker:
                 return row
             row.note, overwrite = note, True
         report = _FrameReporter(self.counter)
+        # one thread: helped in turn; more: infer's own pipeline, which takes no helpers
+        helpers = RayHelpers(self.helpers) if self.threads == 1 else None
         try:
             summary = infer_recording(
                 src=item.src,
@@ -209,6 +229,7 @@ class InferWorker:
                 # infer's pipeline threads would use more than the CPUs Ray granted this
                 # actor: workers side by side would then share cores they were not given
                 pipelined=self.threads > 1,
+                helpers=helpers,
             )
             row.status = Status.OK
             row.frames, row.objects_per_frame = summary.frames, summary.objects_per_frame
@@ -218,6 +239,8 @@ class InferWorker:
             row.error = f"unexpected {type(err).__name__} while running infer: {err}"
         finally:
             report.flush(wait=True)  # counted before the row reaches the driver
+            self.helpers = []  # theirs again: the driver lends them anew
+        row.helped_frames = helpers.helped if helpers is not None else 0
         row.seconds = time.perf_counter() - t0
         return row
 
@@ -238,6 +261,55 @@ class InferWorker:
             f"on /afford/frame and /afford/points for {check.depth_messages} depth images, "
             "the same labels"
         )
+
+
+class RayHelpers:
+    """:class:`afford_logs.infer.FrameHelpers` over InferWorker actors lent to a run.
+
+    ``lent`` is the worker's list, which the driver adds to while the run goes on (through
+    ``add_helper``); each helper holds at most ``HELPER_FRAMES`` frames. A helper whose call
+    fails (its process died) gets no more frames from this run.
+    """
+
+    def __init__(self, lent: list[Any]) -> None:
+        self.lent = lent
+        self.held: dict[int, int] = {}  # id(helper) -> frames it holds
+        self.owner: dict[Any, Any] = {}  # ticket -> helper
+        self.failed: set[int] = set()
+        self.helped = 0
+
+    def send(self, key: Any, frame: Any) -> Any | None:
+        free = [
+            h
+            for h in list(self.lent)
+            if id(h) not in self.failed and self.held.get(id(h), 0) < HELPER_FRAMES
+        ]
+        if not free:
+            return None
+        helper = min(free, key=lambda h: self.held.get(id(h), 0))
+        ticket = helper.help_frame.remote(key, frame)
+        self.held[id(helper)] = self.held.get(id(helper), 0) + 1
+        self.owner[ticket] = helper
+        return ticket
+
+    def ready(self, ticket: Any) -> bool:
+        import ray
+
+        done, _ = ray.wait([ticket], timeout=0)
+        return bool(done)
+
+    def take(self, ticket: Any) -> Any | None:
+        import ray
+
+        helper = self.owner.pop(ticket)
+        self.held[id(helper)] -= 1
+        try:
+            answer = ray.get(ticket)
+        except ray.exceptions.RayError:  # died, or the frame raised there: done here instead
+            self.failed.add(id(helper))
+            return None
+        self.helped += 1
+        return answer
 
 
 class _FrameReporter:

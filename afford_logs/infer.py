@@ -24,12 +24,12 @@ from __future__ import annotations
 import contextlib
 import sys
 import time
-from collections import Counter
-from collections.abc import Callable, Iterator, Sequence
+from collections import Counter, deque
+from collections.abc import Callable, Generator, Iterator, Sequence
 from dataclasses import dataclass, replace
 from itertools import islice
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -42,8 +42,51 @@ from afford_logs.summary import summarize_object
 from afford_logs.types import STAGES, DepthFrame, FramePrediction, ObjectCrop, Prediction, UpSource
 
 if TYPE_CHECKING:
-    from afford_logs.geometry.workers import FrameGeometry
+    from afford_logs.geometry.workers import FrameGeometry, GeometryKey
     from afford_logs.model.runtime import PredictorBase as Predictor
+
+HelpedFrame = tuple["FrameGeometry", list[Prediction]]
+"""A frame cut and predicted without the tracker: its geometry (no crops) and the model's
+answers on its crops (id 0), what :func:`help_frame` gives back."""
+
+HELP_AHEAD = 8
+"""Frames a helped run holds at most between reading them and writing them (those its helpers
+have and those it predicted itself while waiting for them)."""
+
+
+class FrameHelpers(Protocol):
+    """Others that cut and predict frames of a run while it reads and writes (``batch``'s
+    idle workers, at the end of a batch). ``send`` hands one a frame, or returns None when none
+    has room (the run then predicts it itself); ``take`` waits for its answer, or returns None
+    when the helper failed (the run then predicts the frame itself: a frame that cannot be
+    predicted raises there, as it would have without help)."""
+
+    def send(self, key: GeometryKey, frame: DepthFrame) -> Any | None: ...
+
+    def ready(self, ticket: Any) -> bool: ...
+
+    def take(self, ticket: Any) -> HelpedFrame | None: ...
+
+
+def help_frame(
+    key: GeometryKey, frame: DepthFrame, *, predictor: Predictor, labels: Sequence[str]
+) -> HelpedFrame:
+    """Cut ``frame`` with the cropper of ``key`` (untracked) and predict its crops: a helper's
+    job for another run (:class:`FrameHelpers`), which tracks and writes it. The crops come back
+    without their neighbourhoods (the model's, no longer needed), the geometry without its crops
+    (the predictions carry them)."""
+    from afford_logs.geometry.workers import cut_with_key
+
+    geometry = cut_with_key(key, frame)
+    return _predicted(geometry, predictor, tuple(labels))
+
+
+def _predicted(
+    geometry: FrameGeometry, predictor: Predictor, labels: tuple[str, ...]
+) -> HelpedFrame:
+    preds = predictor.predict_crops(geometry.crops, labels, timings=geometry.timings)
+    slim = [replace(p, crop=replace(p.crop, structure=None)) for p in preds]
+    return replace(geometry, crops=[]), slim
 
 
 @dataclass
@@ -151,16 +194,84 @@ class _FrameSteps:
         crops = [replace(c, id=i) for c, i in zip(geometry.crops, ids, strict=True)]
         return _Cropped(frame, geometry.pixel_index, crops, geometry.timings, up)
 
+    def key(self) -> GeometryKey:
+        """What a geometry worker or a helper needs to cut frames as this run does."""
+        cropper = self.cropper
+        return (
+            cropper.config,
+            cropper.num_points,
+            cropper.map_back,
+            self.predictor.neighbourhood_levels(),
+        )
+
+    def untracked(self, frame: DepthFrame, key: GeometryKey) -> HelpedFrame:
+        """What :func:`help_frame` gives, computed here (the tracker left alone)."""
+        from afford_logs.geometry.workers import cut_frame
+
+        geometry = cut_frame(self.cropper, frame, levels=key[3])
+        return _predicted(geometry, self.predictor, self.labels)
+
+    def finish(self, frame: DepthFrame, helped: HelpedFrame) -> tuple[DepthFrame, FramePrediction]:
+        """A frame cut and predicted untracked, its objects given tracker ids here, in order."""
+        geometry, preds = helped
+        up = (geometry.up, geometry.up_source)
+        ids = self.cropper.assign_ids(geometry.centroids, up=up[0], up_source=up[1])
+        preds = [replace(p, crop=replace(p.crop, id=i)) for p, i in zip(preds, ids, strict=True)]
+        pred = _frame_prediction(
+            frame, self.labels, preds, geometry.pixel_index, geometry.timings, up=up
+        )
+        return frame, pred
+
+    def helped(
+        self, frames: Iterator[DepthFrame], helpers: FrameHelpers
+    ) -> Generator[tuple[DepthFrame, FramePrediction], None, None]:
+        """``(frame, prediction)`` of every frame, in order, each frame cut and predicted by a
+        helper with room or else here while the helpers work, tracked here as it comes out."""
+        key = self.key()
+        # (frame, the helper's ticket, or the answer computed here)
+        pending: deque[tuple[DepthFrame, Any, HelpedFrame | None]] = deque()
+
+        def settle() -> tuple[DepthFrame, FramePrediction]:
+            frame, ticket, answer = pending.popleft()
+            if answer is None:
+                answer = helpers.take(ticket)
+            if answer is None:  # the helper failed: here (an error raises as it would have)
+                answer = self.untracked(frame, key)
+            return self.finish(frame, answer)
+
+        for frame in frames:
+            # without what the geometry does not read (as to the geometry's worker processes)
+            ticket = helpers.send(key, replace(frame, color=None, ground_truth=None))
+            pending.append(
+                (frame, ticket, None if ticket is not None else self.untracked(frame, key))
+            )
+            while pending and (
+                pending[0][2] is not None
+                or helpers.ready(pending[0][1])
+                or len(pending) > HELP_AHEAD
+            ):
+                yield settle()
+        while pending:
+            yield settle()
+
     def run(
-        self, frames: Iterator[DepthFrame], *, pipelined: bool, processes: int = 0
+        self,
+        frames: Iterator[DepthFrame],
+        *,
+        pipelined: bool,
+        processes: int = 0,
+        helpers: FrameHelpers | None = None,
     ) -> contextlib.AbstractContextManager[Iterator[tuple[DepthFrame, FramePrediction]]]:
         """``(frame, prediction)`` of every frame, in order: pipelined, or in turn.
 
         Pipelined with ``processes`` > 0: the geometry in that many worker processes
         (:mod:`afford_logs.geometry.workers`), the model on a thread of this one; with 0,
-        localize, sample and the model on threads of this process.
+        localize, sample and the model on threads of this process. In turn with ``helpers``:
+        frames cut and predicted by them where they have room (:meth:`helped`).
         """
         if not pipelined:
+            if helpers is not None:
+                return contextlib.closing(self.helped(frames, helpers))
             return contextlib.nullcontext(self.predict(self.crop(f)) for f in frames)
         from afford_logs.pipeline import staged
 
@@ -385,6 +496,7 @@ def infer_recording(
     pipelined: bool = True,
     compression: str = "lz4",
     geometry_processes: int | None = None,
+    helpers: FrameHelpers | None = None,
 ) -> InferSummary:
     """Run localization and the affordance model over a recording and write the output MCAP.
 
@@ -403,7 +515,9 @@ def infer_recording(
     default; same output as False, which runs them in turn, for debugging). ``geometry_processes``: worker processes the pipeline cuts
     the frames in (None: two where the machine has a second core; 0: on threads of this
     process; the output is the same). ``compression``: of the output MCAP's chunks (lz4,
-    zstd, none; the messages are the same). Raises LabelError,
+    zstd, none; the messages are the same). ``helpers``: others that cut and predict frames
+    of an in-turn run (``pipelined=False``; :class:`FrameHelpers`, as ``batch``'s idle workers
+    do at the end of a batch; the output is the same). Raises LabelError,
     CheckpointError, RecordingError / LayoutError, OutputError (output exists without
     ``force``, or is the input).
     """
@@ -455,7 +569,9 @@ def infer_recording(
                 frames = islice(rec_frames.depth_frames(stride=stride), max_frames)
                 with (
                     _model_threads(pipelined),
-                    steps.run(frames, pipelined=pipelined, processes=processes) as predicted,
+                    steps.run(
+                        frames, pipelined=pipelined, processes=processes, helpers=helpers
+                    ) as predicted,
                 ):
                     run.replay(rec_msgs.messages(), predicted)
         if not run.objects_per_frame:

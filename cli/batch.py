@@ -64,7 +64,8 @@ def format_summary(s: BatchSummary) -> str:
 @count_option(
     "--workers",
     default=None,
-    help="Ray workers, each loads the model once (default: one per CPU of the machine or cluster).",
+    help="Ray workers, each loads the model once (default: one per CPU of the machine or "
+    "cluster); more than recordings help the running ones with their frames.",
 )
 @count_option("--cpus-per-worker", default=1, help="CPUs (and model threads) each worker holds.")
 @runtime_option()
@@ -98,7 +99,8 @@ def batch(
     quiet: bool,
 ) -> None:
     """Run `infer` on every recording in SOURCES on a Ray cluster: each worker loads the model
-    once and takes the next recording when it is free, the largest first. A recording that fails
+    once and takes the next recording when it is free, the largest first; with none left to
+    start, a free worker helps a running one with its frames. A recording that fails
     is recorded in OUT_DIR/manifest.jsonl and the others go on; the exit status is 1 when any
     failed.
 

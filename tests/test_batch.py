@@ -162,7 +162,7 @@ def _cloud(raw: bytes) -> np.ndarray:
     return decode_pointcloud2(raw)[0]
 
 
-def _assert_same_output(got: Path, want: Path) -> None:
+def _assert_same_output(got: Path, want: Path, *, frames_in: int = 2) -> None:
     """Same messages, same frames and labels; per-point scores equal to 1e-4 (thread counts
     differ between the worker and this process, so float sums may differ in the last bits)."""
     from afford_logs.io.afford_msgs import FRAME_MSGTYPE, afford_typestore
@@ -196,7 +196,7 @@ def _assert_same_output(got: Path, want: Path) -> None:
                     assert (ca[name] == cb[name]).all(), name
         else:
             assert raw_a == raw_b, topic
-    assert frames == 2
+    assert frames == frames_in
 
 
 def test_batch_outputs_manifest_and_resume(
@@ -278,6 +278,80 @@ def test_batch_outputs_manifest_and_resume(
     assert "ran it again" in (row.note or "") and "c-afford.mcap" in (row.note or "")
     assert check_infer_output(damaged, labels=QUERY).frames == 2
     assert sorted(p.name for p in out.iterdir() if p.name.startswith(".")) == []
+
+
+def test_a_free_worker_helps_the_recording_still_running(
+    ray_cluster: Any, tiny_model: Path, tmp_path: Path
+) -> None:
+    """One recording, 2 workers: the second, with nothing to start, is lent to the first and
+    cuts and predicts some of its frames; the output is the same as infer's."""
+    from afford_logs.data.scenes import synth_recording
+    from afford_logs.infer import infer_recording
+    from afford_logs.model.runtime import load_inference_predictor
+
+    src = tmp_path / "src"
+    src.mkdir()
+    synth_recording(src / "long.bag", layout="realsense-ros1", frames=8, **SCENE)
+    summary = run_batch(
+        sources=[src], out_dir=tmp_path / "out", labels=LABELS, model=tiny_model, workers=2,
+        progress=False,
+    )  # fmt: skip
+    assert summary.workers == 2  # more workers than recordings: the other one helps
+    (row,) = summary.rows
+    assert row.status.value == "ok" and row.frames == 8, row
+    assert 1 <= row.helped_frames < 8, row  # some there, some here
+    assert read_manifest(summary.manifest)[0]["helped_frames"] == row.helped_frames
+    want = tmp_path / "infer.mcap"
+    predictor = load_inference_predictor(tiny_model)
+    infer_recording(
+        src=src / "long.bag", dst=want, labels=LABELS, predictor=predictor, progress=False
+    )
+    _assert_same_output(Path(row.output), want, frames_in=8)
+
+
+def test_frames_of_a_helper_that_died_are_predicted_by_the_run(
+    ray_cluster: Any, tiny_model: Path, tmp_path: Path
+) -> None:
+    """RayHelpers over a worker whose process is gone: each frame sent to it comes back as a
+    failure, the run predicts it itself and sends it no more; infer's output."""
+    import ray
+
+    from afford_logs.batch import _WorkerPool
+    from afford_logs.batch_worker import RayHelpers
+    from afford_logs.data.scenes import synth_recording
+    from afford_logs.infer import infer_recording
+
+    src = tmp_path / "rec.bag"
+    synth_recording(src, layout="realsense-ros1", frames=3, **SCENE)
+    options = {"labels": QUERY, "model": str(tiny_model), "device": "cpu", "stride": 1,
+               "max_frames": None, "threads": 1}  # fmt: skip
+    pool = _WorkerPool(ray, 1, 1, options, count_frames=False)
+    (helper,) = pool.idle
+    ray.get(helper.describe.remote())  # started, then killed
+    ray.kill(helper)
+    helpers = RayHelpers([helper])
+    got, want = tmp_path / "helped.mcap", tmp_path / "alone.mcap"
+    kw: dict[str, Any] = {"labels": LABELS, "model": tiny_model, "progress": False}
+    infer_recording(src=src, dst=got, pipelined=False, helpers=helpers, **kw)
+    infer_recording(src=src, dst=want, pipelined=False, **kw)
+    assert helpers.helped == 0 and helpers.failed == {id(helper)}
+    _assert_same_output(got, want, frames_in=3)
+
+
+def test_workers_of_several_cpus_are_never_more_than_recordings(
+    ray_cluster: Any, tiny_model: Path, tmp_path: Path
+) -> None:
+    """A worker of 2 CPUs runs infer's own pipeline and takes no helpers: 1 recording, 1."""
+    from afford_logs.data.scenes import synth_recording
+
+    src = tmp_path / "src"
+    src.mkdir()
+    synth_recording(src / "one.bag", layout="realsense-ros1", frames=1, **SCENE)
+    summary = run_batch(
+        sources=[src], out_dir=tmp_path / "out", labels=LABELS, model=tiny_model,
+        cpus_per_worker=2, progress=False,
+    )  # fmt: skip
+    assert summary.workers == 1 and summary.rows[0].helped_frames == 0
 
 
 @pytest.fixture(scope="module")
@@ -398,7 +472,8 @@ def test_joins_a_running_cluster_and_leaves_it_running(
         env=dict(os.environ, RAY_USAGE_STATS_ENABLED="0"),
     )  # fmt: skip
     assert res.returncode == 0, res.stderr
-    assert f"1 recording on 1 worker (Ray cluster at {address}, 2 CPUs)" in res.stdout
+    # a worker per CPU of the cluster: the one with no recording of its own helps the other
+    assert f"1 recording on 2 workers (Ray cluster at {address}, 2 CPUs)" in res.stdout
     (row,) = read_manifest(out / MANIFEST_NAME)
     assert row["status"] == "ok" and row["frames"] == 2
     assert ray.cluster_resources().get("CPU") == 2  # the cluster it joined is still up

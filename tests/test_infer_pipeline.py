@@ -255,3 +255,74 @@ def test_cli_geometry_workers_option_sets_the_pool(
         main, ["infer", str(small_bag), "-o", "x.mcap", "--geometry-workers", "-1"]
     )
     assert bad.exit_code == 2 and "--geometry-workers" in bad.output
+
+
+class _ThreadHelpers:
+    """FrameHelpers on a thread of this process, running ``help_frame`` with a predictor of its
+    own as a batch worker does; ``failing``: the answers of every other frame are lost (what a
+    helper process that died gives), so the run predicts those frames itself."""
+
+    def __init__(self, model: Path, *, failing: bool = False) -> None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        from afford_logs.model.runtime import load_inference_predictor
+
+        self.pool = ThreadPoolExecutor(1)
+        self.predictor = load_inference_predictor(model)
+        self.failing = failing
+        self.sent = self.taken = self.lost = 0
+        self.held = 0
+
+    def send(self, key: object, frame: object) -> object | None:
+        from afford_logs.infer import help_frame
+
+        if self.held >= 2:
+            return None
+        self.held += 1
+        self.sent += 1
+        return self.pool.submit(
+            help_frame,
+            key,
+            frame,
+            predictor=self.predictor,
+            labels=("grasp", "contain", "cut", "none"),
+        )
+
+    def ready(self, ticket: object) -> bool:
+        return ticket.done()  # type: ignore[attr-defined]
+
+    def take(self, ticket: object) -> object | None:
+        self.held -= 1
+        answer = ticket.result()  # type: ignore[attr-defined]
+        self.taken += 1
+        if self.failing and self.taken % 2:
+            self.lost += 1
+            return None
+        return answer
+
+
+@pytest.mark.parametrize("failing", [False, True], ids=["helped", "helper-fails"])
+def test_frames_helped_elsewhere_write_what_infer_writes(
+    synth_bag: Callable[..., Path], tiny_model: Path, tmp_path: Path, failing: bool
+) -> None:
+    """In turn with helpers (frames cut and predicted on another thread, tracked here as they
+    come back, in order; frames whose helper fails predicted here): infer's output, ids and
+    all."""
+    src = synth_bag("helped", frames=7, objects=3, seed=5, width=256, height=192)
+    want = tmp_path / "alone.mcap"
+    alone = _run(src, want, tiny_model, pipelined=False)
+    helpers = _ThreadHelpers(tiny_model, failing=failing)
+    got = tmp_path / "helped.mcap"
+    helped = _run(src, got, tiny_model, pipelined=False, helpers=helpers)
+    assert helped.frames == alone.frames == 7
+    assert helped.objects_per_frame == alone.objects_per_frame
+    assert helped.dominant.keys() == alone.dominant.keys()  # the tracker's ids
+    assert 2 <= helpers.sent < 7 and helpers.taken == helpers.sent  # some here, some there
+    assert helpers.lost == (helpers.sent + 1) // 2 if failing else helpers.lost == 0
+    digest_a, scores_a = output_digest(got)
+    digest_b, scores_b = output_digest(want)
+    assert digest_a == digest_b
+    for fa, fb in zip(scores_a, scores_b, strict=True):
+        assert fa.keys() == fb.keys()
+        for k in fa:
+            np.testing.assert_allclose(fa[k], fb[k], rtol=1e-5, atol=1e-4)

@@ -90,7 +90,9 @@ def cut_frame(
 # ---------------------------------------------------------------- in the worker process
 
 _croppers: dict[tuple[LocalizeConfig, int, bool], FrameCropper] = {}
-_Key = tuple[LocalizeConfig, int, bool, Levels | None]
+GeometryKey = tuple[LocalizeConfig, int, bool, Levels | None]
+"""How a run cuts its frames: the localizer's config, points per crop, whether to map the
+samples back to every point, the model's neighbourhood levels (None: the model's own)."""
 
 
 def _worker_main(frames: Any, results: Any) -> None:
@@ -113,7 +115,7 @@ def _worker_main(frames: Any, results: Any) -> None:
         if job is None:
             return
         try:
-            answer: tuple[str, Any] = ("ok", _cut(*job))
+            answer: tuple[str, Any] = ("ok", cut_with_key(*job))
         except Exception as err:  # raised again in the caller, with the frame's context
             answer = ("error", err)
         try:
@@ -130,7 +132,8 @@ def _ready() -> None:
     _openmp_libs()
 
 
-def _cut(key: _Key, frame: DepthFrame) -> FrameGeometry:
+def cut_with_key(key: GeometryKey, frame: DepthFrame) -> FrameGeometry:
+    """Cut ``frame`` as the run that gave ``key`` would (a cropper per key, kept)."""
     config, num_points, map_back, levels = key
     cropper = _croppers.get((config, num_points, map_back))
     if cropper is None:
@@ -223,7 +226,7 @@ class GeometryWorkers:
         truth (the geometry does not read them); the caller's frame comes back as it was.
         ``levels``: the model's (``Predictor.neighbourhood_levels``), for its neighbourhoods to
         come with the crops. One run at a time per pool."""
-        key: _Key = (config, num_points, map_back, levels)
+        key: GeometryKey = (config, num_points, map_back, levels)
         turn = itertools.count()  # frame k goes to worker k mod N
 
         def send(frame: DepthFrame) -> _Worker:
