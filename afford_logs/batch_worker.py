@@ -29,6 +29,7 @@ from afford_logs.errors import RecordingError
 
 FRAME_REPORT_S = 0.5  # how often a worker tells the driver how many frames it has done
 HELPER_FRAMES = 2  # frames a helping worker holds at once for the run it helps
+HELPER_TIMEOUT_S = 10.0  # a helper that has not answered by then is dropped (frame done here)
 CONTROL = "control"
 """The actor's concurrency group of calls that must not wait for a running recording
 (``add_helper``); every other call runs one at a time in the default group."""
@@ -268,11 +269,13 @@ class RayHelpers:
 
     ``lent`` is the worker's list, which the driver adds to while the run goes on (through
     ``add_helper``); each helper holds at most ``HELPER_FRAMES`` frames. A helper whose call
-    fails (its process died) gets no more frames from this run.
+    fails (its process died) or does not answer within ``timeout_s`` (its node stalled) gets no
+    more frames from this run, and the run predicts that frame itself.
     """
 
-    def __init__(self, lent: list[Any]) -> None:
+    def __init__(self, lent: list[Any], *, timeout_s: float = HELPER_TIMEOUT_S) -> None:
         self.lent = lent
+        self.timeout_s = timeout_s
         self.held: dict[int, int] = {}  # id(helper) -> frames it holds
         self.owner: dict[Any, Any] = {}  # ticket -> helper
         self.failed: set[int] = set()
@@ -304,8 +307,8 @@ class RayHelpers:
         helper = self.owner.pop(ticket)
         self.held[id(helper)] -= 1
         try:
-            answer = ray.get(ticket)
-        except ray.exceptions.RayError:  # died, or the frame raised there: done here instead
+            answer = ray.get(ticket, timeout=self.timeout_s)
+        except ray.exceptions.RayError:  # died, stalled, or the frame raised there: done here
             self.failed.add(id(helper))
             return None
         self.helped += 1

@@ -18,7 +18,7 @@ about 2x; on a busy one with the kernel's autogroup scheduling (CPU shared per s
 started from one session can beat it.
 
     python benchmarks/bench_batch.py [--recordings 8] [--frames 20] [--objects 2] [--model CKPT]
-        [--repeat 3] [--runtime auto|numpy|torch]
+        [--repeat 3] [--runtime auto|numpy|torch] [--long-frames 60]
 
 The 1- and 2-worker runs alternate ``--repeat`` times (3) on the one cluster: each pair's
 ratio is printed, and the table gives the median of each run's times (this machine's speed
@@ -31,6 +31,11 @@ of it importing torch, a fifth of the 1-worker run with recordings of 20 frames;
 numpy model (the default) a few tenths of a second. So it also prints the throughput after
 start-up (each worker's recordings but its first) and the start-up itself, from the manifest
 rows.
+
+Then one recording of ``--long-frames`` (60) on 1 worker and on 2: the second worker, with no
+recording of its own, is lent to the first and cuts and predicts frames it sends (what the
+last recordings of a batch get once the other workers are free). The walls include both
+workers' start-up.
 """
 
 from __future__ import annotations
@@ -89,6 +94,34 @@ def _idle_processes(ray: object, n: int) -> int:
     return len(pids)
 
 
+def _one_long_recording(ray: object, tmp: Path, args: argparse.Namespace) -> dict[int, list]:
+    """One recording of ``--long-frames`` on 1 worker and on 2 (the second lent to the first
+    as a helper), alternating ``--repeat`` times: {workers: [(wall s, helped frames), ...]}."""
+    from afford_logs.batch import run_batch
+    from afford_logs.data.scenes import synth_recording
+
+    src = tmp / "long"
+    src.mkdir()
+    synth_recording(
+        src / "long.bag", layout="realsense-ros1", frames=args.long_frames, objects=args.objects,
+        seed=args.recordings, width=args.width, height=args.height, progress=False,
+    )  # fmt: skip
+    runs: dict[int, list] = {1: [], 2: []}
+    for _ in range(max(1, args.repeat)):
+        for workers in (1, 2):
+            out = tmp / f"long-out{workers}"
+            shutil.rmtree(out, ignore_errors=True)
+            _idle_processes(ray, 2)
+            summary = run_batch(
+                sources=[src], out_dir=out, labels=LABELS, model=args.model, workers=workers,
+                progress=False, runtime=args.runtime,
+            )  # fmt: skip
+            (row,) = summary.rows
+            assert row.frames == args.long_frames, row
+            runs[workers].append((summary.wall_s, row.helped_frames))
+    return runs
+
+
 def _steady(rows: list) -> tuple[float, float]:
     """(frames/s of each worker's recordings but its first, summed over workers; start-up s).
 
@@ -119,6 +152,10 @@ def main() -> int:
     ap.add_argument("--height", type=int, default=480)
     ap.add_argument("--model", default=None, help="checkpoint (default: the shipped one)")
     ap.add_argument("--repeat", type=int, default=3, help="pairs of 1- and 2-worker runs")
+    ap.add_argument(
+        "--long-frames", type=int, default=60,
+        help="frames of the one recording run on 1 and on 2 workers (a helper); 0: skip",
+    )  # fmt: skip
     ap.add_argument(
         "--runtime", default="auto", choices=("auto", "numpy", "torch"), help="the workers' model"
     )
@@ -177,6 +214,7 @@ def main() -> int:
                     rate, first = _steady(summary.rows)
                     steady[workers].append(rate)
                     startup[workers].append(first)
+            long_runs = _one_long_recording(ray, tmp, args) if args.long_frames > 0 else {}
         finally:
             session.close()
         ceiling.append(_parallel_ceiling())
@@ -215,6 +253,14 @@ def main() -> int:
         f"the {len(pair_ratios)} pairs (goal >= 1.6x on 2 cores); the table: median walls"
     )
     print(f"parallel ceiling before / after the batch runs: {ceiling[0]:.2f}x / {ceiling[1]:.2f}x")
+    if long_runs:
+        alone = statistics.median(w for w, _ in long_runs[1])
+        helped = statistics.median(w for w, _ in long_runs[2])
+        print(
+            f"1 recording x {args.long_frames} frames (medians of {len(long_runs[1])}): 1 worker "
+            f"{alone:.1f} s, 2 workers {helped:.1f} s ({alone / helped:.2f}x; the second helped "
+            f"with {', '.join(str(h) for _, h in long_runs[2])} frames)"
+        )
     print(f"2 workers / {args.recordings} sequential infer: {walls[seq] / two:.2f}x")
     print(
         f"after start-up (each worker's recordings but its first, frames / seconds of running "

@@ -338,6 +338,42 @@ def test_frames_of_a_helper_that_died_are_predicted_by_the_run(
     _assert_same_output(got, want, frames_in=3)
 
 
+def test_a_helper_that_does_not_answer_in_time_is_dropped(
+    ray_cluster: Any, tiny_model: Path, tmp_path: Path
+) -> None:
+    """A helper busy with a recording of its own (as a stalled one would be) does not answer
+    within the timeout: the run predicts the frame itself, sends it no more, and writes
+    infer's output."""
+    import ray
+
+    from afford_logs.batch import _WorkerPool
+    from afford_logs.batch_worker import BatchItem, RayHelpers
+    from afford_logs.data.scenes import synth_recording
+    from afford_logs.infer import infer_recording
+
+    src, busy = tmp_path / "rec.bag", tmp_path / "busy.bag"
+    synth_recording(src, layout="realsense-ros1", frames=3, **SCENE)
+    synth_recording(busy, layout="realsense-ros1", frames=6, **SCENE)
+    options = {"labels": QUERY, "model": str(tiny_model), "device": "cpu", "stride": 1,
+               "max_frames": None, "threads": 1}  # fmt: skip
+    pool = _WorkerPool(ray, 1, 1, options, count_frames=False)
+    (helper,) = pool.idle
+    try:
+        running = helper.run.remote(
+            BatchItem(src=busy, dst=tmp_path / "busy.mcap"), resume=False, force=False
+        )
+        helpers = RayHelpers([helper], timeout_s=0.05)
+        got, want = tmp_path / "helped.mcap", tmp_path / "alone.mcap"
+        kw: dict[str, Any] = {"labels": LABELS, "model": tiny_model, "progress": False}
+        infer_recording(src=src, dst=got, pipelined=False, helpers=helpers, **kw)
+        assert helpers.helped == 0 and helpers.failed == {id(helper)}
+        assert ray.get(running).status.value == "ok"  # its own recording went on
+    finally:
+        pool.kill()
+    infer_recording(src=src, dst=want, pipelined=False, **kw)
+    _assert_same_output(got, want, frames_in=3)
+
+
 def test_workers_of_several_cpus_are_never_more_than_recordings(
     ray_cluster: Any, tiny_model: Path, tmp_path: Path
 ) -> None:
