@@ -127,7 +127,9 @@ def _steady(rows: list) -> tuple[float, float]:
 
     A worker's first recording also pays for its start-up (imports, model load, warm-up); the
     others are what a fleet of long recordings sees. Start-up: the mean over workers of the
-    first recording's seconds minus the median of its others.
+    first recording's seconds minus the median of its others, which also counts how much
+    longer that recording is than the others (with 2 workers one of them starts with run01,
+    which takes 1.8-2.0 s warm on 2 cores where most of the 8 take 1.0-1.4 s).
     """
 
     by_worker: dict[str, list] = {}
@@ -270,7 +272,8 @@ def main() -> int:
     )
     print(
         "start-up per worker (its first recording's seconds over the median of its others: "
-        f"imports, model load, first-frame warm-up; medians): 1 worker "
+        f"imports, model load, first-frame warm-up, and that recording's own length; "
+        f"medians): 1 worker "
         f"{statistics.median(startup[1]):.1f} s, 2 workers {statistics.median(startup[2]):.1f} s"
     )
     print(f"load {_load()} at end")
