@@ -299,6 +299,7 @@ def run_batch(
             "stride": stride,
             "max_frames": max_frames,
             "threads": cpus_per_worker,
+            "warm": not resume,  # --resume may skip all: the model loads when first needed
         }
         pool = _WorkerPool(ray, n_workers, cpus_per_worker, worker_options, count_frames=progress)
         _dispatch(pool, items, rows, resume=resume, force=force, progress=progress)

@@ -119,6 +119,7 @@ class InferWorker:
         max_frames: int | None,
         threads: int,
         counter: Any | None = None,
+        warm: bool = False,
     ) -> None:
         # Read by OpenMP, BLAS and torch when they load, which in this process is after this
         # for torch; numpy (and its BLAS) Ray's worker process may have loaded already, with
@@ -140,6 +141,23 @@ class InferWorker:
         self.name = f"{socket.gethostname()}:{os.getpid()}"
         self._predictor: Any = None
         self.helpers: list[Any] = []  # idle workers lent to the running recording
+        if warm:
+            self.warm_up()
+
+    def warm_up(self) -> None:
+        """Import what a recording needs and load the model, before the first one comes.
+
+        The first recording pays for it otherwise (a few tenths of a second): the same, for a
+        worker that runs recordings, but a worker lent as a helper from the start (fewer
+        recordings than workers) answers its first frames that much sooner. Not for ``--resume``,
+        which may skip every recording and then never needs the model.
+        """
+        from afford_logs.geometry.workers import prepare_geometry
+        from afford_logs.infer import warm_imports
+
+        warm_imports()
+        prepare_geometry()
+        self._load()
 
     def add_helper(self, helper: Any) -> None:
         """Lend ``helper`` (another InferWorker) to the recording running now: it cuts and
@@ -170,6 +188,7 @@ class InferWorker:
                 {p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"}
             ),
             "omp_num_threads": os.environ.get("OMP_NUM_THREADS"),
+            "warm": self._predictor is not None and "afford_logs.io.bags" in sys.modules,
         }
 
     def _load(self) -> Any:

@@ -594,6 +594,16 @@ def infer_recording(
     )
 
 
+def warm_imports() -> None:
+    """Import what :func:`infer_recording` imports when it runs (readers, writers, message
+    types), for a process to do it before its first recording."""
+    from afford_logs import atomic, heap  # noqa: F401
+    from afford_logs.io import afford_msgs, bags, mcap_out  # noqa: F401
+    from afford_logs.io.ros import ros1_store, shared_ros2_store
+
+    ros1_store(), shared_ros2_store()  # their modules: a few hundred message classes each
+
+
 def _geometry_processes(pipelined: bool, asked: int | None) -> int:
     if not pipelined:
         return 0

@@ -440,6 +440,9 @@ def test_each_worker_holds_one_thread(
 
     seen, _ = _described(cached_model, 2, 1)
     assert [s["torch_threads"] for s in seen] == [None, None]  # nothing imported torch
+    assert [s["warm"] for s in seen] == [False, False]  # --resume's: the model when needed
+    (warm,), _ = _described(cached_model, 1, 1, warm=True)  # batch's, without --resume
+    assert warm["warm"] and warm["runtime"] == "numpy" and warm["torch_threads"] is None
     assert [s["blas_threads"] for s in seen] == [[1], [1]]
     assert [s["omp_num_threads"] for s in seen] == ["1", "1"]
     assert len({s["worker"] for s in seen}) == 2

@@ -109,7 +109,7 @@ def _worker_main(frames: Any, results: Any) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     threadpool_limits(limits=1, user_api="blas")
     keep_freed_memory()
-    _ready()
+    prepare_geometry()
     while True:
         job = frames.get()
         if job is None:
@@ -124,7 +124,7 @@ def _worker_main(frames: Any, results: Any) -> None:
             results.send(("error", RuntimeError(f"{type(err).__name__}: {err}")))
 
 
-def _ready() -> None:
+def prepare_geometry() -> None:
     """Import what the frames will need, before the first one comes."""
     from afford_logs.geometry import localize_image, support  # noqa: F401
     from afford_logs.geometry.kdtree import _openmp_libs
