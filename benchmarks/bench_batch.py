@@ -18,9 +18,9 @@ about 2x; on a busy one with the kernel's autogroup scheduling (CPU shared per s
 started from one session can beat it.
 
     python benchmarks/bench_batch.py [--recordings 8] [--frames 20] [--objects 2] [--model CKPT]
-        [--repeat 3] [--runtime auto|numpy|torch] [--long-frames 60]
+        [--repeat 5] [--runtime auto|numpy|torch] [--long-frames 60]
 
-The 1- and 2-worker runs alternate ``--repeat`` times (3) on the one cluster: each pair's
+The 1- and 2-worker runs alternate ``--repeat`` times (5) on the one cluster: each pair's
 ratio is printed, and the table gives the median of each run's times (this machine's speed
 drifts by tens of percent within a minute; one pair is at its mercy).
 
@@ -96,7 +96,8 @@ def _idle_processes(ray: object, n: int) -> int:
 
 def _one_long_recording(ray: object, tmp: Path, args: argparse.Namespace) -> dict[int, list]:
     """One recording of ``--long-frames`` on 1 worker and on 2 (the second lent to the first
-    as a helper), alternating ``--repeat`` times: {workers: [(wall s, helped frames), ...]}."""
+    as a helper), alternating ``--repeat`` times (at most 3): {workers: [(wall s, helped
+    frames, the recording's own s), ...]}."""
     from afford_logs.batch import run_batch
     from afford_logs.data.scenes import synth_recording
 
@@ -107,7 +108,7 @@ def _one_long_recording(ray: object, tmp: Path, args: argparse.Namespace) -> dic
         seed=args.recordings, width=args.width, height=args.height, progress=False,
     )  # fmt: skip
     runs: dict[int, list] = {1: [], 2: []}
-    for _ in range(max(1, args.repeat)):
+    for _ in range(max(1, min(args.repeat, 3))):
         for workers in (1, 2):
             out = tmp / f"long-out{workers}"
             shutil.rmtree(out, ignore_errors=True)
@@ -118,7 +119,7 @@ def _one_long_recording(ray: object, tmp: Path, args: argparse.Namespace) -> dic
             )  # fmt: skip
             (row,) = summary.rows
             assert row.frames == args.long_frames, row
-            runs[workers].append((summary.wall_s, row.helped_frames))
+            runs[workers].append((summary.wall_s, row.helped_frames, row.seconds))
     return runs
 
 
@@ -153,7 +154,7 @@ def main() -> int:
     ap.add_argument("--width", type=int, default=640)
     ap.add_argument("--height", type=int, default=480)
     ap.add_argument("--model", default=None, help="checkpoint (default: the shipped one)")
-    ap.add_argument("--repeat", type=int, default=3, help="pairs of 1- and 2-worker runs")
+    ap.add_argument("--repeat", type=int, default=5, help="pairs of 1- and 2-worker runs")
     ap.add_argument(
         "--long-frames", type=int, default=60,
         help="frames of the one recording run on 1 and on 2 workers (a helper); 0: skip",
@@ -256,12 +257,15 @@ def main() -> int:
     )
     print(f"parallel ceiling before / after the batch runs: {ceiling[0]:.2f}x / {ceiling[1]:.2f}x")
     if long_runs:
-        alone = statistics.median(w for w, _ in long_runs[1])
-        helped = statistics.median(w for w, _ in long_runs[2])
+        alone = statistics.median(w for w, _, _ in long_runs[1])
+        helped = statistics.median(w for w, _, _ in long_runs[2])
+        own = [statistics.median(r for _, _, r in long_runs[k]) for k in (1, 2)]
         print(
             f"1 recording x {args.long_frames} frames (medians of {len(long_runs[1])}): 1 worker "
             f"{alone:.1f} s, 2 workers {helped:.1f} s ({alone / helped:.2f}x; the second helped "
-            f"with {', '.join(str(h) for _, h in long_runs[2])} frames)"
+            f"with {', '.join(str(h) for _, h, _ in long_runs[2])} frames); the recording "
+            f"itself, after the workers' start-up: {own[0]:.1f} s and {own[1]:.1f} s "
+            f"({own[0] / own[1]:.2f}x)"
         )
     print(f"2 workers / {args.recordings} sequential infer: {walls[seq] / two:.2f}x")
     print(
