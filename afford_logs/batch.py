@@ -49,6 +49,9 @@ MANIFEST_NAME = "manifest.jsonl"
 OUTPUT_SUFFIX = "-afford"
 RECORDING_SUFFIXES = (".bag", ".db3", ".mcap")  # the containers `info` opens (io.containers)
 _LOCAL_OBJECT_STORE_BYTES = 128 * 1024**2  # only small result rows travel through it
+# Helpers one running recording can use: its worker still reads, tracks and writes every frame
+# (about a third of a frame's work on one CPU), so it keeps 2-3 helpers busy, not more.
+HELPERS_PER_RECORDING = 3
 
 
 @dataclass
@@ -410,8 +413,9 @@ def _plan(
 
 
 def _worker_count(ray: Any, workers: int | None, cpus_per_worker: int, n_items: int) -> int:
-    """Workers to start: as asked, or all the cluster's CPUs hold. Workers of one CPU beyond
-    one per recording help the running ones (:meth:`_WorkerPool.lend_idle`); larger ones run
+    """Workers to start: as asked, or all the cluster's CPUs hold, and no more than can work.
+    Workers of one CPU beyond one per recording help the running ones
+    (:meth:`_WorkerPool.lend_idle`), up to ``HELPERS_PER_RECORDING`` each; larger ones run
     infer's own pipeline, which takes no helpers, so there are never more than recordings."""
     fit = int(ray.cluster_resources().get("CPU", 0)) // cpus_per_worker
     if fit < 1:
@@ -420,9 +424,8 @@ def _worker_count(ray: Any, workers: int | None, cpus_per_worker: int, n_items: 
             f"({ray.cluster_resources().get('CPU', 0)} CPUs in all)"
         )
     # More workers than the cluster has CPUs for would wait for resources that never come.
-    if cpus_per_worker > 1:
-        return max(1, min(workers or fit, fit, n_items))
-    return max(1, min(workers or fit, fit))
+    useful = n_items if cpus_per_worker > 1 else n_items * (1 + HELPERS_PER_RECORDING)
+    return max(1, min(workers or fit, fit, useful))
 
 
 class _WorkerPool:
@@ -454,13 +457,16 @@ class _WorkerPool:
         self.busy[actor.run.remote(item, resume=resume, force=force)] = (actor, index)
 
     def lend_idle(self) -> None:
-        """Lend each idle worker to the running recording with the fewest helpers: with no
+        """Lend each idle worker to the running recording with the fewest helpers (up to
+        ``HELPERS_PER_RECORDING``): with no
         recording left to start, it cuts and predicts frames of one that runs (the longest
         recordings, started last, no longer keep one worker busy while the others wait)."""
         if not self.can_help or not self.busy:
             return
         while self.idle:
             ref = min(self.busy, key=lambda r: len(self.lent.get(r, [])))
+            if len(self.lent.get(ref, [])) >= HELPERS_PER_RECORDING:
+                return  # every running recording has all the helpers it can use
             helper = self.idle.pop()
             self.lent.setdefault(ref, []).append(helper)
             actor, _ = self.busy[ref]

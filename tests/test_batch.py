@@ -374,6 +374,27 @@ def test_a_helper_that_does_not_answer_in_time_is_dropped(
     _assert_same_output(got, want, frames_in=3)
 
 
+def test_no_more_workers_than_the_recordings_can_use() -> None:
+    """On a cluster of 64 CPUs: one per CPU for a large batch, as asked up to what fits, and
+    for a few recordings each with its helpers, no more (workers of 2 CPUs take none)."""
+    from afford_logs.batch import HELPERS_PER_RECORDING, _worker_count
+
+    class Cluster:  # the one thing _worker_count asks of Ray, of a cluster bigger than this
+        def cluster_resources(self) -> dict[str, float]:
+            return {"CPU": 64.0}
+
+    per = 1 + HELPERS_PER_RECORDING
+    assert _worker_count(Cluster(), None, 1, 100) == 64
+    assert _worker_count(Cluster(), 8, 1, 100) == 8
+    assert _worker_count(Cluster(), 200, 1, 100) == 64
+    assert _worker_count(Cluster(), None, 1, 3) == 3 * per
+    assert _worker_count(Cluster(), 40, 1, 3) == 3 * per
+    assert _worker_count(Cluster(), None, 2, 100) == 32
+    assert _worker_count(Cluster(), None, 2, 3) == 3
+    with pytest.raises(ConfigError, match="no room for a worker of 128 CPUs"):
+        _worker_count(Cluster(), None, 128, 3)
+
+
 def test_workers_of_several_cpus_are_never_more_than_recordings(
     ray_cluster: Any, tiny_model: Path, tmp_path: Path
 ) -> None:
