@@ -36,6 +36,7 @@ from typing import Any
 from afford_logs.batch_worker import (
     CONTROL,
     FRAME_REPORT_S,
+    HELPER_FRAMES,
     BatchItem,
     FrameCounter,
     InferWorker,
@@ -48,7 +49,10 @@ from afford_logs.labels import parse_labels
 MANIFEST_NAME = "manifest.jsonl"
 OUTPUT_SUFFIX = "-afford"
 RECORDING_SUFFIXES = (".bag", ".db3", ".mcap")  # the containers `info` opens (io.containers)
-_LOCAL_OBJECT_STORE_BYTES = 128 * 1024**2  # only small result rows travel through it
+# Result rows, and the frames helpers cut: each holds HELPER_FRAMES at a time, of about 8 MiB
+# at most (a 1280x720 depth image in float32, 3.7 MB, and its answer).
+_LOCAL_OBJECT_STORE_BYTES = 128 * 1024**2
+_HELPED_FRAME_BYTES = 8 * 1024**2
 # Helpers one running recording can use: its worker still reads, tracks and writes every frame
 # (about a third of a frame's work on one CPU), so it keeps 2-3 helpers busy, not more.
 HELPERS_PER_RECORDING = 3
@@ -199,7 +203,8 @@ def connect_ray(*, address: str | None = None, num_cpus: int | None = None) -> R
             address="local",  # a new cluster even when `ray start` runs on this machine
             num_cpus=num_cpus,
             include_dashboard=False,
-            object_store_memory=_LOCAL_OBJECT_STORE_BYTES,
+            object_store_memory=_LOCAL_OBJECT_STORE_BYTES
+            + num_cpus * HELPER_FRAMES * _HELPED_FRAME_BYTES,
             logging_level=logging.WARNING,
             log_to_driver=False,
             _temp_dir=str(temp_dir),
@@ -254,7 +259,8 @@ def run_batch(
     """Run ``infer`` on every recording under ``sources`` on Ray; write ``OUT_DIR/manifest.jsonl``.
 
     ``workers`` actors of ``cpus_per_worker`` CPUs each (default: as many as the local machine
-    or the cluster at ``address`` has CPUs for; with ``cpus_per_worker`` > 1 at most one per
+    or the cluster at ``address`` has CPUs for, and no more than can work: one per recording
+    and ``HELPERS_PER_RECORDING`` more for workers of one CPU on the CPU, else one per
     recording). Once every recording has started, a free worker of one CPU is lent to a running
     one and cuts and predicts some of its frames (the output is the same). ``runtime``: what
     runs the model in the workers (auto: the numpy student where it runs the checkpoint, so a
@@ -292,7 +298,7 @@ def run_batch(
     try:
         import ray
 
-        n_workers = _worker_count(ray, workers, cpus_per_worker, len(items))
+        n_workers = _worker_count(ray, workers, cpus_per_worker, len(items), device=device)
         worker_options = {
             "labels": query,
             "model": str(Path(model).resolve()) if model is not None else None,
@@ -412,11 +418,19 @@ def _plan(
     return items
 
 
-def _worker_count(ray: Any, workers: int | None, cpus_per_worker: int, n_items: int) -> int:
+def can_help(cpus_per_worker: int, device: str) -> bool:
+    """Whether workers of this kind take helpers (and so may outnumber the recordings)."""
+    return cpus_per_worker == 1 and device == "cpu"
+
+
+def _worker_count(
+    ray: Any, workers: int | None, cpus_per_worker: int, n_items: int, *, device: str = "cpu"
+) -> int:
     """Workers to start: as asked, or all the cluster's CPUs hold, and no more than can work.
     Workers of one CPU beyond one per recording help the running ones
     (:meth:`_WorkerPool.lend_idle`), up to ``HELPERS_PER_RECORDING`` each; larger ones run
-    infer's own pipeline, which takes no helpers, so there are never more than recordings."""
+    infer's own pipeline, which takes no helpers (nor do workers on a GPU), so there are never
+    more of them than recordings."""
     fit = int(ray.cluster_resources().get("CPU", 0)) // cpus_per_worker
     if fit < 1:
         raise ConfigError(
@@ -424,7 +438,7 @@ def _worker_count(ray: Any, workers: int | None, cpus_per_worker: int, n_items: 
             f"({ray.cluster_resources().get('CPU', 0)} CPUs in all)"
         )
     # More workers than the cluster has CPUs for would wait for resources that never come.
-    useful = n_items if cpus_per_worker > 1 else n_items * (1 + HELPERS_PER_RECORDING)
+    useful = n_items * (1 + HELPERS_PER_RECORDING if can_help(cpus_per_worker, device) else 1)
     return max(1, min(workers or fit, fit, useful))
 
 
@@ -443,8 +457,10 @@ class _WorkerPool:
             num_cpus=cpus, max_restarts=0
         )
         self._options = options
-        # a worker of one thread runs a recording in turn, and can take helpers for it
-        self.can_help = cpus == 1
+        # a worker of one thread on the CPU runs a recording in turn and can take helpers for
+        # it (on a GPU the model is not what a recording waits for, and each helper would hold
+        # a copy of it in the GPU's memory)
+        self.can_help = can_help(cpus, str(options.get("device", "cpu")))
         self.idle = [self._new() for _ in range(n)]
         self.busy: dict[Any, tuple[Any, int]] = {}  # ObjectRef -> (actor, item index)
         self.lent: dict[Any, list[Any]] = {}  # ObjectRef of a run -> the workers helping it
@@ -458,9 +474,9 @@ class _WorkerPool:
 
     def lend_idle(self) -> None:
         """Lend each idle worker to the running recording with the fewest helpers (up to
-        ``HELPERS_PER_RECORDING``): with no
-        recording left to start, it cuts and predicts frames of one that runs (the longest
-        recordings, started last, no longer keep one worker busy while the others wait)."""
+        ``HELPERS_PER_RECORDING``): with no recording left to start, it cuts and predicts
+        frames of one that runs (the longest recordings, started last, no longer keep one
+        worker busy while the others wait)."""
         if not self.can_help or not self.busy:
             return
         while self.idle:
@@ -478,17 +494,34 @@ class _WorkerPool:
         done: list[tuple[int, ManifestRow | None, str | None]] = []
         for ref in ready:
             actor, index = self.busy.pop(ref)
-            self.idle.extend(self.lent.pop(ref, []))  # the run has taken all their answers
+            helpers = self.lent.pop(ref, [])
             try:
-                done.append((index, self.ray.get(ref), None))
-                self.idle.append(actor)
+                row = self.ray.get(ref)
             except self.ray.exceptions.RayError as err:
                 # The process died (segfault, out of memory, node lost): a fresh worker takes
                 # its place so the rest of the batch does not inherit the failure.
                 self.ray.kill(actor)
                 self.idle.append(self._new())
+                self.idle.extend(helpers)
                 done.append((index, None, _one_line(err)))
+                continue
+            # the run has taken all their answers; one that failed it (died, stalled) is not
+            # lent again
+            failed = set(row.failed_helpers)
+            for helper in helpers:
+                if _actor_key(helper) in failed:
+                    self._kill(helper)
+                else:
+                    self.idle.append(helper)
+            self.idle.append(actor)
+            done.append((index, row, None))
         return done
+
+    def _kill(self, actor: Any) -> None:
+        try:
+            self.ray.kill(actor)
+        except self.ray.exceptions.RayError:
+            pass  # already gone with its node: nothing left to stop
 
     def frames(self) -> int:
         if self.counter is None:
@@ -502,10 +535,7 @@ class _WorkerPool:
         if self.counter is not None:
             actors.append(self.counter)
         for actor in actors:
-            try:
-                self.ray.kill(actor)
-            except self.ray.exceptions.RayError:
-                pass  # already gone with its node: nothing left to stop
+            self._kill(actor)
         if self.busy:
             self.ray.wait(list(self.busy), num_returns=len(self.busy), timeout=30)
         self.idle, self.busy, self.lent, self.counter = [], {}, {}, None
@@ -573,6 +603,11 @@ def largest_first(items: Sequence[BatchItem]) -> list[int]:
 
     sizes = [size(item.src) for item in items]
     return sorted(range(len(items)), key=lambda i: -sizes[i])
+
+
+def _actor_key(actor: Any) -> str:
+    """An actor's id: the same for every handle of it (in the driver and in the workers)."""
+    return str(actor._actor_id.hex())
 
 
 def _one_line(err: BaseException) -> str:

@@ -68,9 +68,12 @@ class ManifestRow:
     worker: str | None = None  # host:pid of the worker that ran it
     started: float | None = None  # when the worker began it (Unix time, s)
     helped_frames: int = 0  # frames other (idle) workers cut and predicted for it
+    # actor ids of the helpers that failed this run (for the driver; not in the manifest)
+    failed_helpers: list[str] = field(default_factory=list)
 
     def as_dict(self) -> dict[str, Any]:
         out = asdict(self)
+        del out["failed_helpers"]
         out["status"] = self.status.value
         out["seconds"] = round(self.seconds, 3)
         if self.started is not None:
@@ -155,9 +158,12 @@ class InferWorker:
         from afford_logs.geometry.workers import prepare_geometry
         from afford_logs.infer import warm_imports
 
-        warm_imports()
-        prepare_geometry()
-        self._load()
+        try:
+            warm_imports()
+            prepare_geometry()
+            self._load()
+        except Exception:  # e.g. a checkpoint this node cannot read: the first recording
+            pass  # loads it again and its row says why, where here the actor would just die
 
     def add_helper(self, helper: Any) -> None:
         """Lend ``helper`` (another InferWorker) to the recording running now: it cuts and
@@ -260,7 +266,12 @@ class InferWorker:
         finally:
             report.flush(wait=True)  # counted before the row reaches the driver
             self.helpers = []  # theirs again: the driver lends them anew
-        row.helped_frames = helpers.helped if helpers is not None else 0
+        if helpers is not None:
+            row.helped_frames = helpers.helped
+            row.failed_helpers = sorted(helpers.failed_keys)
+            if helpers.errors:
+                why = f"a helper failed ({helpers.errors[0]}): its frames were done here"
+                row.note = f"{row.note}; {why}" if row.note else why
         row.seconds = time.perf_counter() - t0
         return row
 
@@ -287,23 +298,29 @@ class RayHelpers:
     """:class:`afford_logs.infer.FrameHelpers` over InferWorker actors lent to a run.
 
     ``lent`` is the worker's list, which the driver adds to while the run goes on (through
-    ``add_helper``); each helper holds at most ``HELPER_FRAMES`` frames. A helper whose call
-    fails (its process died) or does not answer within ``timeout_s`` (its node stalled) gets no
-    more frames from this run, and the run predicts that frame itself.
+    ``add_helper``); each helper holds at most ``HELPER_FRAMES`` frames whose answers are not
+    in yet. A helper whose call fails (its process died) or does not answer within
+    ``timeout_s`` (its node stalled) gets no more frames, and the run predicts its frames
+    itself: the frames it still holds are taken only if their answers are in already. The
+    driver hears of it (``failed_keys``) and lends it no more.
     """
 
     def __init__(self, lent: list[Any], *, timeout_s: float = HELPER_TIMEOUT_S) -> None:
         self.lent = lent
         self.timeout_s = timeout_s
-        self.held: dict[int, int] = {}  # id(helper) -> frames it holds
+        self.held: dict[int, int] = {}  # id(helper) -> its frames whose answers are not in
         self.owner: dict[Any, Any] = {}  # ticket -> helper
+        self.waiting: set[Any] = set()  # tickets whose answers are not in
         self.failed: set[int] = set()
+        self.failed_keys: set[str] = set()  # actor ids, for the driver
+        self.errors: list[str] = []
         self.helped = 0
 
     def send(self, key: Any, frame: Any) -> Any | None:
+        self._collect()
         free = [
             h
-            for h in list(self.lent)
+            for h in list(self.lent)  # the driver may append to it meanwhile
             if id(h) not in self.failed and self.held.get(id(h), 0) < HELPER_FRAMES
         ]
         if not free:
@@ -312,7 +329,23 @@ class RayHelpers:
         ticket = helper.help_frame.remote(key, frame)
         self.held[id(helper)] = self.held.get(id(helper), 0) + 1
         self.owner[ticket] = helper
+        self.waiting.add(ticket)
         return ticket
+
+    def _collect(self) -> None:
+        """Free the room of each helper whose answers have come in (taken or not yet): one
+        that is done waits on no slower helper's frame ahead of its own."""
+        if self.waiting:
+            import ray
+
+            done, _ = ray.wait(list(self.waiting), num_returns=len(self.waiting), timeout=0)
+            for ticket in done:
+                self._answered(ticket)
+
+    def _answered(self, ticket: Any) -> None:
+        if ticket in self.waiting:
+            self.waiting.discard(ticket)
+            self.held[id(self.owner[ticket])] -= 1
 
     def ready(self, ticket: Any) -> bool:
         import ray
@@ -323,13 +356,21 @@ class RayHelpers:
     def take(self, ticket: Any) -> Any | None:
         import ray
 
-        helper = self.owner.pop(ticket)
-        self.held[id(helper)] -= 1
+        helper = self.owner[ticket]
+        # from one that failed already, only an answer that is in (no second wait)
+        timeout = 0 if id(helper) in self.failed else self.timeout_s
         try:
-            answer = ray.get(ticket, timeout=self.timeout_s)
-        except ray.exceptions.RayError:  # died, stalled, or the frame raised there: done here
-            self.failed.add(id(helper))
+            answer = ray.get(ticket, timeout=timeout)
+        except ray.exceptions.RayError as err:  # died, stalled, or the frame raised there
+            self._answered(ticket)
+            del self.owner[ticket]
+            if id(helper) not in self.failed:
+                self.failed.add(id(helper))
+                self.failed_keys.add(str(helper._actor_id.hex()))
+                self.errors.append(" ".join(str(err).split())[:200] or type(err).__name__)
             return None
+        self._answered(ticket)
+        del self.owner[ticket]
         self.helped += 1
         return answer
 

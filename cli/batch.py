@@ -65,7 +65,8 @@ def format_summary(s: BatchSummary) -> str:
     "--workers",
     default=None,
     help="Ray workers, each loads the model once (default: one per CPU of the machine or "
-    "cluster); more than recordings help the running ones with their frames.",
+    "cluster, and no more than can work); beyond one per recording, workers of one CPU help "
+    "the running recordings with their frames, up to 3 each.",
 )
 @count_option("--cpus-per-worker", default=1, help="CPUs (and model threads) each worker holds.")
 @runtime_option()

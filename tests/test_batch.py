@@ -291,22 +291,23 @@ def test_a_free_worker_helps_the_recording_still_running(
 
     src = tmp_path / "src"
     src.mkdir()
-    synth_recording(src / "long.bag", layout="realsense-ros1", frames=8, **SCENE)
+    synth_recording(src / "long.bag", layout="realsense-ros1", frames=12, **SCENE)
     summary = run_batch(
         sources=[src], out_dir=tmp_path / "out", labels=LABELS, model=tiny_model, workers=2,
         progress=False,
     )  # fmt: skip
     assert summary.workers == 2  # more workers than recordings: the other one helps
     (row,) = summary.rows
-    assert row.status.value == "ok" and row.frames == 8, row
-    assert 1 <= row.helped_frames < 8, row  # some there, some here
+    assert row.status.value == "ok" and row.frames == 12, row
+    assert 1 <= row.helped_frames < 12, row  # some there, some here
+    assert row.note is None and row.failed_helpers == []
     assert read_manifest(summary.manifest)[0]["helped_frames"] == row.helped_frames
     want = tmp_path / "infer.mcap"
     predictor = load_inference_predictor(tiny_model)
     infer_recording(
         src=src / "long.bag", dst=want, labels=LABELS, predictor=predictor, progress=False
     )
-    _assert_same_output(Path(row.output), want, frames_in=8)
+    _assert_same_output(Path(row.output), want, frames_in=12)
 
 
 def test_frames_of_a_helper_that_died_are_predicted_by_the_run(
@@ -335,7 +336,80 @@ def test_frames_of_a_helper_that_died_are_predicted_by_the_run(
     infer_recording(src=src, dst=got, pipelined=False, helpers=helpers, **kw)
     infer_recording(src=src, dst=want, pipelined=False, **kw)
     assert helpers.helped == 0 and helpers.failed == {id(helper)}
+    assert helpers.failed_keys == {helper._actor_id.hex()} and len(helpers.errors) == 1
     _assert_same_output(got, want, frames_in=3)
+
+
+def _pool(ray: Any, n: int, model: Path, **more: Any) -> Any:
+    from afford_logs.batch import _WorkerPool
+
+    options = {"labels": QUERY, "model": str(model), "device": "cpu", "stride": 1}
+    options |= {"max_frames": None, "threads": 1, **more}
+    return _WorkerPool(ray, n, 1, options, count_frames=False)
+
+
+def test_the_driver_lends_no_more_a_helper_that_failed(
+    ray_cluster: Any, tiny_model: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A running recording takes as many helpers as HELPERS_PER_RECORDING lets it; one that
+    failed it (here: its process gone) is not back among the idle workers when the recording
+    ends, the others are; the row says why its frames were done by its own worker."""
+    import ray
+
+    import afford_logs.batch as batch
+    from afford_logs.batch_worker import BatchItem
+    from afford_logs.data.scenes import synth_recording
+
+    src = tmp_path / "rec.bag"
+    synth_recording(src, layout="realsense-ros1", frames=12, **SCENE)
+    pool = _pool(ray, 2, tiny_model, warm=True)
+    try:
+        runner, helper = pool.idle
+        ray.get([runner.describe.remote(), helper.describe.remote()])  # both started
+        pool.idle = [helper, runner]  # submit takes the last
+        pool.submit(
+            0, BatchItem(src=src, dst=tmp_path / "rec-afford.mcap"), resume=False, force=False
+        )
+        monkeypatch.setattr(batch, "HELPERS_PER_RECORDING", 0)
+        pool.lend_idle()
+        assert pool.idle == [helper] and pool.lent == {}  # none to lend with a cap of 0
+        monkeypatch.setattr(batch, "HELPERS_PER_RECORDING", 3)
+        ray.kill(helper)
+        pool.lend_idle()
+        assert pool.idle == [] and list(pool.lent.values()) == [[helper]]
+        done = []
+        while not done:
+            done = pool.wait(timeout_s=10)
+        ((index, row, crash),) = done
+        assert (index, crash, row.status.value, row.frames) == (0, None, "ok", 12)
+        assert row.helped_frames == 0 and row.failed_helpers == [helper._actor_id.hex()]
+        assert row.note and row.note.startswith("a helper failed (")
+        assert "failed_helpers" not in row.as_dict()
+        assert pool.idle == [runner] and pool.lent == {}  # the failed one is gone
+    finally:
+        pool.kill()
+
+
+def test_a_worker_whose_model_fails_to_load_says_why_in_its_rows(
+    ray_cluster: Any, tmp_path: Path
+) -> None:
+    """Loading the model when the worker starts (no --resume) does not kill the actor when it
+    fails: the recording's row has the checkpoint's error, as a cold worker's would."""
+    import ray
+
+    from afford_logs.batch_worker import BatchItem
+
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    pool = _pool(ray, 1, bad, warm=True)
+    try:
+        (worker,) = pool.idle
+        item = BatchItem(src=tmp_path / "missing.bag", dst=tmp_path / "out.mcap")
+        row = ray.get(worker.run.remote(item, resume=False, force=False))
+        assert row.status.value == "failed" and "bad.pt" in row.error, row
+        assert ray.get(worker.describe.remote())["warm"] is False
+    finally:
+        pool.kill()
 
 
 def test_a_helper_that_does_not_answer_in_time_is_dropped(
@@ -367,6 +441,7 @@ def test_a_helper_that_does_not_answer_in_time_is_dropped(
         kw: dict[str, Any] = {"labels": LABELS, "model": tiny_model, "progress": False}
         infer_recording(src=src, dst=got, pipelined=False, helpers=helpers, **kw)
         assert helpers.helped == 0 and helpers.failed == {id(helper)}
+        assert len(helpers.errors) == 1  # one wait: its other frame was taken only if in
         assert ray.get(running).status.value == "ok"  # its own recording went on
     finally:
         pool.kill()
