@@ -204,7 +204,7 @@ def connect_ray(*, address: str | None = None, num_cpus: int | None = None) -> R
             num_cpus=num_cpus,
             include_dashboard=False,
             object_store_memory=_LOCAL_OBJECT_STORE_BYTES
-            + num_cpus * HELPER_FRAMES * _HELPED_FRAME_BYTES,
+            + (num_cpus or os.cpu_count() or 1) * HELPER_FRAMES * _HELPED_FRAME_BYTES,
             logging_level=logging.WARNING,
             log_to_driver=False,
             _temp_dir=str(temp_dir),
@@ -213,8 +213,9 @@ def connect_ray(*, address: str | None = None, num_cpus: int | None = None) -> R
         ray.shutdown()
         shutil.rmtree(temp_dir, ignore_errors=True)
         raise
+    cpus = int(ray.cluster_resources().get("CPU", 0))  # num_cpus, or what Ray found
     return RaySession(
-        started=True, description=f"local Ray cluster, {num_cpus} CPUs", temp_dir=temp_dir
+        started=True, description=f"local Ray cluster, {cpus} CPUs", temp_dir=temp_dir
     )
 
 

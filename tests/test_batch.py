@@ -766,3 +766,20 @@ def test_progress_bar_counts_the_frames_workers_report(
                 assert ray.get(counter.total.remote()) == 3, interval_s
             finally:
                 ray.kill(counter)
+
+
+def test_a_local_cluster_of_every_cpu_says_how_many() -> None:
+    """connect_ray() without num_cpus: Ray takes the machine's CPUs, and the description (and
+    the object store sized from them) has the number, not None."""
+    code = (
+        "from afford_logs.batch import connect_ray\n"
+        "s = connect_ray()\n"
+        "print(s.description)\n"
+        "s.close()\n"
+    )
+    res = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
+        env=dict(os.environ, RAY_USAGE_STATS_ENABLED="0"),
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip().splitlines()[-1] == f"local Ray cluster, {os.cpu_count()} CPUs"
