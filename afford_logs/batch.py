@@ -7,8 +7,9 @@ threads, loads the model once and runs :func:`afford_logs.infer.infer_recording`
 whichever worker is free. When none is left to start, a free worker of one CPU is lent to a
 running recording instead: it cuts and predicts frames that the recording's worker sends it,
 while that worker reads, tracks and writes them in order (so the output is the same), and
-the last, or the only, long recordings do not run on one worker while the others wait. Without an address the driver starts a local cluster sized to the workers and
-stops it at the end; with one it joins an existing cluster (``ray start --head``; ``auto`` or
+the last, or the only, long recordings do not run on one worker while the others wait.
+Without an address the driver starts a local cluster sized to the workers and stops it at the
+end; with one it joins an existing cluster (``ray start --head``; ``auto`` or
 ``ray://host:10001``) and leaves it running. Sources and outputs are paths that every node
 reads and writes at the same place (a shared filesystem); object stores are not handled.
 
@@ -42,6 +43,7 @@ from afford_logs.batch_worker import (
     InferWorker,
     ManifestRow,
     Status,
+    actor_key,
 )
 from afford_logs.errors import CheckpointError, ConfigError, OutputError, RecordingError
 from afford_logs.labels import parse_labels
@@ -510,7 +512,7 @@ class _WorkerPool:
             # lent again
             failed = set(row.failed_helpers)
             for helper in helpers:
-                if _actor_key(helper) in failed:
+                if actor_key(helper) in failed:
                     self._kill(helper)
                 else:
                     self.idle.append(helper)
@@ -604,11 +606,6 @@ def largest_first(items: Sequence[BatchItem]) -> list[int]:
 
     sizes = [size(item.src) for item in items]
     return sorted(range(len(items)), key=lambda i: -sizes[i])
-
-
-def _actor_key(actor: Any) -> str:
-    """An actor's id: the same for every handle of it (in the driver and in the workers)."""
-    return str(actor._actor_id.hex())
 
 
 def _one_line(err: BaseException) -> str:

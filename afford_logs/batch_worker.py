@@ -294,6 +294,11 @@ class InferWorker:
         )
 
 
+def actor_key(actor: Any) -> str:
+    """An actor's id: the same for every handle of it (in the driver and in the workers)."""
+    return str(actor._actor_id.hex())
+
+
 class RayHelpers:
     """:class:`afford_logs.infer.FrameHelpers` over InferWorker actors lent to a run.
 
@@ -366,7 +371,7 @@ class RayHelpers:
             del self.owner[ticket]
             if id(helper) not in self.failed:
                 self.failed.add(id(helper))
-                self.failed_keys.add(str(helper._actor_id.hex()))
+                self.failed_keys.add(actor_key(helper))
                 self.errors.append(" ".join(str(err).split())[:200] or type(err).__name__)
             return None
         self._answered(ticket)
