@@ -13,6 +13,9 @@ $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip setuptools wheel
 	$(BIN)/pip install -q -e '.[dev]'
+	@# byte-compiled now, as pip does for a regular install: where PYTHONDONTWRITEBYTECODE is
+	@# set, every process (each CLI call, each batch worker) would compile the package again
+	$(BIN)/python -m compileall -q afford_logs cli >/dev/null
 	@touch $(STAMP)
 
 # open3d loads libusb-1.0 at import time; install it when the system lacks it.

@@ -6,12 +6,10 @@ cluster with 2 CPUs, then times in this one run, side by side: ``run_batch`` wit
 sequential ``infer_recording`` calls as 8 ``afford-logs infer`` runs make them (the model loaded
 per call, torch with its default threads; the interpreter start-up of 8 separate commands is
 not counted). Batch times include starting the workers and loading the model, not the cluster
-start-up, which is printed on its own. Before each batch run the cluster is given 2 idle worker
-processes (Ray's, which an actor takes when it starts), as a fresh cluster's prestart gives them:
-one cluster serves all the runs, and the actors of a run end with it, so without this the
-1-worker run found the one process Ray had kept idle and the 2-worker run waited about 0.5 s
-for Ray to start a second (the cluster's start-up, which a fresh cluster pays in its own). Prints the machine load (``os.getloadavg()``) around each
-measurement, and before and after the batch runs the parallel ceiling of the moment: how much
+start-up, which is printed on its own. Each actor gets a process Ray starts for it (about
+0.6 s here, an empty actor as much), which is part of the worker's start-up. Prints the
+machine load (``os.getloadavg()``) around each measurement, and before and after the batch
+runs the parallel ceiling of the moment: how much
 more a pure-Python loop gets done in 2 processes than in 1. On a quiet 2-core machine that is
 about 2x; on a busy one with the kernel's autogroup scheduling (CPU shared per session, see
 ``/proc/sys/kernel/sched_autogroup_enabled``) it falls towards 1x, and no number of workers
@@ -29,8 +27,8 @@ each worker's start-up (imports, loading the model, the first frame's warm-up), 
 workers pay side by side, once: with the torch model (``--runtime torch``) about 2-3 s, most
 of it importing torch, a fifth of the 1-worker run with recordings of 20 frames; with the
 numpy model (the default) a few tenths of a second. So it also prints the throughput after
-start-up (each worker's recordings but its first) and the start-up itself, from the manifest
-rows.
+start-up (each worker's recordings but its first) and the start-up itself (from the batch call
+to each worker's first recording), from the manifest rows.
 
 Then one recording of ``--long-frames`` (60) on 1 worker and on 2: the second worker, with no
 recording of its own, is lent to the first and cuts and predicts frames it sends (what the
@@ -74,27 +72,7 @@ def _parallel_ceiling() -> float:
     return 2 * one / two
 
 
-def _pid_after(seconds: float) -> int:
-    time.sleep(seconds)
-    return os.getpid()
-
-
-def _idle_processes(ray: object, n: int) -> int:
-    """Have the cluster start ``n`` worker processes and leave them idle; return how many.
-
-    ``n`` tasks of one CPU that sleep side by side run in ``n`` processes once Ray has them
-    (it starts one for a task that finds none idle); they are idle when the tasks return.
-    """
-    task = ray.remote(num_cpus=1)(_pid_after)  # type: ignore[attr-defined]
-    pids: set[int] = set()
-    for _ in range(10):
-        pids = set(ray.get([task.remote(0.5) for _ in range(n)]))  # type: ignore[attr-defined]
-        if len(pids) >= n:
-            break
-    return len(pids)
-
-
-def _one_long_recording(ray: object, tmp: Path, args: argparse.Namespace) -> dict[int, list]:
+def _one_long_recording(tmp: Path, args: argparse.Namespace) -> dict[int, list]:
     """One recording of ``--long-frames`` on 1 worker and on 2 (the second lent to the first
     as a helper), alternating ``--repeat`` times (at most 3): {workers: [(wall s, helped
     frames, the recording's own s), ...]}."""
@@ -112,7 +90,6 @@ def _one_long_recording(ray: object, tmp: Path, args: argparse.Namespace) -> dic
         for workers in (1, 2):
             out = tmp / f"long-out{workers}"
             shutil.rmtree(out, ignore_errors=True)
-            _idle_processes(ray, 2)
             summary = run_batch(
                 sources=[src], out_dir=out, labels=LABELS, model=args.model, workers=workers,
                 progress=False, runtime=args.runtime,
@@ -123,27 +100,26 @@ def _one_long_recording(ray: object, tmp: Path, args: argparse.Namespace) -> dic
     return runs
 
 
-def _steady(rows: list) -> tuple[float, float]:
+def _steady(rows: list, began: float) -> tuple[float, float]:
     """(frames/s of each worker's recordings but its first, summed over workers; start-up s).
 
-    A worker's first recording also pays for its start-up (imports, model load, warm-up); the
-    others are what a fleet of long recordings sees. Start-up: the mean over workers of the
-    first recording's seconds minus the median of its others, which also counts how much
-    longer that recording is than the others (with 2 workers one of them starts with run01,
-    which takes 1.8-2.0 s warm on 2 cores where most of the 8 take 1.0-1.4 s).
+    A worker's first recording may still pay for what its start-up left (the first frame's
+    warm-up), and it starts only once the worker is up; the others are what a fleet of long
+    recordings sees. Start-up: the mean over workers of the time from ``began`` (the
+    ``run_batch`` call, Unix s) to its first recording's start: creating the actor, importing
+    what a recording needs and loading the model, which a worker does when it starts.
     """
 
     by_worker: dict[str, list] = {}
     for row in sorted(rows, key=lambda r: r.started):  # each worker's rows in its order
         by_worker.setdefault(row.worker, []).append(row)
-    rate, extra = 0.0, []
+    rate, startup = 0.0, []
     for runs in by_worker.values():
+        startup.append(runs[0].started - began)
         rest = runs[1:]
-        if not rest:
-            continue
-        rate += sum(r.frames for r in rest) / sum(r.seconds for r in rest)
-        extra.append(runs[0].seconds - statistics.median(r.seconds for r in rest))
-    return rate, statistics.mean(extra) if extra else float("nan")
+        if rest:
+            rate += sum(r.frames for r in rest) / sum(r.seconds for r in rest)
+    return rate, statistics.mean(startup)
 
 
 def main() -> int:
@@ -192,8 +168,6 @@ def main() -> int:
         t0 = time.perf_counter()
         session = connect_ray(num_cpus=2)
         print(f"Ray start-up {time.perf_counter() - t0:.1f} s ({session.description})")
-        import ray
-
         runs: dict[str, list[float]] = {}
         loads: dict[str, str] = {}
         steady: dict[int, list[float]] = {1: [], 2: []}
@@ -204,8 +178,7 @@ def main() -> int:
                     name = f"batch, {workers} worker{'s' if workers > 1 else ''}"
                     out = tmp / f"out{workers}"
                     shutil.rmtree(out, ignore_errors=True)
-                    idle = _idle_processes(ray, 2)
-                    assert idle == 2, f"Ray started {idle} worker processes for 2 tasks"
+                    began = time.time()
                     summary = run_batch(
                         sources=[src], out_dir=out, labels=LABELS,
                         model=args.model, workers=workers, progress=False,
@@ -214,10 +187,10 @@ def main() -> int:
                     assert not summary.failed and summary.frames == frames, summary.failed
                     runs.setdefault(name, []).append(summary.wall_s)
                     loads[name] = _load()
-                    rate, first = _steady(summary.rows)
+                    rate, first = _steady(summary.rows, began)
                     steady[workers].append(rate)
                     startup[workers].append(first)
-            long_runs = _one_long_recording(ray, tmp, args) if args.long_frames > 0 else {}
+            long_runs = _one_long_recording(tmp, args) if args.long_frames > 0 else {}
         finally:
             session.close()
         ceiling.append(_parallel_ceiling())
@@ -275,10 +248,9 @@ def main() -> int:
         f"{statistics.median(steady[2]) / statistics.median(steady[1]):.2f}x"
     )
     print(
-        "start-up per worker (its first recording's seconds over the median of its others: "
-        f"imports, model load, first-frame warm-up, and that recording's own length; "
-        f"medians): 1 worker "
-        f"{statistics.median(startup[1]):.1f} s, 2 workers {statistics.median(startup[2]):.1f} s"
+        "start-up per worker (from the batch call to its first recording: the actor, imports, "
+        f"model load; medians): 1 worker {statistics.median(startup[1]):.2f} s, 2 workers "
+        f"{statistics.median(startup[2]):.2f} s"
     )
     print(f"load {_load()} at end")
     return 0
